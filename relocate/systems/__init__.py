@@ -1,0 +1,27 @@
+"""Manipulator specs: built-in presets and the schema for user-defined systems."""
+
+from pathlib import Path
+
+from .presets import PRESETS, preset, serial_spec
+from .schema import ManipulatorSpec, SpecError, load_spec
+
+__all__ = ["PRESETS", "preset", "serial_spec", "ManipulatorSpec", "SpecError", "load_spec",
+           "resolve"]
+
+
+def resolve(name_or_path, modes=None, reduction=None, elements=None) -> ManipulatorSpec:
+    """A spec from a preset name, a JSON/YAML path or a dict, with optional overrides."""
+    if isinstance(name_or_path, ManipulatorSpec):
+        spec = name_or_path
+    elif isinstance(name_or_path, dict):
+        spec = load_spec(name_or_path)
+    elif str(name_or_path) in PRESETS:
+        spec = preset(str(name_or_path))
+    elif Path(str(name_or_path)).suffix in (".json", ".yaml", ".yml"):
+        spec = load_spec(name_or_path)
+    else:
+        raise KeyError(f"unknown preset {name_or_path!r}; presets: {', '.join(PRESETS)}, "
+                       "or give a .json/.yaml file")
+    if modes is not None or reduction is not None or elements is not None:
+        spec = spec.with_options(modes=modes, reduction=reduction, elements=elements)
+    return spec

@@ -1,0 +1,306 @@
+"""The pydantic schema of a user-defined planar manipulator, and its loader.
+
+A manipulator is data: bodies made of rigid and elastic parts along their axes, joints,
+material, the number of shape functions and the reduction, the end-effector point and a
+test trajectory. ``ManipulatorSpec.build()`` turns it into a FlexibleMultibodySystem.
+Units are SI, angles in rad.
+
+Example (YAML)::
+
+    name: my_arm
+    material: {E: 2.1e11, rho: 7850, damping: 1.0e-3}
+    modes: 2
+    bodies:
+      - name: arm1
+        joint: {kind: revolute, parent: ground, at: [0, 0], angle: -1.5707963267948966}
+        parts:
+          - {kind: rigid, start: 0, end: 0.05, mass: 0.5, inertia: 3.0e-4}
+          - {kind: elastic, start: 0.05, end: 0.30, thickness: 1.0e-3, height: 0.05}
+    end_effector: {body: arm1}
+    trajectory: {start: [0.1, -0.25], end: [0.2, -0.25]}
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ..model import (
+    Body,
+    ElasticPart,
+    FlexibleMultibodySystem,
+    Joint,
+    MarkedPoint,
+    RigidPart,
+)
+
+__all__ = [
+    "Material",
+    "RigidPartSpec",
+    "ElasticPartSpec",
+    "JointSpec",
+    "BodySpec",
+    "PointSpec",
+    "TrajectorySpec",
+    "ManipulatorSpec",
+    "load_spec",
+    "SpecError",
+]
+
+_GAP_TOL = 1e-9  # m: parts closer than this count as touching
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Material(_Strict):
+    """Elastic material: Young's modulus ``E`` (Pa), density ``rho`` (kg/m^3) and the
+    stiffness-proportional Kelvin-Voigt damping factor ``damping`` (s): D = damping * K."""
+
+    E: float = Field(2.1e11, gt=0)
+    rho: float = Field(7850.0, gt=0)
+    damping: float = Field(1.0e-3, ge=0)
+
+
+class RigidPartSpec(_Strict):
+    """A rigid part from ``start`` to ``end`` (m) along the body axis with ``mass`` (kg),
+    ``inertia`` about its centre (kg m^2) and its centre (default: the middle, on the axis)."""
+
+    kind: Literal["rigid"]
+    start: float = Field(ge=0)
+    end: float = Field(ge=0)
+    mass: float = Field(ge=0)
+    inertia: float = Field(ge=0)
+    centre: float | None = None
+    centre_y: float = 0.0
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.end < self.start:
+            raise ValueError(f"negative length: end {self.end} < start {self.start}")
+        if self.centre is not None and not self.start <= self.centre <= self.end:
+            raise ValueError(f"centre {self.centre} outside the part [{self.start}, {self.end}]")
+        return self
+
+
+class ElasticPartSpec(_Strict):
+    """A uniform elastic beam from ``start`` to ``end`` (m) with bending ``thickness`` and
+    ``height`` (m), ``elements`` finite elements, and optional material overrides."""
+
+    kind: Literal["elastic"]
+    start: float = Field(ge=0)
+    end: float = Field(ge=0)
+    thickness: float = Field(gt=0)
+    height: float = Field(gt=0)
+    elements: int = Field(16, ge=1, le=400)
+    E: float | None = Field(None, gt=0)
+    rho: float | None = Field(None, gt=0)
+    damping: float | None = Field(None, ge=0)
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.end <= self.start:
+            raise ValueError(
+                f"negative or zero length: end {self.end} <= start {self.start}")
+        return self
+
+
+PartSpec = Annotated[RigidPartSpec | ElasticPartSpec, Field(discriminator="kind")]
+
+
+class JointSpec(_Strict):
+    """Joint of a body to its ``parent`` (a body name listed earlier, or ``ground``).
+
+    ``at``: the station on the parent's axis (m), or ``[x, y]`` on the ground; ``angle``:
+    the body's angle relative to the attachment frame at zero joint coordinate (rad);
+    ``axis``: slide direction of a prismatic joint in the attachment frame (rad).
+    """
+
+    kind: Literal["revolute", "prismatic"] = "revolute"
+    parent: str = "ground"
+    at: float | tuple[float, float] = 0.0
+    angle: float = 0.0
+    axis: float = 0.0
+    actuated: bool = True
+
+
+class BodySpec(_Strict):
+    """A body: its parts (contiguous from 0, no gaps, no overlaps), its joint and,
+    optionally, its own number of shape functions per elastic part."""
+
+    name: str = Field(min_length=1, max_length=64)
+    joint: JointSpec = JointSpec()
+    parts: list[PartSpec] = Field(min_length=1, max_length=64)
+    modes: int | None = Field(None, ge=1, le=50)
+
+    @field_validator("parts")
+    @classmethod
+    def _contiguous(cls, parts):
+        parts = sorted(parts, key=lambda p: p.start)
+        if abs(parts[0].start) > _GAP_TOL:
+            raise ValueError(f"the first part must start at 0, not {parts[0].start}")
+        for a, b in zip(parts, parts[1:], strict=False):
+            if b.start < a.end - _GAP_TOL:
+                raise ValueError(f"parts overlap: [{a.start}, {a.end}] and [{b.start}, {b.end}]")
+            if b.start > a.end + _GAP_TOL:
+                raise ValueError(f"gap between parts: {a.end} to {b.start}")
+        return parts
+
+    @property
+    def length(self) -> float:
+        return max(p.end for p in self.parts)
+
+
+class PointSpec(_Strict):
+    """A point on body ``body`` at ``x`` along its axis (default: the body's far end)."""
+
+    body: str
+    x: float | None = None
+    y: float = 0.0
+
+
+class TrajectorySpec(_Strict):
+    """Straight-line test trajectory of the end-effector from ``start`` to ``end`` (m),
+    with the ninth-order rest-to-rest polynomial from ``t0`` to ``tf`` (s) on the
+    analysis horizon ``[0, horizon]`` (s)."""
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    t0: float = Field(0.2, ge=0)
+    tf: float = Field(1.2, gt=0)
+    horizon: float = Field(1.6, gt=0, le=60)
+
+    @model_validator(mode="after")
+    def _times(self):
+        if not self.t0 < self.tf <= self.horizon:
+            raise ValueError(f"need t0 < tf <= horizon, got {self.t0}, {self.tf}, {self.horizon}")
+        return self
+
+
+class ManipulatorSpec(_Strict):
+    """A planar flexible manipulator (see the module docstring for an example)."""
+
+    name: str = Field("manipulator", min_length=1, max_length=64)
+    material: Material = Material()
+    modes: int = Field(2, ge=1, le=50, description="shape functions per elastic part")
+    reduction: Literal["bare", "arm", "full"] = "bare"
+    elements: int | None = Field(None, ge=1, le=400,
+                                 description="override the element count of every elastic part")
+    bodies: list[BodySpec] = Field(min_length=1, max_length=16)
+    end_effector: PointSpec
+    trajectory: TrajectorySpec | None = None
+    gravity: tuple[float, float] = (0.0, 0.0)
+
+    @model_validator(mode="after")
+    def _references(self):
+        names = [b.name for b in self.bodies]
+        if len(set(names)) != len(names):
+            raise ValueError(f"body names must be unique: {names}")
+        for i, b in enumerate(self.bodies):
+            p = b.joint.parent
+            if p != "ground" and p not in names[:i]:
+                raise ValueError(
+                    f"bodies[{i}].joint.parent: {p!r} is not a body listed before {b.name!r}")
+            if p == "ground" and isinstance(b.joint.at, float | int) and b.joint.at != 0:
+                raise ValueError(f"bodies[{i}].joint.at: give [x, y] for a joint on the ground")
+            if p != "ground":
+                if not isinstance(b.joint.at, float | int):
+                    raise ValueError(f"bodies[{i}].joint.at: a station (m) on {p!r}")
+                L = self.bodies[names.index(p)].length
+                if not 0 <= b.joint.at <= L + _GAP_TOL:
+                    raise ValueError(f"bodies[{i}].joint.at: {b.joint.at} outside {p!r} [0, {L}]")
+        if self.end_effector.body not in names:
+            raise ValueError(f"end_effector.body: unknown body {self.end_effector.body!r}")
+        eb = self.bodies[names.index(self.end_effector.body)]
+        if self.end_effector.x is not None and not 0 <= self.end_effector.x <= eb.length:
+            raise ValueError(f"end_effector.x: {self.end_effector.x} outside [0, {eb.length}]")
+        return self
+
+    def with_options(self, modes: int | None = None, reduction: str | None = None,
+                     elements: int | None = None) -> ManipulatorSpec:
+        """A copy with other modes / reduction / element count (validated again)."""
+        data = self.model_dump()
+        if modes is not None:
+            data["modes"] = modes
+            for b in data["bodies"]:
+                b["modes"] = None
+        if reduction is not None:
+            data["reduction"] = reduction
+        if elements is not None:
+            data["elements"] = elements
+        return ManipulatorSpec.model_validate(data)
+
+    def build(self) -> FlexibleMultibodySystem:
+        """Assemble the flexible multibody system of this spec."""
+        mat = self.material
+        names = [b.name for b in self.bodies]
+        bodies, joints = [], []
+        for i, b in enumerate(self.bodies):
+            parts = []
+            for p in b.parts:
+                if p.kind == "rigid":
+                    parts.append(RigidPart(p.start, p.end, p.mass, p.inertia, p.centre,
+                                           p.centre_y))
+                else:
+                    parts.append(ElasticPart(
+                        p.start, p.end, p.E or mat.E, p.rho or mat.rho, p.thickness, p.height,
+                        self.elements or p.elements,
+                        mat.damping if p.damping is None else p.damping))
+            bodies.append(Body(b.name, parts, modes=b.modes or self.modes,
+                               reduction=self.reduction))
+            j = b.joint
+            parent = -1 if j.parent == "ground" else names.index(j.parent)
+            at = tuple(j.at) if parent < 0 else (float(j.at), 0.0)
+            joints.append(Joint(i, parent, j.kind, at, j.angle, j.axis, j.actuated))
+        ee = self.end_effector
+        bi = names.index(ee.body)
+        x = self.bodies[bi].length if ee.x is None else ee.x
+        return FlexibleMultibodySystem(
+            bodies, joints, {"end_effector": MarkedPoint(bi, x, ee.y)},
+            gravity=self.gravity, name=self.name)
+
+
+class SpecError(ValueError):
+    """A manipulator spec that does not validate; ``errors`` lists (field path, reason)."""
+
+    def __init__(self, source: str, errors: list[tuple[str, str]]):
+        self.errors = errors
+        lines = "\n".join(f"  {loc}: {msg}" for loc, msg in errors)
+        super().__init__(f"invalid manipulator spec {source}:\n{lines}")
+
+
+def format_validation_error(exc: ValidationError) -> list[tuple[str, str]]:
+    """(field path, reason) pairs of a pydantic ValidationError."""
+    out = []
+    for e in exc.errors():
+        loc = ".".join(str(x) for x in e["loc"]) or "(root)"
+        out.append((loc, e["msg"]))
+    return out
+
+
+def load_spec(source: str | Path | dict) -> ManipulatorSpec:
+    """A validated ManipulatorSpec from a dict or a JSON / YAML file.
+
+    Raises SpecError naming each bad field and the reason.
+    """
+    if isinstance(source, dict):
+        data, name = source, "(dict)"
+    else:
+        path = Path(source)
+        name = str(path)
+        text = path.read_text()
+        try:
+            data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+        except (json.JSONDecodeError, yaml.YAMLError) as exc:
+            raise SpecError(name, [("(file)", f"not valid {path.suffix or 'YAML'}: {exc}")]) from exc
+        if not isinstance(data, dict):
+            raise SpecError(name, [("(root)", "the spec must be a mapping")])
+    try:
+        return ManipulatorSpec.model_validate(data)
+    except ValidationError as exc:
+        raise SpecError(name, format_validation_error(exc)) from exc
