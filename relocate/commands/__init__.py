@@ -1,0 +1,1 @@
+"""Subcommands of the ``relocate`` CLI, one module each (see relocate.cli)."""
