@@ -24,6 +24,23 @@ __all__ = [
 _C9 = np.array([0, 0, 0, 0, 0, 126.0, -420.0, 540.0, -315.0, 70.0])
 
 
+def _derivative_coefficients(c, k):
+    out = [np.asarray(c, float)]
+    for _ in range(k):
+        out.append(np.polynomial.polynomial.polyder(out[-1]))
+    return out
+
+
+_C9_DERIVATIVES = _derivative_coefficients(_C9, 4)
+
+
+def _horner(c, x):
+    y = np.full_like(x, c[-1])
+    for a in c[-2::-1]:
+        y = y * x + a
+    return y
+
+
 def rest_to_rest(tau, derivatives: int = 2):
     """The ninth-order rest-to-rest polynomial on tau in [0, 1] and its derivatives.
 
@@ -31,15 +48,15 @@ def rest_to_rest(tau, derivatives: int = 2):
     [0, 1] it is held constant (0 before, 1 after). Returns a list
     ``[s, ds/dtau, ..., d^k s/dtau^k]`` for k = ``derivatives`` (at most 4).
     """
+    if not 0 <= derivatives <= 4:
+        raise ValueError("derivatives must be between 0 and 4")
     tau = np.asarray(tau, dtype=float)
     tc = np.clip(tau, 0.0, 1.0)
     inside = (tau > 0.0) & (tau < 1.0)
     out = []
-    c = _C9.copy()
     for d in range(derivatives + 1):
-        val = np.polynomial.polynomial.polyval(tc, c)
+        val = _horner(_C9_DERIVATIVES[d], tc)
         out.append(val if d == 0 else np.where(inside, val, 0.0))
-        c = np.polynomial.polynomial.polyder(c)
     return out
 
 
@@ -105,6 +122,14 @@ def _two_link_jac(y, l1, l2):
     return J
 
 
+def _solve2(J, b):
+    """Solve the 2 x 2 systems J x = b (batched) by Cramer's rule."""
+    det = J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]
+    x0 = (J[..., 1, 1] * b[..., 0] - J[..., 0, 1] * b[..., 1]) / det
+    x1 = (J[..., 0, 0] * b[..., 1] - J[..., 1, 0] * b[..., 0]) / det
+    return np.stack([x0, x1], axis=-1)
+
+
 def two_link_ik(t, r, rd, rdd, l1: float, l2: float, branch: str = "positive",
                 margin: float = 1e-6):
     """Rigid inverse kinematics of Eq. (10) with analytic derivatives.
@@ -144,7 +169,7 @@ def two_link_ik(t, r, rd, rdd, l1: float, l2: float, branch: str = "positive",
     y1 = np.arctan2(r[:, 0], -r[:, 1]) - np.arctan2(k2, k1)
     y = np.stack([y1, y2], axis=-1)
     J = _two_link_jac(y, l1, l2)
-    yd = np.linalg.solve(J, rd[..., None])[..., 0]
+    yd = _solve2(J, rd)
     # rdd = J ydd + Jdot yd
     y12d = yd[:, 0] + yd[:, 1]
     y1, y12 = y[:, 0], y[:, 0] + y[:, 1]
@@ -152,7 +177,7 @@ def two_link_ik(t, r, rd, rdd, l1: float, l2: float, branch: str = "positive",
         -l1 * np.sin(y1) * yd[:, 0] ** 2 - l2 * np.sin(y12) * y12d**2,
         l1 * np.cos(y1) * yd[:, 0] ** 2 + l2 * np.cos(y12) * y12d**2,
     ], axis=-1)
-    ydd = np.linalg.solve(J, (rdd - a_loc)[..., None])[..., 0]
+    ydd = _solve2(J, rdd - a_loc)
     return y, yd, ydd
 
 

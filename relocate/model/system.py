@@ -31,8 +31,14 @@ __all__ = ["Joint", "MarkedPoint", "FlexibleMultibodySystem", "PointKinematics",
 
 def rot(theta: np.ndarray) -> np.ndarray:
     """Rotation matrices A(theta), shape theta.shape + (2, 2)."""
+    theta = np.asarray(theta, dtype=float)
     c, s = np.cos(theta), np.sin(theta)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+    A = np.empty(theta.shape + (2, 2))
+    A[..., 0, 0] = c
+    A[..., 0, 1] = -s
+    A[..., 1, 0] = s
+    A[..., 1, 1] = c
+    return A
 
 
 @dataclass(frozen=True)

@@ -57,6 +57,9 @@ def serial_spec(thickness_e1: float = 0.9e-3, modes: int = 2, reduction: str = "
 PRESETS = {
     "serial": lambda: serial_spec(0.9e-3),
     "serial-1.27": lambda: serial_spec(1.27e-3),
+    # lazy: relocate.systems.parallel imports this package's schema
+    "parallel": lambda: __import__("relocate.systems.parallel",
+                                   fromlist=["parallel_spec"]).parallel_spec(),
 }
 
 

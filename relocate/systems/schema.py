@@ -23,6 +23,7 @@ Example (YAML)::
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -37,6 +38,7 @@ from ..model import (
     MarkedPoint,
     RigidPart,
 )
+from ..model.constraints import ConstrainedSystem, LoopClosure, RigidBody
 
 __all__ = [
     "Material",
@@ -46,6 +48,7 @@ __all__ = [
     "BodySpec",
     "PointSpec",
     "TrajectorySpec",
+    "LoopSpec",
     "ManipulatorSpec",
     "load_spec",
     "SpecError",
@@ -182,8 +185,26 @@ class TrajectorySpec(_Strict):
         return self
 
 
+class LoopSpec(_Strict):
+    """A cut revolute joint closing a kinematic loop (Eq. (24)): the point at ``x_a`` (m)
+    on the axis of body ``body_a`` and the point at ``x_b`` on body ``body_b`` must
+    coincide. Example: ``{body_a: short_arm, x_a: 0.56, body_b: long_arm, x_b: 0.5405}``."""
+
+    body_a: str
+    x_a: float = Field(ge=0)
+    body_b: str
+    x_b: float = Field(ge=0)
+    name: str = Field("loop", min_length=1, max_length=64)
+
+
 class ManipulatorSpec(_Strict):
-    """A planar flexible manipulator (see the module docstring for an example)."""
+    """A planar flexible manipulator (see the module docstring for an example).
+
+    With ``loops`` (cut joints of kinematic loops), ``build()`` returns a
+    ConstrainedSystem (relocate.model.constraints) wrapping the cut tree; without loops
+    it returns the FlexibleMultibodySystem as before. ``build_tree()`` always returns the
+    cut tree.
+    """
 
     name: str = Field("manipulator", min_length=1, max_length=64)
     material: Material = Material()
@@ -195,6 +216,22 @@ class ManipulatorSpec(_Strict):
     end_effector: PointSpec
     trajectory: TrajectorySpec | None = None
     gravity: tuple[float, float] = (0.0, 0.0)
+    loops: list[LoopSpec] = Field(default_factory=list, max_length=8)
+
+    @model_validator(mode="after")
+    def _loops(self):
+        names = [b.name for b in self.bodies]
+        for i, lp in enumerate(self.loops):
+            for side in ("a", "b"):
+                body, x = getattr(lp, f"body_{side}"), getattr(lp, f"x_{side}")
+                if body not in names:
+                    raise ValueError(f"loops[{i}].body_{side}: unknown body {body!r}")
+                L = self.bodies[names.index(body)].length
+                if not 0 <= x <= L + _GAP_TOL:
+                    raise ValueError(f"loops[{i}].x_{side}: {x} outside {body!r} [0, {L}]")
+            if lp.body_a == lp.body_b:
+                raise ValueError(f"loops[{i}]: body_a and body_b are both {lp.body_a!r}")
+        return self
 
     @model_validator(mode="after")
     def _references(self):
@@ -235,8 +272,20 @@ class ManipulatorSpec(_Strict):
             data["elements"] = elements
         return ManipulatorSpec.model_validate(data)
 
-    def build(self) -> FlexibleMultibodySystem:
-        """Assemble the flexible multibody system of this spec."""
+    def build(self):
+        """Assemble the flexible multibody system of this spec: a FlexibleMultibodySystem,
+        or, when the spec has ``loops``, a ConstrainedSystem around it (Eq. (25))."""
+        tree = self.build_tree()
+        if not self.loops:
+            return tree
+        names = [b.name for b in self.bodies]
+        loops = [LoopClosure(MarkedPoint(names.index(lp.body_a), float(lp.x_a)),
+                             MarkedPoint(names.index(lp.body_b), float(lp.x_b)), lp.name)
+                 for lp in self.loops]
+        return ConstrainedSystem(tree, loops)
+
+    def build_tree(self) -> FlexibleMultibodySystem:
+        """Assemble the flexible multibody system (the cut tree if there are loops)."""
         mat = self.material
         names = [b.name for b in self.bodies]
         bodies, joints = [], []
@@ -251,11 +300,17 @@ class ManipulatorSpec(_Strict):
                         p.start, p.end, p.E or mat.E, p.rho or mat.rho, p.thickness, p.height,
                         self.elements or p.elements,
                         mat.damping if p.damping is None else p.damping))
-            bodies.append(Body(b.name, parts, modes=b.modes or self.modes,
-                               reduction=self.reduction))
+            if any(p.kind == "elastic" for p in b.parts):
+                bodies.append(Body(b.name, parts, modes=b.modes or self.modes,
+                                   reduction=self.reduction))
+            else:
+                # Body() fails for zero shape functions (engine issue); a body without
+                # elastic parts (a car) gets the same rigid integrals from RigidBody.
+                bodies.append(RigidBody(b.name, parts))
             j = b.joint
             parent = -1 if j.parent == "ground" else names.index(j.parent)
-            at = tuple(j.at) if parent < 0 else (float(j.at), 0.0)
+            at = (tuple(float(a) for a in j.at) if isinstance(j.at, tuple | list)
+                  else (float(j.at), 0.0))
             joints.append(Joint(i, parent, j.kind, at, j.angle, j.axis, j.actuated))
         ee = self.end_effector
         bi = names.index(ee.body)
@@ -278,9 +333,18 @@ def format_validation_error(exc: ValidationError) -> list[tuple[str, str]]:
     """(field path, reason) pairs of a pydantic ValidationError."""
     out = []
     for e in exc.errors():
-        loc = ".".join(str(x) for x in e["loc"]) or "(root)"
-        out.append((loc, e["msg"]))
+        loc = ".".join(str(x) for x in e["loc"])
+        msg = e["msg"]
+        m = _CROSS_REF.match(msg)
+        if not loc and m:
+            # a cross-field check names its field in the message: use it as the path
+            loc = m.group(1).replace("[", ".").replace("]", "")
+            msg = m.group(2)
+        out.append((loc or "(root)", msg))
     return out
+
+
+_CROSS_REF = re.compile(r"^Value error, ([A-Za-z_][\w\[\]\.]*): (.*)$", re.S)
 
 
 def load_spec(source: str | Path | dict) -> ManipulatorSpec:
@@ -297,7 +361,8 @@ def load_spec(source: str | Path | dict) -> ManipulatorSpec:
         try:
             data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
         except (json.JSONDecodeError, yaml.YAMLError) as exc:
-            raise SpecError(name, [("(file)", f"not valid {path.suffix or 'YAML'}: {exc}")]) from exc
+            kind = path.suffix or "YAML"
+            raise SpecError(name, [("(file)", f"not valid {kind}: {exc}")]) from exc
         if not isinstance(data, dict):
             raise SpecError(name, [("(root)", "the spec must be a mapping")])
     try:

@@ -1,0 +1,86 @@
+"""``relocate optimize SYSTEM``: output relocation by particle swarm (paper Sec. 3.2).
+
+Writes result.json, history.csv and figures (convergence.png, error.png,
+eigenvalues.png) into ``--out``; resumes from ``--out/checkpoint.json`` when it exists.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def register(sub):
+    """Add the ``optimize`` subcommand."""
+    p = sub.add_parser("optimize", help="search the output Gamma by particle swarm",
+                       description=__doc__)
+    p.add_argument("system", help="preset name (serial, serial-1.27, ...) or a spec file")
+    p.add_argument("--particles", type=int, default=100)
+    p.add_argument("--iters", type=int, default=50, help="iterations (default 50)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--c1", type=float, default=None)
+    p.add_argument("--c2", type=float, default=None)
+    p.add_argument("--w", type=float, default=None)
+    p.add_argument("--tol", type=float, default=None,
+                   help="stop when the best f improves by less than tol (relative) in 10 "
+                   "iterations")
+    p.add_argument("--bounds", type=float, default=0.2,
+                   help="relative bounds around the geometric Gamma (default 0.2 = +/-20 %%)")
+    p.add_argument("--parameters", choices=("gamma", "weights"), default="gamma")
+    p.add_argument("--modes", type=int, default=None, help="shape functions per elastic part")
+    p.add_argument("--reduction", choices=("bare", "arm"), default=None)
+    p.add_argument("--workers", type=int, default=1, help="joblib workers (default 1)")
+    p.add_argument("--backend", choices=("loky", "threading", "sequential", "dask"),
+                   default="loky")
+    p.add_argument("--scheduler", default=None, help="dask.distributed scheduler address")
+    p.add_argument("--out", type=Path, default=Path("out/optimize"),
+                   help="output folder (default out/optimize)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Run the optimisation and print a summary; returns the exit code."""
+    from tqdm import tqdm
+
+    from ..tasks import Cancelled, run_task, validate_request
+
+    request = {
+        "kind": "optimize", "system": args.system, "modes": args.modes,
+        "reduction": args.reduction, "parameters": args.parameters,
+        "bounds": {"relative": args.bounds},
+        "options": {"particles": args.particles, "iterations": args.iters, "seed": args.seed,
+                    "c1": args.c1, "c2": args.c2, "w": args.w, "tol": args.tol,
+                    "workers": args.workers, "backend": args.backend,
+                    "scheduler": args.scheduler},
+    }
+    validate_request(request)
+    bar = None if args.quiet else tqdm(total=args.iters, unit="it", file=sys.stderr,
+                                       desc="PSO")
+
+    def progress(p):
+        if bar is not None:
+            bar.n = p["iteration"]
+            bar.set_postfix(best_f=f"{p['best_cost'] * 1e3:.4g} mm",
+                            feasible=f"{p['feasible_fraction']:.0%}")
+            bar.refresh()
+
+    try:
+        result = run_task(request, args.out, progress=progress)
+    except Cancelled as exc:  # pragma: no cover - only through signals
+        print(f"cancelled: {exc}", file=sys.stderr)
+        return 130
+    finally:
+        if bar is not None:
+            bar.close()
+    G = result["gamma"]
+    print(f"best f = {result['best_cost'] * 1e3:.4f} mm ({result['verdict']}, largest Re of the "
+          f"zero dynamics {result['margin']:.4g} 1/s) after {result['iterations_run']} "
+          f"iterations, {result['seconds']:.1f} s")
+    print("Gamma =", json.dumps([[round(x, 4) for x in row] for row in G]))
+    print(f"written: {args.out}/result.json, history.csv, convergence.png, error.png, "
+          "eigenvalues.png")
+    return 0

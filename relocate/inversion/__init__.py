@@ -1,0 +1,1 @@
+"""Inverse models: normal form, classical and stable inversion, servo-constraints."""

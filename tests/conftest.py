@@ -1,0 +1,111 @@
+"""Shared fixtures: the serial preset (spec and built system, built once per session),
+an undamped variant and random states of the generalized coordinates."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from relocate.systems import load_spec, preset
+
+
+def random_states(system, n: int, rng: np.random.Generator, qe_scale: float = 1e-2,
+                  qd_scale: float = 1.0):
+    """``n`` random states ``(q, qd)`` of ``system``, each of shape (n, f).
+
+    Joint coordinates are uniform in [-pi, pi] (revolute) and their rates of order
+    ``qd_scale``; elastic coordinates of order ``qe_scale`` (mass-normalised shape
+    functions: 1e-2 gives tip deflections of several cm, well beyond the working range,
+    so that every nonlinear term of M(q) and k(q, qd) contributes).
+    """
+    q = np.empty((n, system.f))
+    qd = np.empty((n, system.f))
+    q[:, : system.n_r] = rng.uniform(-np.pi, np.pi, (n, system.n_r))
+    q[:, system.n_r :] = qe_scale * rng.standard_normal((n, system.n_e))
+    qd[:, : system.n_r] = qd_scale * rng.uniform(-2.0, 2.0, (n, system.n_r))
+    qd[:, system.n_r :] = 10 * qe_scale * qd_scale * rng.standard_normal((n, system.n_e))
+    return q, qd
+
+
+@pytest.fixture(scope="session")
+def serial_spec():
+    """The default serial preset (e1 thickness 0.9 mm, 2 bare modes per arm)."""
+    return preset("serial")
+
+
+@pytest.fixture(scope="session")
+def serial(serial_spec):
+    """The built serial flexible multibody system (f = 6)."""
+    return serial_spec.build()
+
+
+@pytest.fixture(scope="session")
+def serial_dict(serial_spec):
+    """The serial preset as a plain (JSON-compatible) dict, to be deep-copied and edited."""
+    return serial_spec.model_dump(mode="json")
+
+
+@pytest.fixture(scope="session")
+def serial_undamped(serial_dict):
+    """The serial preset with the material damping set to zero."""
+    data = copy.deepcopy(serial_dict)
+    data["material"]["damping"] = 0.0
+    return load_spec(data).build()
+
+
+#: A general planar tree exercising what the serial preset does not: prismatic joints
+#: (ground and body-mounted), joint angle offsets, an off-axis rigid centre, a body with
+#: an elastic part at its origin, three bodies, and in-plane gravity.
+TREE_SPEC = {
+    "name": "tree",
+    "gravity": [0.0, -9.81],
+    "bodies": [
+        {"name": "car", "joint": {"kind": "prismatic", "at": [0.0, 0.0], "axis": 0.3},
+         "parts": [{"kind": "rigid", "start": 0.0, "end": 0.1, "mass": 2.0,
+                    "inertia": 1e-3}]},
+        {"name": "arm", "joint": {"parent": "car", "at": 0.05, "angle": 0.4},
+         "parts": [
+             {"kind": "rigid", "start": 0.0, "end": 0.04, "mass": 0.2, "inertia": 1e-4},
+             {"kind": "elastic", "start": 0.04, "end": 0.3, "thickness": 1e-3,
+              "height": 0.03, "elements": 6},
+             {"kind": "rigid", "start": 0.3, "end": 0.33, "mass": 0.1, "inertia": 1e-5,
+              "centre_y": 0.01}]},
+        {"name": "slider", "joint": {"kind": "prismatic", "parent": "arm", "at": 0.2,
+                                     "axis": 0.7},
+         "parts": [{"kind": "elastic", "start": 0.0, "end": 0.2, "thickness": 1e-3,
+                    "height": 0.02, "elements": 4}]},
+    ],
+    "end_effector": {"body": "slider"},
+}
+
+
+@pytest.fixture(scope="session")
+def tree_spec():
+    """A deep copy of TREE_SPEC (a plain dict)."""
+    return copy.deepcopy(TREE_SPEC)
+
+
+@pytest.fixture(scope="session")
+def tree(tree_spec):
+    """The general tree system of TREE_SPEC (f = 3 + 4)."""
+    return load_spec(tree_spec).build()
+
+
+@pytest.fixture(params=["serial", "tree"])
+def any_system(request):
+    """Each test system in turn: the serial preset and the general tree."""
+    return request.getfixturevalue(request.param)
+
+
+@pytest.fixture(scope="session")
+def make_states():
+    """The random_states helper, as a fixture."""
+    return random_states
+
+
+@pytest.fixture
+def rng():
+    """A fresh seeded generator per test (deterministic, order-independent)."""
+    return np.random.default_rng(20240601)

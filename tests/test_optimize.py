@@ -1,0 +1,139 @@
+"""The particle swarm: seeds, checkpoints, boundary handling, scale-out through joblib."""
+
+import json
+
+import numpy as np
+import pytest
+
+from relocate.objective import SerialObjective
+from relocate.optimize import (
+    OptimizationCancelled,
+    ParallelConfig,
+    SwarmOptions,
+    particle_swarm,
+)
+from relocate.systems import preset
+
+OPTS = SwarmOptions(particles=10, iterations=4, seed=11)
+
+
+@pytest.fixture(scope="module")
+def objective():
+    return SerialObjective(preset("serial"))
+
+
+@pytest.fixture(scope="module")
+def reference(objective):
+    lo, hi = objective.bounds
+    return particle_swarm(objective, lo, hi, OPTS)
+
+
+def _costs(res):
+    return [h["best_cost"] for h in res.history]
+
+
+def test_same_seed_same_result(objective, reference):
+    lo, hi = objective.bounds
+    again = particle_swarm(objective, lo, hi, OPTS)
+    assert again.best_cost == reference.best_cost
+    np.testing.assert_array_equal(again.best_parameters, reference.best_parameters)
+    other = particle_swarm(objective, lo, hi, SwarmOptions(particles=10, iterations=1, seed=12))
+    first = particle_swarm(objective, lo, hi, SwarmOptions(particles=10, iterations=1, seed=11))
+    assert other.history[0]["best_parameters"] != first.history[0]["best_parameters"]
+
+
+def test_result_improves_and_stays_in_bounds(objective, reference):
+    lo, hi = objective.bounds
+    costs = _costs(reference)
+    assert all(b <= a for a, b in zip(costs, costs[1:], strict=False))
+    assert np.all(reference.best_parameters >= lo) and np.all(reference.best_parameters <= hi)
+    assert reference.best_cost < 0.01  # a minimum-phase output beats S1's centimetres
+
+
+def test_checkpoint_resume_equals_uninterrupted(objective, reference, tmp_path):
+    lo, hi = objective.bounds
+    ckpt = tmp_path / "checkpoint.json"
+    calls = {"n": 0}
+
+    def cancel_after_two():
+        calls["n"] += 1
+        return calls["n"] > 2
+
+    with pytest.raises(OptimizationCancelled):
+        particle_swarm(objective, lo, hi, OPTS, checkpoint=ckpt, cancel=cancel_after_two)
+    state = json.loads(ckpt.read_text())
+    assert state["iteration"] == 2
+    resumed = particle_swarm(objective, lo, hi, OPTS, checkpoint=ckpt)
+    assert resumed.best_cost == reference.best_cost
+    np.testing.assert_array_equal(resumed.best_parameters, reference.best_parameters)
+    assert _costs(resumed) == _costs(reference)
+    # a checkpoint of another problem is refused
+    with pytest.raises(ValueError, match="different problem"):
+        particle_swarm(objective, lo, hi, SwarmOptions(particles=10, iterations=4, seed=5),
+                       checkpoint=ckpt)
+
+
+def test_two_runs_in_one_process_do_not_share_random_state(objective, reference):
+    lo, hi = objective.bounds
+    np.random.seed(0)  # noqa: NPY002  (the legacy global state is what must not matter)
+    a = particle_swarm(objective, lo, hi, OPTS)
+    np.random.random(1000)  # noqa: NPY002  (global state disturbed: no effect)
+    assert a.best_cost == reference.best_cost
+
+
+def test_reflective_boundaries_keep_particles_inside_and_apart():
+    """A criterion pulling every particle beyond the upper bound: positions stay inside
+    the box and are not collapsed onto one point (pyswarms' 'random' strategy would)."""
+    lo, hi = np.zeros(3), np.ones(3)
+    seen = []
+
+    def evaluator(p):
+        seen.append(p.copy())
+        return np.sum((p - 5.0) ** 2, axis=1)
+
+    particle_swarm(evaluator, lo, hi, SwarmOptions(particles=16, iterations=6, seed=1))
+    allp = np.concatenate(seen)
+    assert np.all(allp >= lo) and np.all(allp <= hi)
+    last = seen[-1]
+    assert np.unique(np.round(last, 12), axis=0).shape[0] > 1
+
+
+def test_cancel_and_callback(objective):
+    lo, hi = objective.bounds
+    infos = []
+    with pytest.raises(OptimizationCancelled):
+        particle_swarm(objective, lo, hi, OPTS, callback=infos.append,
+                       cancel=lambda: len(infos) >= 1)
+    assert len(infos) == 1
+    assert 0.0 <= infos[0].feasible_fraction <= 1.0
+    assert infos[0].iteration == 1 and infos[0].iterations == OPTS.iterations
+
+
+def test_diverging_candidates_do_not_stop_the_swarm():
+    """Every feasible particle 'diverges' (bound far below the bounded solutions): the
+    swarm still completes all iterations with the default value."""
+    obj = SerialObjective(preset("serial"), bound=1e-5)
+    lo, hi = obj.bounds
+    res = particle_swarm(obj, lo, hi, SwarmOptions(particles=10, iterations=2, seed=11))
+    assert res.iterations_run == 2
+    assert any(h["reasons"].get("diverged", 0) > 0 for h in res.history)
+
+
+def test_joblib_workers_give_the_same_result(objective, reference):
+    lo, hi = objective.bounds
+    par = particle_swarm(objective, lo, hi, OPTS, parallel=ParallelConfig(workers=2))
+    assert par.best_cost == pytest.approx(reference.best_cost, rel=1e-9)
+    np.testing.assert_allclose(par.best_parameters, reference.best_parameters, rtol=1e-9)
+
+
+def test_dask_local_cluster_equals_local_run(objective):
+    distributed = pytest.importorskip("dask.distributed")
+    lo, hi = objective.bounds
+    opts = SwarmOptions(particles=8, iterations=2, seed=4)
+    local = particle_swarm(objective, lo, hi, opts, parallel=ParallelConfig(workers=2))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
+                                  dashboard_address=None, processes=True) as cluster:
+        remote = particle_swarm(objective, lo, hi, opts, parallel=ParallelConfig(
+            workers=2, backend="dask", scheduler=cluster.scheduler_address))
+    assert remote.best_cost == pytest.approx(local.best_cost, rel=1e-9)
+    np.testing.assert_allclose(remote.best_parameters, local.best_parameters, rtol=1e-9)
