@@ -331,5 +331,5 @@ class ArmFE:
             np.concatenate(p0s),
             np.concatenate(Ss),
             np.array(Js, dtype=float),
-            np.array(Psis, dtype=float).reshape(-1, n_vec),
+            np.array(Psis, dtype=float).reshape(len(Psis), n_vec),
         )

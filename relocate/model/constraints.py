@@ -30,8 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .beam import ArmFE, ElasticPart
-from .body import Body, ShapeIntegrals
 from .system import FlexibleMultibodySystem, MarkedPoint, PointKinematics
 
 __all__ = [
@@ -40,7 +38,6 @@ __all__ = [
     "ConstrainedSystem",
     "AssemblyError",
     "SingularConstraintError",
-    "RigidBody",
     "points_and_frames",
     "newton",
     "ASSEMBLY_TOL",
@@ -117,43 +114,6 @@ class SingularConstraintError(ValueError):
             f"the constraint Jacobian C_d with respect to the dependent coordinates [{dep}] is "
             f"singular at the configuration ({conf}): condition number {self.cond:.3g} "
             f"(limit {limit:.3g}); choose other dependent coordinates or avoid this pose")
-
-
-class RigidBody(Body):
-    """A body without elastic parts (a car, a rigid link): no elastic coordinates.
-
-    The shape integrals are those of its rigid parts (point masses at their centres plus
-    their rotary inertias). ``Body`` itself cannot be built without elastic parts at the
-    moment (its mass-point quadrature fails for zero shape functions, see the note in
-    relocate/systems/schema.py); this class computes the same integrals directly.
-    """
-
-    def __init__(self, name: str, parts: list):
-        if any(isinstance(p, ElasticPart) for p in parts):
-            raise ValueError(f"RigidBody {name!r}: has elastic parts; use Body")
-        self.name = name
-        self.fe = ArmFE(list(parts))
-        self.parts = self.fe.parts
-        self.reduction = "rigid"
-        self.Phi = np.zeros((self.fe.n_dof, 0))
-        self.mode_omega = np.zeros(0)
-        m = np.array([p.mass for p in self.parts], float)
-        p0 = np.array([[p.centre_x, p.centre_y] for p in self.parts], float)
-        J = np.array([p.inertia for p in self.parts], float)
-        z = np.zeros
-        self.integrals = ShapeIntegrals(
-            mass=float(m.sum()), c0=m @ p0, C1=z((2, 0)),
-            I0=float(np.einsum("k,ki,ki->", m, p0, p0) + J.sum()),
-            I1=z(0), Mt=z((0, 0)), Mee=z((0, 0)), G0=z(0), Gs=z((0, 0)), K=z((0, 0)),
-            D=z((0, 0)))
-        self.n_modes = 0
-
-    def shape_at(self, x: float, y: float = 0.0):
-        """No elastic displacement: ``S`` (2 x 0), ``Psi`` (0,)."""
-        return np.zeros((2, 0)), np.zeros(0)
-
-    def tip_values(self):
-        return np.zeros(0), np.zeros(0)
 
 
 def points_and_frames(tree: FlexibleMultibodySystem, q, qd, points):

@@ -41,6 +41,16 @@ def rot(theta: np.ndarray) -> np.ndarray:
     return A
 
 
+def _mv(A, x):
+    """Batched matrix-vector product (B, i, j) x (B, j) -> (B, i)."""
+    return (A @ x[..., None])[..., 0]
+
+
+def _vm(x, A):
+    """Batched vector-matrix product (B, j) x (B, j, k) -> (B, k)."""
+    return (x[..., None, :] @ A)[..., 0, :]
+
+
 @dataclass(frozen=True)
 class Joint:
     """Joint of ``body`` to its ``parent`` (body index, or -1 for the ground).
@@ -146,6 +156,7 @@ class FlexibleMultibodySystem:
             self._K[sl, sl] = b.integrals.K
             self._D[sl, sl] = b.integrals.D
         self._point_cache: dict = {}
+        self._eyes = [np.eye(b.n_modes) for b in bodies]
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -184,17 +195,17 @@ class FlexibleMultibodySystem:
             sl = self.e_slices[body]
             qe, qed = q[:, sl], qd[:, sl]
             pa = p0 + qe @ S.T
-        Apa = np.einsum("bij,bj->bi", fr.A, pa)
+        Apa = _mv(fr.A, pa)
         AEpa = Apa @ E2.T
         r = fr.R + Apa
         H = fr.JR + AEpa[:, :, None] * fr.Jth[:, None, :]
         a = fr.aR + fr.ath[:, None] * AEpa - (fr.w**2)[:, None] * Apa
         if qe is not None:
-            AS = np.einsum("bij,jk->bik", fr.A, S)
+            AS = fr.A @ S
             H = H.copy()
             H[:, :, self.e_slices[body]] += AS
-            a = a + 2.0 * fr.w[:, None] * (np.einsum("bik,bk->bi", AS, qed) @ E2.T)
-        v = np.einsum("bif,bf->bi", H, qd)
+            a = a + 2.0 * fr.w[:, None] * (_mv(AS, qed) @ E2.T)
+        v = _mv(H, qd)
         return r, v, H, a
 
     def _frames(self, q, qd) -> list[_Frame]:
@@ -218,7 +229,7 @@ class FlexibleMultibodySystem:
                 sl = self.e_slices[pbody]
                 Jb[:, sl] += Psi
                 beta = beta + q[:, sl] @ Psi
-            wb = np.einsum("bf,bf->b", Jb, qd)
+            wb = np.sum(Jb * qd, axis=1)
             s = q[:, i]
             sd = qd[:, i]
             if jt.kind == "revolute":
@@ -236,7 +247,7 @@ class FlexibleMultibodySystem:
                 JR[:, :, i] += d
                 aR = (aP + par.ath[:, None] * Ed * s[:, None] - (wb**2 * s)[:, None] * d
                       + 2.0 * (wb * sd)[:, None] * Ed)
-            w = np.einsum("bf,bf->b", Jth, qd)
+            w = np.sum(Jth * qd, axis=1)
             frames.append(_Frame(R=R, th=th, JR=JR, Jth=Jth, aR=aR, ath=par.ath, A=rot(th), w=w))
         return frames
 
@@ -261,13 +272,13 @@ class FlexibleMultibodySystem:
             qe, qed = q[:, sl], qd[:, sl]
             A = fr.A
             cq = I.c0 + qe @ I.C1.T  # (B, 2) first moment of the deformed body
-            Acq = np.einsum("bij,bj->bi", A, cq)
+            Acq = _mv(A, cq)
             AEc = Acq @ E2.T  # A E c
-            AC1 = np.einsum("bij,jk->bik", A, I.C1)  # (B, 2, n)
+            AC1 = A @ I.C1  # (B, 2, n)
             Mb = np.zeros((nB, 3 + n, 3 + n))
             Mb[:, 0, 0] = Mb[:, 1, 1] = I.mass
             Mb[:, :2, 2] = Mb[:, 2, :2] = AEc
-            Mb[:, 2, 2] = I.I0 + 2.0 * qe @ I.I1 + np.einsum("ba,ac,bc->b", qe, I.Mt, qe)
+            Mb[:, 2, 2] = I.I0 + 2.0 * qe @ I.I1 + np.sum((qe @ I.Mt) * qe, axis=1)
             Mb[:, :2, 3:] = AC1
             Mb[:, 3:, :2] = AC1.transpose(0, 2, 1)
             Mte = I.G0 + qe @ I.Gs.T  # (B, n)
@@ -275,11 +286,11 @@ class FlexibleMultibodySystem:
             Mb[:, 3:, 2] = Mte
             Mb[:, 3:, 3:] = I.Mee
             w = fr.w
-            AEC1qd = np.einsum("bik,bk->bi", AC1, qed) @ E2.T
+            AEC1qd = _mv(AC1, qed) @ E2.T
             kb = np.empty((nB, 3 + n))
             kb[:, :2] = -(w**2)[:, None] * Acq + 2.0 * w[:, None] * AEC1qd
             ps = I.I1 + qe @ I.Mt  # sum m S^T p  (B, n)
-            kb[:, 2] = 2.0 * w * np.einsum("ba,ba->b", ps, qed)
+            kb[:, 2] = 2.0 * w * np.sum(ps * qed, axis=1)
             kb[:, 3:] = -(w**2)[:, None] * ps + 2.0 * w[:, None] * (qed @ I.Gs.T)
             ab = np.zeros((nB, 3 + n))
             ab[:, :2] = fr.aR
@@ -287,16 +298,16 @@ class FlexibleMultibodySystem:
             Jb = np.zeros((nB, 3 + n, f))
             Jb[:, :2] = fr.JR
             Jb[:, 2] = fr.Jth
-            Jb[:, 3:, sl] = np.eye(n)
+            Jb[:, 3:, sl] = self._eyes[b]
             MJ = Mb @ Jb
             M += Jb.transpose(0, 2, 1) @ MJ
-            k += np.einsum("bjf,bj->bf", Jb, np.einsum("bij,bj->bi", Mb, ab) + kb)
+            k += _vm(_mv(Mb, ab) + kb, Jb)
             if np.any(self.gravity):
                 Fb = np.zeros((nB, 3 + n))
                 Fb[:, :2] = I.mass * self.gravity
                 Fb[:, 2] = AEc @ self.gravity
-                Fb[:, 3:] = np.einsum("bik,i->bk", AC1, self.gravity)
-                g += np.einsum("bjf,bj->bf", Jb, Fb)
+                Fb[:, 3:] = self.gravity @ AC1
+                g += _vm(Fb, Jb)
         if single:
             return M[0], k[0], g[0]
         return M, k, g

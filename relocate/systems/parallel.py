@@ -18,7 +18,10 @@ with 12 + 6 shape functions and a secant frame for the long arm): each arm is on
 body whose shape functions are the lowest eigenmodes of the finite-element model of the
 *whole* arm (elastic links and rigid parts together), reduction ``arm``, mass-normalised,
 with the body frame a **tangent frame clamped at the arm's joint** (x = 0 on the arm).
-Defaults: 6 shape functions for the long arm, 3 for the short arm.
+Defaults: 6 shape functions for the long arm, 3 for the short arm. The output weights of
+Eq. (57) are nevertheless taken in the paper's secant frame by default (see
+relocate.inversion.servo): with the tangent frame the rigid output w = 0 is non-minimum
+phase for this machine.
 ``ManipulatorSpec.modes`` counts shape functions per elastic part for the ``arm``
 reduction (the long arm has two elastic links), so the long arm's body gets
 ``modes_long / 2`` and the short arm's ``modes_short``.

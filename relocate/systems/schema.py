@@ -38,7 +38,7 @@ from ..model import (
     MarkedPoint,
     RigidPart,
 )
-from ..model.constraints import ConstrainedSystem, LoopClosure, RigidBody
+from ..model.constraints import ConstrainedSystem, LoopClosure
 
 __all__ = [
     "Material",
@@ -300,13 +300,8 @@ class ManipulatorSpec(_Strict):
                         p.start, p.end, p.E or mat.E, p.rho or mat.rho, p.thickness, p.height,
                         self.elements or p.elements,
                         mat.damping if p.damping is None else p.damping))
-            if any(p.kind == "elastic" for p in b.parts):
-                bodies.append(Body(b.name, parts, modes=b.modes or self.modes,
-                                   reduction=self.reduction))
-            else:
-                # Body() fails for zero shape functions (engine issue); a body without
-                # elastic parts (a car) gets the same rigid integrals from RigidBody.
-                bodies.append(RigidBody(b.name, parts))
+            bodies.append(Body(b.name, parts, modes=b.modes or self.modes,
+                               reduction=self.reduction))
             j = b.joint
             parent = -1 if j.parent == "ground" else names.index(j.parent)
             at = (tuple(float(a) for a in j.at) if isinstance(j.at, tuple | list)
