@@ -1,0 +1,252 @@
+"""Pydantic models of a job: the request a client submits and the records the service
+answers with.
+
+A job is data only (DESIGN.md, "Numbers are data"): a preset name or an inline
+:class:`~relocate.systems.schema.ManipulatorSpec`, the output parameterization, the
+bounds of the search and the swarm options. ``JobRequest.model_dump(mode="json")`` is
+what the store keeps and what :func:`relocate.tasks.run_task` receives.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime
+from enum import StrEnum
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from ..systems.schema import ManipulatorSpec
+
+__all__ = [
+    "JobStatus",
+    "FINISHED",
+    "RelativeBounds",
+    "ExplicitBounds",
+    "GammaOutput",
+    "WeightsOutput",
+    "SwarmOptions",
+    "JobRequest",
+    "JobProgress",
+    "JobInfo",
+    "JobList",
+    "JobCreated",
+    "JobDeleted",
+    "JobResult",
+    "Artifact",
+    "ErrorDetail",
+    "ErrorResponse",
+    "jsonable",
+]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class JobStatus(StrEnum):
+    """Life cycle of a job: ``queued`` -> ``running`` -> one of the finished states."""
+
+    queued = "queued"
+    running = "running"
+    succeeded = "succeeded"
+    failed = "failed"
+    cancelled = "cancelled"
+
+
+#: the states a job never leaves
+FINISHED = frozenset({JobStatus.succeeded, JobStatus.failed, JobStatus.cancelled})
+
+
+class RelativeBounds(_Strict):
+    """Search box of +/- ``relative`` around the reference design (the geometric Gamma
+    or unit weights): the paper's +/- 20 %."""
+
+    relative: float = Field(0.2, gt=0, le=10, description="half width, relative (0.2 = 20 %)")
+
+
+class ExplicitBounds(_Strict):
+    """Search box given by its corners, one entry per optimized parameter."""
+
+    lower: list[float] = Field(min_length=1, max_length=1000)
+    upper: list[float] = Field(min_length=1, max_length=1000)
+
+    @model_validator(mode="after")
+    def _corners(self):
+        if len(self.lower) != len(self.upper):
+            raise ValueError(f"lower has {len(self.lower)} entries but upper has "
+                             f"{len(self.upper)}")
+        for i, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ValueError(f"bound {i} is not finite: [{lo}, {hi}]")
+            if lo > hi:
+                raise ValueError(f"bound {i}: lower {lo} > upper {hi}")
+        return self
+
+
+class GammaOutput(_Strict):
+    """A given output matrix Gamma (m x f_e, rows per joint) of y = q_r + Gamma q_e."""
+
+    gamma: list[list[float]] = Field(min_length=1, max_length=64)
+
+
+class WeightsOutput(_Strict):
+    """Given weights w of the weighted end-effector output y(q; w)."""
+
+    weights: list[float] = Field(min_length=1, max_length=1000)
+
+
+class SwarmOptions(_Strict):
+    """Particle-swarm options and the seed of the run; those left out (None) take the
+    defaults of :class:`relocate.optimize.SwarmOptions`."""
+
+    particles: int = Field(100, ge=1, description="swarm size")
+    iterations: int = Field(50, ge=1, description="PSO iterations")
+    c1: float | None = Field(None, ge=0, le=10, description="cognitive coefficient "
+                             "(default: relocate.optimize's, Clerc-Kennedy 1.49618)")
+    c2: float | None = Field(None, ge=0, le=10, description="social coefficient "
+                             "(default: relocate.optimize's, 1.49618)")
+    w: float | None = Field(None, ge=0, le=10, description="inertia weight "
+                            "(default: relocate.optimize's, 0.7298)")
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of every random step")
+    tol: float | None = Field(None, ge=0, description="stop early when the relative "
+                              "improvement of the best f stays below tol")
+    tol_iterations: int | None = Field(None, ge=1, le=10_000, description="iterations "
+                                       "the improvement must stall for tol to stop")
+    velocity_clamp: float | None = Field(None, gt=0, le=10, description="largest velocity "
+                                         "component, as a fraction of the bound width")
+    workers: int = Field(1, ge=1, description="joblib workers evaluating the swarm")
+
+
+class JobRequest(_Strict):
+    """A job: what to compute for which manipulator.
+
+    ``kind="optimize"`` searches the output parameters (Gamma or weights) by particle
+    swarm; ``kind="invert"`` runs one inverse model for a given output and reports the
+    end-effector error. Everything but the system has a default; the smallest request
+    is ``{"system": "serial", "options": {"particles": 12, "iterations": 4}}``.
+    """
+
+    kind: Literal["optimize", "invert"] = Field("optimize", description="what to compute")
+    system: str | ManipulatorSpec = Field(
+        "serial", description="a preset name (GET /systems) or an inline manipulator spec")
+    modes: int | None = Field(None, ge=1, le=12,
+                              description="shape functions per elastic part (override)")
+    reduction: Literal["bare", "arm"] | None = Field(
+        None, description="modal reduction (override of the spec's)")
+    parameters: Literal["gamma", "weights"] = Field(
+        "gamma", description="the output parameterization that is optimized")
+    bounds: RelativeBounds | ExplicitBounds = Field(
+        default_factory=RelativeBounds, description="search box of the swarm")
+    output: Literal["rigid", "geometric", "exact"] | GammaOutput | WeightsOutput = Field(
+        "geometric", description="for kind 'invert': the output to invert")
+    method: Literal["classical", "stable"] = Field(
+        "classical", description="for kind 'invert': the inverse model")
+    simulate: bool = Field(False, description="verify by a forward simulation with PID")
+    options: SwarmOptions = Field(default_factory=SwarmOptions)
+
+    @property
+    def evaluations(self) -> int:
+        """Criterion evaluations of the swarm: particles x iterations."""
+        return self.options.particles * self.options.iterations
+
+
+class JobProgress(BaseModel):
+    """Progress of a running job: iteration ``iteration`` of ``iterations`` and the best
+    criterion value f so far (m, the maximum end-effector error)."""
+
+    iteration: int = 0
+    iterations: int | None = None
+    best_cost: float | None = None
+    feasible_fraction: float | None = None
+
+
+class JobInfo(BaseModel):
+    """A job as the store knows it. Times are UTC."""
+
+    id: str
+    kind: str
+    status: JobStatus
+    progress: JobProgress = Field(default_factory=JobProgress)
+    created_at: datetime
+    started_at: datetime | None = None
+    finished_at: datetime | None = None
+    error: str | None = Field(None, description="why the job failed (or was cancelled)")
+    cancel_requested: bool = False
+    attempts: int = Field(0, description="how often a runner started it (restarts resume)")
+    request: dict[str, Any] = Field(description="the stored request")
+
+
+class JobList(BaseModel):
+    """One page of jobs, newest first."""
+
+    items: list[JobInfo]
+    total: int = Field(description="jobs matching the filter")
+    limit: int
+    offset: int
+
+
+class JobCreated(BaseModel):
+    """Answer to a submission: the id and where the job lives."""
+
+    id: str
+    status: JobStatus
+    location: str = Field(description="URL path of the job (also the Location header)")
+
+
+class JobDeleted(BaseModel):
+    """Answer to a deletion."""
+
+    id: str
+    deleted: bool = True
+
+
+class JobResult(BaseModel):
+    """The result JSON of a finished job (result.json of its folder). The keys depend on
+    the kind; an optimization has at least the ones below."""
+
+    model_config = ConfigDict(extra="allow")
+
+    best_cost: Any = Field(None, description="best criterion value f (m)")
+    best_parameters: Any = Field(None, description="the design found (Gamma entries or w)")
+    verdict: Any = Field(None, description="stability verdict of the zero dynamics")
+
+
+class Artifact(BaseModel):
+    """A file of a job's folder (CSV history, PNG figures, result JSON)."""
+
+    name: str
+    size: int = Field(description="bytes")
+    media_type: str
+
+
+class ErrorDetail(BaseModel):
+    """One problem of a request: where (a dotted field path) and why."""
+
+    loc: str
+    msg: str
+
+
+class ErrorResponse(BaseModel):
+    """Every error answer: a message naming the problem, and field details for 422."""
+
+    detail: str
+    errors: list[ErrorDetail] | None = None
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` as strict JSON data: numpy arrays and scalars to lists and numbers,
+    non-finite floats (which JSON cannot carry) to None, tuples to lists."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if hasattr(value, "tolist") and not isinstance(value, str | bytes):
+        return jsonable(value.tolist())  # numpy array or scalar
+    if isinstance(value, bool) or value is None or isinstance(value, str | int):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, datetime):
+        return value.isoformat()
+    return str(value)
