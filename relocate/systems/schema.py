@@ -276,6 +276,7 @@ class ManipulatorSpec(_Strict):
         """Assemble the flexible multibody system of this spec: a FlexibleMultibodySystem,
         or, when the spec has ``loops``, a ConstrainedSystem around it (Eq. (25))."""
         tree = self.build_tree()
+        tree.spec = self  # the data it was built from (jobs and workers rebuild from it)
         if not self.loops:
             return tree
         names = [b.name for b in self.bodies]

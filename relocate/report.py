@@ -1,0 +1,155 @@
+"""Results as files: CSV and JSON export and matplotlib figures (Agg, no display).
+
+Figures are drawn on a ``matplotlib.figure.Figure`` with the Agg canvas, so nothing here
+touches pyplot's global state or the user's backend. Library functions: they write the
+file and return its path, they never print.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+__all__ = ["plot_errors", "plot_convergence", "plot_eigenvalues", "write_csv", "write_json",
+           "to_jsonable"]
+
+
+def _save(fig: Figure, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=150)
+    return path
+
+
+def plot_errors(t, e_ip, e_op, e_abs, path, title: str | None = None) -> Path:
+    """End-effector errors over time in mm, like the paper's Fig. 3 and 4.
+
+    Parameters
+    ----------
+    t : times (s)
+    e_ip, e_op, e_abs : error along the path, orthogonal to it and absolute (m)
+    path : output image file (the suffix picks the format: .png, .pdf, .svg)
+    title : figure title
+    """
+    fig = Figure(figsize=(7.0, 4.0), layout="constrained")
+    ax = fig.add_subplot()
+    mm = 1e3
+    ax.plot(t, mm * np.asarray(e_ip), label=r"$e_{ip}$ (in path direction)")
+    ax.plot(t, mm * np.asarray(e_op), label=r"$e_{op}$ (orthogonal to path)")
+    ax.plot(t, mm * np.asarray(e_abs), "k", lw=1.2, label=r"$e_{abs}$")
+    ax.axhline(0.0, color="0.7", lw=0.6)
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("end-effector error [mm]")
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="best", fontsize=8)
+    if title:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+def plot_convergence(history, path, title: str | None = None) -> Path:
+    """Best criterion value f per optimizer iteration on a log scale.
+
+    ``history`` is a sequence of best values, or of mappings with a ``best_cost`` /
+    ``best`` / ``f`` entry (e.g. the optimizer's per-iteration records)."""
+    vals = []
+    for h in history:
+        if isinstance(h, Mapping):
+            for key in ("best_cost", "best", "f", "cost"):
+                if key in h:
+                    vals.append(float(h[key]))
+                    break
+            else:
+                raise ValueError("history entries need a 'best_cost', 'best' or 'f' value")
+        else:
+            vals.append(float(getattr(h, "best_cost", h)))
+    fig = Figure(figsize=(6.0, 3.8), layout="constrained")
+    ax = fig.add_subplot()
+    ax.semilogy(np.arange(1, len(vals) + 1), vals, "o-", ms=3)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("best f(p) [m]")
+    ax.grid(True, which="both", lw=0.3)
+    if title:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+def plot_eigenvalues(eigenvalues: Mapping, path, title: str | None = None) -> Path:
+    """Eigenvalues in the complex plane, one marker set per label, the imaginary axis
+    (the stability boundary of Eq. (19)) marked.
+
+    ``eigenvalues`` maps a label to complex eigenvalues (any shape, 1/s) or to real
+    ``[re, im]`` pairs (shape (..., 2), as in ZeroDynamics.to_dict)."""
+    fig = Figure(figsize=(6.0, 4.5), layout="constrained")
+    ax = fig.add_subplot()
+    markers = "oxs^vD+*"
+    for i, (label, ev) in enumerate(eigenvalues.items()):
+        z = np.asarray(ev)
+        if not np.iscomplexobj(z) and z.ndim >= 2 and z.shape[-1] == 2:
+            z = z[..., 0] + 1j * z[..., 1]  # [re, im] pairs (ZeroDynamics.to_dict)
+        z = z.ravel()
+        ax.plot(z.real, z.imag, markers[i % len(markers)], ls="none", label=str(label),
+                mfc="none")
+    ax.axvline(0.0, color="r", lw=1.0, label="imaginary axis")
+    ax.axhline(0.0, color="0.7", lw=0.5)
+    ax.set_xlabel("Re λ [1/s]")
+    ax.set_ylabel("Im λ [1/s]")
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="best", fontsize=8)
+    if title:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+def write_csv(path, columns: Mapping[str, np.ndarray]) -> Path:
+    """Write equally long columns (in the mapping's order) to a CSV file with a header
+    row; floats with 10 significant digits."""
+    names = list(columns)
+    data = [np.asarray(columns[n]).ravel() for n in names]
+    lengths = {d.size for d in data}
+    if len(lengths) > 1:
+        raise ValueError(f"CSV columns differ in length: "
+                         f"{dict(zip(names, (d.size for d in data), strict=True))}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(names)
+        for row in zip(*data, strict=True):
+            w.writerow([f"{v:.10g}" if isinstance(v, float | np.floating) else v for v in row])
+    return path
+
+
+def to_jsonable(obj):
+    """numpy arrays/scalars to lists/numbers, complex to [re, im], NaN/inf to None."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, complex | np.complexfloating):
+        return [to_jsonable(float(obj.real)), to_jsonable(float(obj.imag))]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path, obj, indent: int = 2) -> Path:
+    """Write ``obj`` (dicts, lists, numpy arrays, numbers) as JSON."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(to_jsonable(obj), indent=indent) + "\n")
+    return path
