@@ -27,7 +27,8 @@ _ORDER = 4  # error estimator order (for the step-size exponent)
 @dataclass
 class BatchResult:
     """Outcome per member: ``status`` 0 finished, 1 stopped by the event (``t_stop``),
-    2 step budget exhausted, 3 non-finite state; ``nsteps`` accepted steps; ``nfev``
+    2 step budget exhausted, 3 step size collapsed below 1e-10 of the interval (a
+    singularity, a non-finite state); ``nsteps`` accepted steps; ``nfev``
     right-hand-side evaluations of the whole batch; ``x`` final states."""
 
     status: np.ndarray
@@ -39,7 +40,7 @@ class BatchResult:
 
 def integrate_batch(rhs, x0, t0: float, t1: float, *, grid_dt: float, observer=None,
                     stop=None, rtol: float = 1e-7, atol=1e-10, h0: float = 1e-4,
-                    h_max: float = 0.02, max_steps: int = 20000) -> BatchResult:
+                    h_max: float = 0.02, max_steps: int = 5000) -> BatchResult:
     """Integrate ``x' = rhs(t, x, idx)`` for a batch of members from t0 to t1.
 
     Parameters
@@ -53,7 +54,8 @@ def integrate_batch(rhs, x0, t0: float, t1: float, *, grid_dt: float, observer=N
     stop : callable(x (n, d), idx) -> bool (n,): members to stop (e.g. divergence)
     rtol, atol : local error tolerances (per member, RMS norm as in scipy)
     h0, h_max : initial and largest step (s)
-    max_steps : accepted steps per member before it is stopped with status 2
+    max_steps : step attempts (accepted and rejected) per member before it is stopped
+        with status 2
     """
     x = np.array(x0, dtype=float)
     P, d = x.shape
@@ -63,6 +65,8 @@ def integrate_batch(rhs, x0, t0: float, t1: float, *, grid_dt: float, observer=N
     status = np.full(P, -1)
     t_stop = np.full(P, np.nan)
     nsteps = np.zeros(P, dtype=int)
+    attempts = np.zeros(P, dtype=int)
+    h_min = 1e-10 * max(abs(t1 - t0), 1e-300)
     n_grid = int(round((t1 - t0) / grid_dt))
     nfev = 0
     idx_all = np.arange(P)
@@ -72,7 +76,6 @@ def integrate_batch(rhs, x0, t0: float, t1: float, *, grid_dt: float, observer=N
     f = rhs(t, x, idx_all)
     nfev += 1
     fa = f
-    K = np.empty((len(_C) + 1, P, d))
     with np.errstate(all="ignore"):
         while active.size:
             ta, xa, ha = t[active], x[active], h[active]
@@ -105,15 +108,16 @@ def integrate_batch(rhs, x0, t0: float, t1: float, *, grid_dt: float, observer=N
                 t[members] = ta[ia] + ha[ia]
                 x[members] = x_new[ia]
                 nsteps[members] += 1
-                K[:, members] = Ka[:, ia]
             h[active] = h_next
-            # members whose state became non-finite even at tiny steps
-            tiny = bad & (ha < 1e-12 * max(1.0, abs(t1)))
+            attempts[active] += 1
+            # the step size collapsed (a singularity or an unbounded solution): give up,
+            # as scipy does when the step falls below the spacing of the numbers
+            tiny = ~accept & (h_next < h_min)
             status[active[tiny]] = 3
             t_stop[active[tiny]] = ta[tiny]
             done = accept & (t[active] >= t1 - 1e-12 * max(1.0, abs(t1)))
             status[active[done]] = 0
-            over = accept & ~done & (nsteps[active] >= max_steps)
+            over = ~done & ~tiny & (attempts[active] >= max_steps)
             status[active[over]] = 2
             t_stop[active[over]] = t[active[over]]
             if stop is not None and np.any(accept):

@@ -47,8 +47,10 @@ GRID_DT = 1.0e-3
 RTOL = 1.0e-6
 ATOL = 1.0e-9
 
-#: Accepted steps per candidate before it is given up as ``step_limit``.
-MAX_STEPS = 20000
+#: Step attempts per candidate before it is given up as ``step_limit``: about 20 times
+#: what a typical feasible candidate of the serial preset needs (~250 steps), so only
+#: extremely stiff internal dynamics (near a singular decoupling matrix) reach it.
+MAX_STEPS = 5000
 
 REASONS = ("ok", "unstable_zero_dynamics", "diverged", "singular_decoupling", "step_limit")
 
