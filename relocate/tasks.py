@@ -61,6 +61,10 @@ def build_problem(request: dict):
 
     spec = _spec_of(request)
     parameters = request.get("parameters", "gamma")
+    if spec.loops:  # parallel manipulator: the weights of Eq. (57), relocate.parallel_objective
+        from .parallel_objective import build_weights_problem
+
+        return build_weights_problem(spec, request)
     if parameters != "gamma":
         raise ValueError(f"parameters {parameters!r} are not available for system "
                          f"{spec.name!r}; use 'gamma'")
@@ -100,6 +104,29 @@ def _output_gamma(request: dict, system):
     raise ValueError(f"output {out!r}: use 'rigid', 'geometric' or {{'gamma': [[...]]}}")
 
 
+def _check_parallel_output(out, spec):
+    """The output of a parallel-manipulator inversion: rigid, exact, geometric, or
+    {"weights": [...]} / {"gamma": [[...]]} of the right length / shape."""
+    if out in ("rigid", "exact", "geometric"):
+        return
+    if isinstance(out, dict) and "weights" in out:
+        from .parallel_cases import ParallelProblem
+
+        n = ParallelProblem.build(spec).n_weights
+        if len(out["weights"]) != n:
+            raise ValueError(f"output.weights needs {n} entries (one per long-arm shape "
+                             f"function of Eq. (57)), got {len(out['weights'])}")
+        return
+    if isinstance(out, dict) and "gamma" in out:
+        from .inversion.minimal import parallel_minimal
+        from .inversion.normal_form import check_gamma
+
+        check_gamma(parallel_minimal(spec.build()), out["gamma"])
+        return
+    raise ValueError(f"output {out!r}: use 'rigid', 'exact', 'geometric', "
+                     "{'weights': [...]} or {'gamma': [[...]]}")
+
+
 def validate_request(request: dict) -> None:
     """Check a request against its system (cheap: builds the model, no optimisation).
 
@@ -110,9 +137,12 @@ def validate_request(request: dict) -> None:
         build_problem(request)
     elif kind == "invert":
         spec = _spec_of(request)
-        _output_gamma(request, spec.build())
         if request.get("method", "classical") not in ("classical", "stable"):
             raise ValueError("method must be 'classical' or 'stable'")
+        if spec.loops:
+            _check_parallel_output(request.get("output", "rigid"), spec)
+        else:
+            _output_gamma(request, spec.build())
     else:
         raise ValueError(f"unknown kind {kind!r}; use 'optimize' or 'invert'")
 
@@ -161,6 +191,8 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
                              meta=meta)
     except OptimizationCancelled as exc:
         raise Cancelled(str(exc)) from exc
+    if hasattr(objective, "optimize_result"):  # weights (relocate.parallel_objective)
+        return objective.optimize_result(res, workdir, lower, upper, par)
     system, tr = objective.system, objective.trajectory
     G = objective.parameterization.gammas(res.best_parameters)[0]
     outputs = np.stack([tr.rest("start"), tr.rest("end")])
@@ -223,10 +255,19 @@ def _optimize_figures(workdir, objective, G, history, zd, zg):
 
 
 def _run_invert(request, workdir) -> dict:
-    from .cases import run_inversion_request
-
     t = time.perf_counter()
-    out = run_inversion_request(request, workdir)
+    spec = _spec_of(request)
+    if spec.loops:
+        from .parallel_cases import run_parallel_inversion
+
+        out = run_parallel_inversion(
+            request.get("output", "rigid"), request.get("method", "classical"),
+            request.get("approach"), spec=spec, simulate=bool(request.get("simulate")),
+            csv_path=workdir / "inversion.csv", plot_path=workdir / "error.png")
+    else:
+        from .cases import run_inversion_request
+
+        out = run_inversion_request(request, workdir)
     out.setdefault("seconds", time.perf_counter() - t)
     out["version"] = __version__
     return out

@@ -63,6 +63,11 @@ def format_table(rows: list[dict]) -> str:
 def run(args) -> int:
     """Run ``relocate cases``; exit code 0 (a case that fails is a row with its status,
     not an error), 2 for an unknown case or system."""
+    from ..systems import resolve
+
+    spec = resolve(args.system, modes=args.modes, reduction=args.reduction)
+    if spec.loops:  # the parallel manipulator: cases P1-P4 (relocate.parallel_cases)
+        return _run_parallel(args, spec)
     names = args.case or list(CASES)
     for n in names:
         if n not in CASES:
@@ -75,4 +80,51 @@ def run(args) -> int:
         print(json.dumps(to_jsonable(rows), indent=2))
     else:
         print(format_table(rows))
+    return 0
+
+
+def _run_parallel(args, spec) -> int:
+    """``relocate cases parallel``: P1-P4 (relocate.parallel_cases); ``--json`` rows have
+    TABLE_KEYS plus ``max_constraint_residual`` (and status, message). P2 runs the
+    particle swarm (a few minutes); its progress goes to stderr."""
+    import sys
+
+    from tqdm import tqdm
+
+    from ..parallel_cases import (
+        PARALLEL_CASES,
+        ParallelProblem,
+        format_parallel_table,
+        run_parallel_cases,
+    )
+    from ..parallel_cases import TABLE_KEYS as PARALLEL_KEYS
+
+    names = args.case or list(PARALLEL_CASES)
+    for n in names:
+        if n not in PARALLEL_CASES:
+            raise KeyError(f"unknown case {n!r}; cases: {', '.join(PARALLEL_CASES)}")
+    bar = None
+
+    def progress(info):
+        nonlocal bar
+        if bar is None:
+            bar = tqdm(total=info.iterations, unit="it", file=sys.stderr, desc="P2 PSO")
+        bar.n = info.iteration
+        bar.set_postfix(best_f=f"{info.best_cost * 1e3:.4g} mm")
+        bar.refresh()
+        if info.iteration >= info.iterations:
+            bar.close()
+
+    try:
+        rows = run_parallel_cases(names, ParallelProblem.build(spec), callback=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    if args.json:
+        if not args.details:
+            rows = [{k: r.get(k) for k in (*PARALLEL_KEYS, "status", "message")}
+                    for r in rows]
+        print(json.dumps(to_jsonable(rows), indent=2))
+    else:
+        print(format_parallel_table(rows))
     return 0

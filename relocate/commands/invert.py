@@ -51,12 +51,18 @@ def register(subparsers) -> None:
         "summary; --simulate adds the verification simulation on the full model.")
     p.add_argument("system", metavar="SYSTEM",
                    help="a preset name (e.g. serial, serial-1.27) or a .json/.yaml spec file")
-    p.add_argument("--output", required=True, metavar="rigid|geometric|FILE.json",
+    p.add_argument("--output", required=True, metavar="rigid|exact|geometric|FILE.json",
                    help="rigid: Gamma = 0 (collocated); geometric: Eq. (13)-(16); or a JSON "
-                   'file {"gamma": [[...], [...]]}')
+                   'file {"gamma": [[...], [...]]}. Parallel manipulator: rigid (w = 0 in '
+                   "Eq. (57)), exact (w = 1), geometric (Eq. (34) with the geometric Gamma) "
+                   'or a JSON file {"weights": [...]} or {"gamma": [[...], [...]]}')
     p.add_argument("--method", choices=("classical", "stable"), required=True,
                    help="classical (forward integration of Eq. (9) from rest) or stable "
                    "(two-point BVP with pre- and post-actuation)")
+    p.add_argument("--approach", choices=("servo", "transform"), default=None,
+                   help="parallel manipulator only: servo-constraints with projections (Sec. "
+                   "6; default for rigid, exact and weights) or coordinate transformation "
+                   "on the minimal form (Sec. 5; default for geometric and gamma)")
     p.add_argument("--modes", type=count, default=None,
                    help="shape functions per elastic part (default: the spec's)")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None,
@@ -114,6 +120,10 @@ def run(args) -> int:
     workspace; relocate.cli.main prints ValueError/KeyError/FileNotFoundError raised here
     as a one-line error with exit code 2)."""
     spec = resolve(args.system, modes=args.modes, reduction=args.reduction)
+    if spec.loops:  # the parallel manipulator (relocate.parallel_cases)
+        return _run_parallel(args, spec)
+    if args.approach is not None:
+        raise ValueError("--approach applies to systems with a kinematic loop (parallel)")
     system = spec.build()
     trajectory = serial_output_trajectory(system, spec)
     G, label = load_gamma(args.output, system)
@@ -186,3 +196,26 @@ def run(args) -> int:
         plot_errors(inv.t, *e, args.plot, title=title)
     return 0
 
+
+def _run_parallel(args, spec) -> int:
+    """``relocate invert parallel``: servo-constraints (Eq. (35)-(57)) or coordinate
+    transformation (Eq. (33), (34)) by relocate.parallel_cases; the same exit codes.
+    ``--dt``, ``--no-feedback`` and ``--bandwidth`` do not apply (1 ms grid, car PID)."""
+    from ..parallel_cases import (
+        format_parallel_inversion,
+        parallel_output_choice,
+        run_parallel_inversion,
+    )
+
+    if args.tol <= 0:
+        raise ValueError("--tol must be positive")
+    summary = run_parallel_inversion(
+        parallel_output_choice(args.output), args.method, args.approach, spec=spec,
+        simulate=args.simulate, csv_path=args.csv, json_path=args.json,
+        plot_path=args.plot, tol=args.tol)
+    print(format_parallel_inversion(summary))
+    if summary["status"] != "ok":
+        print(f"relocate: error: {args.method} inversion {summary['status']}: "
+              f"{summary['message']}", file=sys.stderr)
+        return EXIT_FAILED
+    return 0

@@ -27,8 +27,9 @@ def register(sub):
     p.add_argument("--tol", type=float, default=None,
                    help="stop when the best f improves by less than tol (relative) in 10 "
                    "iterations")
-    p.add_argument("--bounds", type=float, default=0.2,
-                   help="relative bounds around the geometric Gamma (default 0.2 = +/-20 %%)")
+    p.add_argument("--bounds", type=float, default=None,
+                   help="relative bounds around the base (default: 0.2 = +/-20 %% around the "
+                   "geometric Gamma; weights: [-1, 1])")
     p.add_argument("--parameters", choices=("gamma", "weights"), default="gamma")
     p.add_argument("--modes", type=int, default=None, help="shape functions per elastic part")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None)
@@ -51,7 +52,7 @@ def run(args) -> int:
     request = {
         "kind": "optimize", "system": args.system, "modes": args.modes,
         "reduction": args.reduction, "parameters": args.parameters,
-        "bounds": {"relative": args.bounds},
+        "bounds": None if args.bounds is None else {"relative": args.bounds},
         "options": {"particles": args.particles, "iterations": args.iters, "seed": args.seed,
                     "c1": args.c1, "c2": args.c2, "w": args.w, "tol": args.tol,
                     "workers": args.workers, "backend": args.backend,

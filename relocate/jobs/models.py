@@ -136,8 +136,9 @@ class JobRequest(_Strict):
         None, description="modal reduction (override of the spec's)")
     parameters: Literal["gamma", "weights"] = Field(
         "gamma", description="the output parameterization that is optimized")
-    bounds: RelativeBounds | ExplicitBounds = Field(
-        default_factory=RelativeBounds, description="search box of the swarm")
+    bounds: RelativeBounds | ExplicitBounds | None = Field(
+        None, description="search box of the swarm; default: +/-20 % around the geometric "
+        "Gamma for parameters 'gamma', [-1, 1] for 'weights'")
     output: Literal["rigid", "geometric", "exact"] | GammaOutput | WeightsOutput = Field(
         "geometric", description="for kind 'invert': the output to invert")
     method: Literal["classical", "stable"] = Field(

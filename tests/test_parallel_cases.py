@@ -1,0 +1,303 @@
+"""Cases P1-P4 of the parallel flexible manipulator (paper Sec. 7), the criterion over the
+weights of Eq. (57) (case P2), the API and the CLI of the parallel system.
+
+Every check can fail: the pattern of the paper (P1 millimetres to centimetres; P2
+minimum phase and better than P1; P3, P4 non-minimum phase, solved by stable inversion,
+better than P2), constraint residuals along every inverse-model and simulated trajectory,
+the batched criterion against per-particle runs and against the solve_ivp reference,
+the two inversion approaches against each other, the CSV column order.
+
+Run time: the four cases with their verification simulations dominate (about 3 min on
+two cores); P2's swarm is smaller here (TEST_SWARM) than in the case (P2_SWARM), which the
+checks below do not depend on.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from relocate.cli import main
+from relocate.inversion.normal_form import inverse_model
+from relocate.inversion.servo import servo_zero_dynamics
+from relocate.objective import DEFAULT_COST, REASONS
+from relocate.parallel_cases import (
+    CSV_HEAD,
+    PARALLEL_CASES,
+    TABLE_KEYS,
+    ParallelProblem,
+    linear_servo,
+    parallel_gamma,
+    solve_parallel_case,
+)
+from relocate.parallel_objective import WeightsObjective, evaluate_weights
+from relocate.systems import preset
+from relocate.tasks import build_problem, run_task, validate_request
+from relocate.zero_dynamics import analyze
+
+#: constraint residuals demanded along every trajectory (m)
+RESIDUAL = 1e-9
+#: P2's swarm in these tests (the case's default is relocate.parallel_cases.P2_SWARM)
+TEST_SWARM = {"particles": 12, "iterations": 4, "seed": 0, "workers": 2}
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return ParallelProblem.build()
+
+
+@pytest.fixture(scope="module")
+def p1(problem):
+    return solve_parallel_case("P1", problem)
+
+
+@pytest.fixture(scope="module")
+def p2(problem):
+    return solve_parallel_case("P2", problem, swarm=TEST_SWARM)
+
+
+@pytest.fixture(scope="module")
+def p3(problem):
+    return solve_parallel_case("P3", problem)
+
+
+@pytest.fixture(scope="module")
+def p4(problem):
+    return solve_parallel_case("P4", problem)
+
+
+@pytest.fixture(scope="module")
+def runs(p1, p2, p3, p4):
+    return {"P1": p1, "P2": p2, "P3": p3, "P4": p4}
+
+
+# ------------------------------------------------------------ the paper's pattern
+def test_p1_rigid_output_millimetres_to_centimetres(p1):
+    s = p1.summary
+    assert s["status"] == "ok", s["message"]
+    assert s["verdict"] == "minimum_phase" and s["margin"] < 0
+    assert (s["approach"], s["method"]) == ("servo", "classical")
+    assert 1e-3 < s["max_e_abs_m"] < 5e-2, s["max_e_abs_m"]
+    # the simulation reproduces the inverse model's deviation (exact feedforward)
+    assert abs(s["max_e_abs_m"] - s["max_e_inverse_m"]) < 1e-5
+
+
+def test_p2_minimum_phase_and_better_than_p1(p1, p2):
+    s = p2.summary
+    assert s["status"] == "ok", s["message"]
+    assert s["verdict"] == "minimum_phase" and s["margin"] < 0
+    assert len(s["weights"]) == 6 and all(-1 <= w <= 1 for w in s["weights"])
+    assert s["max_e_abs_m"] < p1.summary["max_e_abs_m"]
+    # the optimizer's best f is the inverse model's max e of the same weights (Eq. (21))
+    f = s["optimization"]["best_cost_m"]
+    assert f == pytest.approx(s["max_e_inverse_m"], rel=1e-4)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured, not met with the project's parameters: P1 7.66 mm; P2 1.28 mm with "
+    "P2_SWARM (6.0x), the best weights found by a targeted search 0.968 mm (7.9x). The "
+    "stability boundary of the zero dynamics (a pair near 100 rad/s crossing the "
+    "imaginary axis; nearby a real eigenvalue passes through infinity, spectral radius "
+    "~1e4 1/s at the optimum) caps w1 ~ 0.89, w2 ~ 0.76 within [-1, 1], leaving part of "
+    "the first two shape functions' deflection in the error (paper: 12 mm -> 0.6 mm)."))
+def test_p2_ten_times_better_than_p1(p1, p2):
+    assert p2.summary["max_e_abs_m"] * 10 <= p1.summary["max_e_abs_m"]
+
+
+@pytest.mark.parametrize("name", ["P3", "P4"])
+def test_p3_p4_non_minimum_phase_stable_inversion_better_than_p2(name, runs):
+    s, s2 = runs[name].summary, runs["P2"].summary
+    assert s["status"] == "ok", s["message"]
+    assert s["verdict"] == "non_minimum_phase" and s["margin"] > 0
+    assert s["method"] == "stable"
+    assert s["bvp"]["residual"] <= s["bvp"]["tol"]
+    assert s["max_e_abs_m"] < s2["max_e_abs_m"]
+    # the same eigenvalues: Eq. (34) with the geometric Gamma linearizes Eq. (57), w = 1
+    assert s["margin"] == pytest.approx(runs["P4"].summary["margin"], rel=1e-6)
+    # bounded inputs of the same size as the rigid output's (no blow-up)
+    assert max(s["peak_input"]) < 2 * max(runs["P1"].summary["peak_input"])
+
+
+def test_p3_error_is_the_approximation_of_the_linear_output(p3, p4):
+    """P3 tracks alpha + Gamma q_e exactly; its end-effector error is the second-order
+    approximation of Eq. (34) (tens of micrometres), P4's only numerical."""
+    assert 1e-6 < p3.summary["max_e_inverse_m"] < 1e-3
+    assert p4.summary["max_e_inverse_m"] < 1e-9
+    assert p4.summary["max_e_abs_m"] < 1e-6
+    assert p4.inverse.info["residual_ends"] < RESIDUAL  # position level at 0 and T
+
+
+def test_constraint_residuals_along_every_trajectory(runs):
+    for name, run in runs.items():
+        inv, sim = run.inverse, run.simulation
+        assert inv.ok and sim is not None and sim.ok, (name, inv.message, sim.message)
+        assert np.max(inv.loop_residual) < RESIDUAL, name
+        assert np.max(inv.output_residual) < RESIDUAL, name
+        assert sim.max_constraint_residual < RESIDUAL, name
+        assert np.max(sim.residual_velocity) < RESIDUAL, name
+        assert run.summary["max_constraint_residual"] < RESIDUAL, name
+        assert set(TABLE_KEYS) <= set(run.summary), name
+
+
+# ------------------------------------------------------------ the two approaches
+def test_servo_and_transform_give_the_same_u_d(problem, rng):
+    """Eq. (34) with the geometric Gamma as servo-constraint (Eq. (35), (56)) and in the
+    normal form of the minimal model (Eq. (8), (9), (33)): the same u_d, qdd_e and q."""
+    G = parallel_gamma(problem.system)
+    inv = linear_servo(problem.system, G, problem.rigid_trajectory)
+    mc = problem.minimal
+    t = np.array([0.1, 0.5, 0.9, 1.4])
+    qe = 3e-3 * rng.standard_normal((4, mc.n_e))
+    qed = 3e-2 * rng.standard_normal((4, mc.n_e))
+    st = inv.state(*inv.solve_driven(qe, qed, t), t)
+    y, yd, ydd = problem.rigid_trajectory(t)
+    qedd, u, q, _ = inverse_model(mc, G, y, yd, ydd, qe, qed)
+    np.testing.assert_allclose(u, st.u, rtol=1e-8, atol=1e-9 * np.abs(u).max())
+    np.testing.assert_allclose(qedd, st.qdd[:, 4:], atol=1e-8 * np.abs(qedd).max())
+    np.testing.assert_allclose(q, mc.independent_of(st.q), atol=1e-12)
+
+
+def test_geometric_gamma_includes_the_chord_rotation(problem):
+    """Gamma_2 = Phi / l = v_s / x_s + Phi^s / l, and its zero dynamics are those of the
+    exact output w = 1 of Eq. (57)."""
+    G = parallel_gamma(problem.system)
+    out = problem.family.base.output
+    phi_s = out.phi - (out.x / out.x_s) * out.v_s
+    cols = np.arange(problem.system.f)[out.e_slice] - problem.system.n_r
+    np.testing.assert_allclose(G[1, cols], out.v_s / out.x_s + phi_s / out.x, atol=1e-14)
+    np.testing.assert_allclose(G[1, cols], out.phi / out.x, atol=1e-14)
+    assert np.all(G[0] == 0) and np.all(np.delete(G[1], cols) == 0)
+    zd_t = analyze(problem.minimal, G, problem.rest_outputs())
+    zd_s = servo_zero_dynamics(problem.family.base, np.ones(6))
+    np.testing.assert_allclose(np.sort_complex(zd_t.eigenvalues[0]),
+                               np.sort_complex(zd_s.eigenvalues[0]), rtol=1e-7)
+
+
+# ------------------------------------------------------------ the criterion
+@pytest.fixture(scope="module")
+def batch(problem, p2):
+    """w = 0 (P1), P2's weights, w = 1 (unstable zero dynamics) in one batch."""
+    W = np.stack([np.zeros(6), np.asarray(p2.summary["weights"]), np.ones(6)])
+    return W, evaluate_weights(problem.system, problem.trajectory, W)
+
+
+def test_batched_criterion_reasons(batch):
+    W, c = batch
+    assert list(c.reason) == ["ok", "ok", "unstable_zero_dynamics"]
+    assert set(c.reason) <= set(REASONS)
+    assert c.cost[2] == DEFAULT_COST and c.margin[2] > 0
+    assert c.eigenvalues.shape == (3, 2, 18)
+    assert np.all(c.extra["nsteps"][:2] > 100) and c.extra["nsteps"][2] == 0
+
+
+def test_batched_equals_per_particle(problem, batch):
+    W, c = batch
+    for i in range(2):
+        one = evaluate_weights(problem.system, problem.trajectory, W[i:i + 1])
+        assert one.reason[0] == c.reason[i]
+        assert one.cost[0] == pytest.approx(c.cost[i], rel=1e-6)
+
+
+def test_batched_criterion_agrees_with_solve_ivp(batch, p1, p2):
+    """Against ServoConstraintInversion.classical (Radau, rtol 1e-8) of P1 and P2."""
+    _, c = batch
+    assert c.cost[0] == pytest.approx(p1.inverse.max_error, rel=1e-4)
+    assert c.cost[1] == pytest.approx(p2.inverse.max_error, rel=1e-4)
+
+
+def test_objective_pickles_as_data():
+    obj = WeightsObjective(preset("parallel"))
+    state = obj.__getstate__()
+    json.dumps(state)  # plain data: the spec, the bounds, the settings
+    back = pickle.loads(pickle.dumps(obj))
+    assert back.__getstate__() == state
+    again = pickle.loads(pickle.dumps(obj))
+    assert again.system is back.system  # rebuilt once per process (worker cache)
+    c = back(np.ones((1, 6)))
+    assert c.reason[0] == "unstable_zero_dynamics"
+
+
+# ------------------------------------------------------------ API and CLI
+def test_api_request_builds_the_weights_problem():
+    req = {"kind": "optimize", "system": "parallel", "parameters": "weights"}
+    obj, lo, hi, meta = build_problem(req)
+    assert isinstance(obj, WeightsObjective) and meta["parameters"] == "weights"
+    np.testing.assert_array_equal(lo, -np.ones(6))
+    np.testing.assert_array_equal(hi, np.ones(6))
+    _, lo, hi, _ = build_problem(req | {"bounds": {"relative": 0.2}})
+    np.testing.assert_allclose([lo[0], hi[0]], [0.8, 1.2])
+    with pytest.raises(ValueError, match="use 'weights'"):
+        validate_request(req | {"parameters": "gamma"})
+    with pytest.raises(ValueError, match="6 entries"):
+        validate_request(req | {"bounds": {"lower": [-1, -1], "upper": [1, 1]}})
+    with pytest.raises(ValueError, match="not available"):
+        validate_request({"kind": "optimize", "system": "serial", "parameters": "weights"})
+
+
+def test_api_optimize_weights_through_run_task(tmp_path):
+    req = {"kind": "optimize", "system": "parallel", "parameters": "weights",
+           "bounds": {"lower": [-1.0] * 6, "upper": [1.0] * 6},
+           "options": {"particles": 3, "iterations": 1, "seed": 0}}
+    res = run_task(req, tmp_path)
+    for key in ("best_cost", "best_parameters", "weights", "verdict", "margin",
+                "eigenvalues", "history", "iterations_run", "options", "bounds",
+                "criterion", "seconds", "version"):
+        assert key in res, key
+    assert len(res["best_parameters"]) == 6 and res["best_parameters"] == res["weights"]
+    assert res["verdict"] == "minimum_phase" and 0 < res["best_cost"] < DEFAULT_COST
+    assert len(res["eigenvalues"]) == 18 and len(res["history"]) == 1
+    saved = json.loads((tmp_path / "result.json").read_text())
+    assert saved["best_cost"] == res["best_cost"]
+    for name in ("history.csv", "convergence.png", "eigenvalues.png", "error.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+
+
+def test_cli_invert_parallel_csv_columns_in_order(tmp_path, capsys):
+    out_csv, out_json = tmp_path / "p1.csv", tmp_path / "p1.json"
+    rc = main(["invert", "parallel", "--output", "rigid", "--method", "classical",
+               "--simulate", "--csv", str(out_csv), "--json", str(out_json)])
+    printed = capsys.readouterr().out
+    assert rc == 0 and "minimum_phase" in printed and "max e_abs" in printed
+    with open(out_csv, newline="") as fh:
+        rows = list(csv.reader(fh))
+    names, data = rows[0], np.array(rows[1:], dtype=float)
+    elastic = [f"qe{i + 1}" for i in range(9)]
+    assert names == [*CSV_HEAD, *elastic, "x", "y", "x_sim", "y_sim", "e_abs", "e_ip", "e_op"]
+    col = {n: data[:, i] for i, n in enumerate(names)}
+    assert data.shape[0] == 1601
+    np.testing.assert_allclose([col["x_d"][0], col["y_d"][0]], [0.5405, 0.9362], atol=5e-5)
+    e = np.hypot(col["x_d"] - col["x_sim"], col["y_d"] - col["y_sim"])
+    np.testing.assert_allclose(col["e_abs"], e, atol=1e-9)
+    summary = json.loads(out_json.read_text())
+    assert summary["max_e_abs_m"] == pytest.approx(col["e_abs"].max(), rel=1e-6)
+    assert summary["max_constraint_residual"] < RESIDUAL
+
+
+def test_cli_invert_parallel_bad_output_file(tmp_path, capsys):
+    bad = tmp_path / "w.json"
+    bad.write_text(json.dumps({"weights": [0.5, 0.5]}))
+    rc = main(["invert", "parallel", "--output", str(bad), "--method", "classical"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.startswith("relocate: error:") and "6 finite weights" in err
+
+
+def test_cli_cases_parallel_json_keys(runs, monkeypatch, capsys):
+    """``relocate cases parallel --json`` rows: the serial table's keys plus
+    max_constraint_residual (the computed case summaries, not recomputed here)."""
+    import relocate.parallel_cases as pc
+
+    monkeypatch.setattr(pc, "run_parallel_cases",
+                        lambda names, problem, **kw: [runs[n].summary for n in names])
+    assert main(["cases", "parallel", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["case"] for r in rows] == list(PARALLEL_CASES)
+    for r in rows:
+        assert set(r) == {"case", "verdict", "max_e_abs_m", "peak_input", "seconds",
+                          "max_constraint_residual", "status", "message"}
+    assert main(["cases", "parallel"]) == 0
+    table = capsys.readouterr().out
+    assert "non_minimum_phase" in table and "P4" in table
