@@ -175,9 +175,12 @@ def test_concurrency_one_second_job_waits_queued(real_tasks, server_factory):
     with Client(server.url) as api:
         a, b = api.submit(small), api.submit(small)
         wait_until(lambda: api.get(a)["status"] != "queued", step=0.02)
-        states = []
-        while api.get(a)["status"] == "running":
-            states.append(api.get(b)["status"])
+        states = []  # (status of a, status of b) from one snapshot of the store
+        while True:
+            jobs = {j["id"]: j["status"] for j in api.list()}
+            if jobs[a] != "running":
+                break
+            states.append(jobs[b])
             time.sleep(0.02)
         assert states and set(states) == {"queued"}
         job_a = api.wait(a, progress=False, timeout=120)
