@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .systems.parallel import L_LONG, L_SHORT, X_LOOP_LONG
-from .trajectory import StraightLine, WorkspaceError
+from .trajectory import PathTrajectory, StraightLine, WorkspaceError
 
 __all__ = [
     "long_arm_ik",
@@ -92,7 +92,7 @@ def long_arm_ik(t, r, rd, rdd, l_long: float = L_LONG, branch: str = "right",
 
 
 @dataclass(frozen=True)
-class EndEffectorTrajectory:
+class EndEffectorTrajectory(PathTrajectory):
     """Desired end-effector trajectory y_d(t) = r_d(t): the target of the weighted output
     of Eq. (57) in the servo-constraints h(q, t) = y(q; w) - y_d(t) (Eq. (35b)).
 
@@ -108,29 +108,13 @@ class EndEffectorTrajectory:
     def __call__(self, t):
         return self.path(np.atleast_1d(np.asarray(t, float)))
 
-    def end_effector(self, t):
-        return self.path(np.atleast_1d(np.asarray(t, float)))[0]
-
     def rigid(self, t):
         t = np.atleast_1d(np.asarray(t, float))
         return long_arm_ik(t, *self.path(t), l_long=self.l_long, branch=self.branch)
 
-    @property
-    def t0(self) -> float:
-        return self.path.t0
-
-    @property
-    def tf(self) -> float:
-        return self.path.tf
-
-    def rest(self, where: str = "start") -> np.ndarray:
-        """The desired end-effector point (2,) at the start or end rest configuration."""
-        t = 0.0 if where == "start" else self.horizon
-        return self.end_effector(np.array([t]))[0]
-
 
 @dataclass(frozen=True)
-class RigidOutputTrajectory:
+class RigidOutputTrajectory(PathTrajectory):
     """y_d(t) = [s1_d, alpha_d](t) by the rigid inverse kinematics of the long arm: the
     target of the linearly combined output of Eq. (34) (y1 = s1, y2 = alpha + Gamma q_e).
     Interface of relocate.trajectory.OutputTrajectory."""
@@ -143,21 +127,6 @@ class RigidOutputTrajectory:
     def __call__(self, t):
         t = np.atleast_1d(np.asarray(t, float))
         return long_arm_ik(t, *self.path(t), l_long=self.l_long, branch=self.branch)
-
-    def end_effector(self, t):
-        return self.path(np.atleast_1d(np.asarray(t, float)))[0]
-
-    @property
-    def t0(self) -> float:
-        return self.path.t0
-
-    @property
-    def tf(self) -> float:
-        return self.path.tf
-
-    def rest(self, where: str = "start") -> np.ndarray:
-        t = 0.0 if where == "start" else self.horizon
-        return self(np.array([t]))[0][0]
 
 
 def parallel_trajectories(spec, branch: str = "right"):

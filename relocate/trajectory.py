@@ -17,6 +17,7 @@ __all__ = [
     "two_link_ik",
     "two_link_fk",
     "OutputTrajectory",
+    "PathTrajectory",
     "serial_output_trajectory",
 ]
 
@@ -181,8 +182,31 @@ def two_link_ik(t, r, rd, rdd, l1: float, l2: float, branch: str = "positive",
     return y, yd, ydd
 
 
+class PathTrajectory:
+    """What every desired trajectory defined along a ``path`` (StraightLine) on
+    ``[0, horizon]`` shares: the desired end-effector point, the motion's start and end
+    times, and the output at rest. Subclasses define ``__call__(t) -> (y, yd, ydd)``."""
+
+    def end_effector(self, t):
+        """The desired end-effector point r_d (T, 2) at times t."""
+        return self.path(np.atleast_1d(np.asarray(t, float)))[0]
+
+    @property
+    def t0(self) -> float:
+        return self.path.t0
+
+    @property
+    def tf(self) -> float:
+        return self.path.tf
+
+    def rest(self, where: str = "start") -> np.ndarray:
+        """The output y at the start or end rest configuration."""
+        t = 0.0 if where == "start" else self.horizon
+        return self(np.array([t]))[0][0]
+
+
 @dataclass(frozen=True)
-class OutputTrajectory:
+class OutputTrajectory(PathTrajectory):
     """A desired output trajectory y_d(t) defined through an end-effector path and a rigid
     inverse kinematics. ``__call__(t)`` returns ``(y, yd, ydd)`` each (T, m);
     ``end_effector(t)`` returns the desired point r_d (T, 2)."""
@@ -198,21 +222,6 @@ class OutputTrajectory:
         r, rd, rdd = self.path(t)
         return two_link_ik(t, r, rd, rdd, self.l1, self.l2, self.branch)
 
-    def end_effector(self, t):
-        return self.path(np.atleast_1d(np.asarray(t, float)))[0]
-
-    @property
-    def t0(self) -> float:
-        return self.path.t0
-
-    @property
-    def tf(self) -> float:
-        return self.path.tf
-
-    def rest(self, where: str = "start") -> np.ndarray:
-        """The output y at the start or end rest configuration."""
-        t = 0.0 if where == "start" else self.horizon
-        return self(np.array([t]))[0][0]
 
 
 def serial_output_trajectory(system, spec) -> OutputTrajectory:
