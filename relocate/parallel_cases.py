@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_bvp
 
+from .inversion.classical import TrajectoryResultStatus
 from .inversion.minimal import MinimalCoordinates, parallel_minimal
 from .inversion.servo import (
     OutputKinematics,
@@ -467,7 +468,7 @@ class ParallelProblem:
 
 
 @dataclass
-class ParallelInverse:
+class ParallelInverse(TrajectoryResultStatus):
     """An inverse model of the parallel manipulator along the test trajectory, in the
     full coordinates q = [s1, s2, alpha, beta, q_e] of the cut tree.
 
@@ -502,14 +503,6 @@ class ParallelInverse:
     seconds: float = 0.0
     info: dict = field(default_factory=dict)
 
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    @property
-    def max_error(self) -> float:
-        """max_t e(t) of the inverse model (m), Eq. (21); inf if it failed."""
-        return float(np.max(self.e_abs)) if self.ok else float("inf")
 
     @property
     def max_constraint_residual(self) -> float:

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
+from .inversion.classical import TrajectoryResultStatus
 from .inversion.minimal import MinimalCoordinates, parallel_minimal
 from .model.constraints import ConstrainedSystem
 
@@ -107,7 +108,7 @@ class Feedforward:
 
 
 @dataclass
-class ParallelSimulation:
+class ParallelSimulation(TrajectoryResultStatus):
     """Result of the verification simulation.
 
     ``t`` (T,); ``q``, ``qd`` (T, f) full coordinates; ``u`` (T, m) total input and
@@ -137,13 +138,6 @@ class ParallelSimulation:
     message: str = ""
     info: dict = field(default_factory=dict)
 
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    @property
-    def max_error(self) -> float:
-        return float(np.max(self.e_abs)) if self.ok else float("inf")
 
     @property
     def max_constraint_residual(self) -> float:

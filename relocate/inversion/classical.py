@@ -15,13 +15,27 @@ from scipy.integrate import solve_ivp
 
 from .normal_form import SingularDecouplingError, check_gamma, inverse_model
 
-__all__ = ["InversionResult", "classical_inversion", "internal_rhs", "DIVERGENCE_BOUND",
-           "evaluate_inverse_model"]
+__all__ = ["InversionResult", "TrajectoryResultStatus", "classical_inversion", "internal_rhs",
+           "DIVERGENCE_BOUND", "evaluate_inverse_model"]
 
 #: |q_e| (mass-normalised elastic coordinates) beyond which the internal dynamics count
 #: as diverged; 1.0 corresponds to tip deflections of metres for the presets, orders of
 #: magnitude beyond any bounded solution (|q_e| ~ 1e-3 .. 1e-2).
 DIVERGENCE_BOUND = 1.0
+
+
+class TrajectoryResultStatus:
+    """Shared by the trajectory results that carry ``status`` and an end-effector error
+    history ``e_abs`` (m): ``ok`` and ``max_error`` = max_t e(t) of Eq. (21)."""
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def max_error(self) -> float:
+        """max_t e(t) (m), Eq. (21); inf if the computation did not succeed."""
+        return float(np.max(self.e_abs)) if self.ok else float("inf")
 
 
 @dataclass

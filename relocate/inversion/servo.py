@@ -64,6 +64,7 @@ from ..model.constraints import (
     points_and_frames,
 )
 from ..model.system import FlexibleMultibodySystem, MarkedPoint
+from .classical import TrajectoryResultStatus
 
 __all__ = [
     "WeightedOutput",
@@ -276,7 +277,7 @@ class ServoState:
 
 
 @dataclass
-class ServoResult:
+class ServoResult(TrajectoryResultStatus):
     """The servo-constraint inverse model along a trajectory.
 
     ``t`` (T,); ``q``, ``qd``, ``qdd`` (T, f); ``u`` (T, m) the feedforward u_d; ``lam``
@@ -307,14 +308,6 @@ class ServoResult:
     sol: object = field(default=None, repr=False)
     info: dict = field(default_factory=dict)
 
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    @property
-    def max_error(self) -> float:
-        """max_t e(t) (m), Eq. (21); inf if the inversion did not succeed."""
-        return float(np.max(self.e_abs)) if self.ok else float("inf")
 
     @property
     def max_constraint_residual(self) -> float:
