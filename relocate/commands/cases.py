@@ -8,7 +8,7 @@ import json
 
 from ..cases import CASES, run_case
 from ..report import to_jsonable
-from .invert import count
+from ._args import positive_int
 
 __all__ = ["register", "run", "format_table", "TABLE_KEYS"]
 
@@ -27,7 +27,7 @@ def register(subparsers) -> None:
                    help="a preset name (default serial) or a .json/.yaml spec file")
     p.add_argument("--case", action="append", default=None, metavar="NAME",
                    help="run only this case (repeatable; default: all registered)")
-    p.add_argument("--modes", type=count, default=None,
+    p.add_argument("--modes", type=positive_int, default=None,
                    help="shape functions per elastic part (default: the spec's)")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None,
                    help="bare or arm reduction (default: the spec's)")

@@ -3,38 +3,13 @@ the test trajectory (joints locked and free) and the geometric Gamma of a manipu
 
 from __future__ import annotations
 
-import argparse
 import json
 
 from ..describe import describe
 from ..systems import resolve
+from ._args import positive_int
 
-__all__ = ["register", "run", "format_description", "positive_int"]
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1.
-
-    Parameters
-    ----------
-    text : the command-line word
-
-    Returns
-    -------
-    int
-
-    Raises
-    ------
-    argparse.ArgumentTypeError if ``text`` is not an integer >= 1 (argparse then exits
-    with code 2 and a usage message).
-    """
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
+__all__ = ["register", "run", "format_description"]
 
 
 def register(subparsers) -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 from ..describe import fidelity_markdown, fidelity_summary, fidelity_table
-from .describe import positive_int
+from ._args import positive_int
 
 __all__ = ["register", "run"]
 

@@ -4,7 +4,6 @@ an optional verification simulation (feedforward + joint PID, paper Sec. 4)."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -21,24 +20,14 @@ from ..simulate import PID_BANDWIDTH_HZ, path_errors, simulate
 from ..systems import resolve
 from ..trajectory import serial_output_trajectory
 from ..zero_dynamics import analyze
+from ._args import positive_int
 
-__all__ = ["register", "run", "load_gamma", "count"]
+__all__ = ["register", "run", "load_gamma"]
 
 #: exit code for a computation that ran but failed (diverged, solver gave up)
 EXIT_FAILED = 1
 #: exit code for bad input (argparse uses it too)
 EXIT_BAD_INPUT = 2
-
-
-def count(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
 
 
 def register(subparsers) -> None:
@@ -63,7 +52,7 @@ def register(subparsers) -> None:
                    help="parallel manipulator only: servo-constraints with projections (Sec. "
                    "6; default for rigid, exact and weights) or coordinate transformation "
                    "on the minimal form (Sec. 5; default for geometric and gamma)")
-    p.add_argument("--modes", type=count, default=None,
+    p.add_argument("--modes", type=positive_int, default=None,
                    help="shape functions per elastic part (default: the spec's)")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None,
                    help="bare: clamped-free modes of each elastic part; arm: eigenmodes of "
