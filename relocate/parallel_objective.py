@@ -50,6 +50,7 @@ from .integrate import integrate_batch
 from .inversion.servo import (
     SERVO_DIVERGENCE_BOUND,
     ServoConstraintInversion,
+    closed_form_start,
     parallel_servo,
     servo_batch_margins,
 )
@@ -96,41 +97,13 @@ class ServoFamily:
         self.trajectory = trajectory
         self.frame = frame
         self.base = parallel_servo(system, trajectory, 0.0, frame=frame)
-        tree = system.tree
-        lp = system.loops[0]
-        self._loop = lp
-        self._S_long = tree.bodies[lp.b.body].shape_at(lp.b.x)[0]
-        self._S_short = tree.bodies[lp.a.body].shape_at(lp.a.x)[0]
-        self._sl_long = tree.e_slices[lp.b.body]
-        self._sl_short = tree.e_slices[lp.a.body]
-        self._branch = getattr(trajectory, "branch", "right")
+        self._start = closed_form_start(system, trajectory)
 
     def inverse(self, weights) -> ServoConstraintInversion:
         """The inverse model with the output weights ``weights`` ((n,) or (B, n))."""
-        from .parallel import deformed_closure
-
         out = self.base.output.with_weights(weights)
-        c = out.coefficients()
-        lp, branch = self._loop, self._branch
-        S_long, S_short = self._S_long, self._S_short
-        sl_long, sl_short = self._sl_long, self._sl_short
-
-        def guess(q, r):
-            # the closed form of parallel_servo's starting point: the output equation of
-            # Eq. (57) solved for s1 and alpha, then the closure of the deformed arms
-            d = np.sum(q[:, out.e_slice] * c, axis=-1)
-            rho = np.hypot(out.x, d)
-            ang = np.arcsin(np.clip(r[:, 1] / rho, -1.0, 1.0))
-            if branch == "left":
-                ang = np.pi - ang
-            alpha = ang - np.arctan2(d, out.x)
-            s1 = r[:, 0] - rho * np.cos(ang)
-            s2, beta = deformed_closure(s1, alpha, S_long, q[:, sl_long], S_short,
-                                        q[:, sl_short], lp.b.x, lp.a.x)
-            return np.stack([s1, s2, alpha, beta], axis=1)
-
         return ServoConstraintInversion(self.system, out, self.trajectory,
-                                        driven=self.base.driven, guess=guess)
+                                        driven=self.base.driven, guess=self._start(out))
 
 
 def _guarded(fn, n_rows, *args):

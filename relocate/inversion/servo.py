@@ -67,6 +67,7 @@ from ..model.system import FlexibleMultibodySystem, MarkedPoint
 from .classical import TrajectoryResultStatus
 
 __all__ = [
+    "closed_form_start",
     "WeightedOutput",
     "OutputKinematics",
     "ServoKinematics",
@@ -591,6 +592,46 @@ class ServoConstraintInversion:
 
 
 # --------------------------------------------------------------- the parallel preset
+def closed_form_start(system: ConstrainedSystem, trajectory):
+    """Starting points for the Newton iterations of the parallel manipulator's driven
+    coordinates: the output equation of Eq. (57) solved for s1 and alpha in closed form
+    (the weighted deflection enters as an angle offset), then the closure of the deformed
+    arms for s2 and beta (branch 90-180 deg).
+
+    Returns ``make(out)``: for a WeightedOutput ``out``, the callable
+    ``guess(q (B, f), r_d (B, 2)) -> [s1, s2, alpha, beta] (B, 4)``. The loop's shape data
+    are computed once here, so a swarm can make one guess per weight vector cheaply.
+    """
+    from ..parallel import deformed_closure
+
+    lp = system.loops[0]
+    tree = system.tree
+    long_b, short_b = lp.b.body, lp.a.body
+    S_long, _ = tree.bodies[long_b].shape_at(lp.b.x)
+    S_short, _ = tree.bodies[short_b].shape_at(lp.a.x)
+    sl_long, sl_short = tree.e_slices[long_b], tree.e_slices[short_b]
+    branch = getattr(trajectory, "branch", "right")
+
+    def make(out):
+        c = out.coefficients()
+
+        def guess(q, r):
+            d = np.sum(q[:, out.e_slice] * c, axis=-1)
+            rho = np.hypot(out.x, d)
+            ang = np.arcsin(np.clip(r[:, 1] / rho, -1.0, 1.0))  # alpha + atan(d / x)
+            if branch == "left":
+                ang = np.pi - ang
+            alpha = ang - np.arctan2(d, out.x)
+            s1 = r[:, 0] - rho * np.cos(ang)
+            s2, beta = deformed_closure(s1, alpha, S_long, q[:, sl_long], S_short,
+                                        q[:, sl_short], lp.b.x, lp.a.x)
+            return np.stack([s1, s2, alpha, beta], axis=1)
+
+        return guess
+
+    return make
+
+
 def parallel_servo(system: ConstrainedSystem, trajectory, weights=0.0, frame: str = "secant",
                    **kwargs) -> ServoConstraintInversion:
     """The servo-constraint inverse model of the parallel manipulator with the output of
@@ -603,35 +644,10 @@ def parallel_servo(system: ConstrainedSystem, trajectory, weights=0.0, frame: st
     elastic link 1, is a non-collocated problem. The paper's rigid output is the secant
     one, whose zero dynamics are stable (case P1).
 
-    The Newton iterations start from the closed form of the rigid coordinates: the output
-    equation solved for s1 and alpha (the weighted deflection enters as an angle offset),
-    then the closure of the deformed arms for s2 and beta (branch 90-180 deg).
+    The Newton iterations start from closed_form_start.
     """
-    from ..parallel import deformed_closure
-
-    lp = system.loops[0]
-    out = WeightedOutput.at_point(system, weights, frame=frame, x_s=lp.b.x)
-    tree = system.tree
-    long_b, short_b = lp.b.body, lp.a.body
-    S_long, _ = tree.bodies[long_b].shape_at(lp.b.x)
-    S_short, _ = tree.bodies[short_b].shape_at(lp.a.x)
-    sl_long, sl_short = tree.e_slices[long_b], tree.e_slices[short_b]
-    branch = getattr(trajectory, "branch", "right")
-
-    c = out.coefficients()
-
-    def guess(q, r):
-        d = np.sum(q[:, out.e_slice] * c, axis=-1)
-        rho = np.hypot(out.x, d)
-        ang = np.arcsin(np.clip(r[:, 1] / rho, -1.0, 1.0))  # alpha + atan(d / x)
-        if branch == "left":
-            ang = np.pi - ang
-        alpha = ang - np.arctan2(d, out.x)
-        s1 = r[:, 0] - rho * np.cos(ang)
-        s2, beta = deformed_closure(s1, alpha, S_long, q[:, sl_long], S_short,
-                                    q[:, sl_short], lp.b.x, lp.a.x)
-        return np.stack([s1, s2, alpha, beta], axis=1)
-
+    out = WeightedOutput.at_point(system, weights, frame=frame, x_s=system.loops[0].b.x)
+    guess = closed_form_start(system, trajectory)(out)
     kwargs.setdefault("guess", guess)
     return ServoConstraintInversion(system, out, trajectory, driven=[0, 1, 2, 3], **kwargs)
 
