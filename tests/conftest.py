@@ -42,6 +42,22 @@ def serial(serial_spec):
 
 
 @pytest.fixture(scope="session")
+def trajectory(serial, serial_spec):
+    """The serial preset's test trajectory y_d (Eq. (10) on the straight path)."""
+    from relocate.trajectory import serial_output_trajectory
+
+    return serial_output_trajectory(serial, serial_spec)
+
+
+@pytest.fixture(scope="session")
+def short(trajectory):
+    """The test path shortened to 5 % (1 cm), same timing and horizon."""
+    from relocate.cases import scaled_path
+
+    return scaled_path(trajectory, 0.05)
+
+
+@pytest.fixture(scope="session")
 def serial_dict(serial_spec):
     """The serial preset as a plain (JSON-compatible) dict, to be deep-copied and edited."""
     return serial_spec.model_dump(mode="json")

@@ -39,11 +39,6 @@ def singular_gamma(system, q0) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def trajectory(serial, serial_spec):
-    return serial_output_trajectory(serial, serial_spec)
-
-
-@pytest.fixture(scope="module")
 def s1(serial, trajectory):
     """Classical inversion of the collocated output (case S1)."""
     return classical_inversion(serial, np.zeros((serial.n_r, serial.n_e)), trajectory)

@@ -6,23 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from relocate.cases import scaled_path
 from relocate.inversion.classical import classical_inversion
 from relocate.inversion.stable import stable_inversion
 from relocate.outputs import geometric_gamma
 from relocate.simulate import path_errors, pid_gains, simulate
-from relocate.trajectory import serial_output_trajectory
-
-
-@pytest.fixture(scope="module")
-def trajectory(serial, serial_spec):
-    return serial_output_trajectory(serial, serial_spec)
-
-
-@pytest.fixture(scope="module")
-def short(trajectory):
-    """The test path shortened to 5 % (1 cm), same timing and horizon."""
-    return scaled_path(trajectory, 0.05)
 
 
 @pytest.fixture(scope="module")

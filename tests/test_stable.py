@@ -32,17 +32,6 @@ S2_EIGENVALUES = [1074.0, 903.0, 184.3, 49.8, -47.5, -155.6, -474.5, -517.8]
 
 
 @pytest.fixture(scope="module")
-def trajectory(serial, serial_spec):
-    return serial_output_trajectory(serial, serial_spec)
-
-
-@pytest.fixture(scope="module")
-def short(trajectory):
-    """The test path shortened to 5 % (1 cm), same timing."""
-    return scaled_path(trajectory, 0.05)
-
-
-@pytest.fixture(scope="module")
 def s2(serial, trajectory):
     return stable_inversion(serial, geometric_gamma(serial), trajectory)
 
