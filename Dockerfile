@@ -8,6 +8,7 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     MPLBACKEND=Agg \
+    NUMBA_CACHE_DIR=/home/relocate/.cache/numba \
     RELOCATE_DB=/data/jobs.db
 
 RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin relocate \

@@ -83,14 +83,15 @@ def integrate_batch(rhs, x0, t0: float, t1: float, *, grid_dt: float, observer=N
             n = active.size
             Ka = np.empty((len(_C) + 1, n, d))
             Ka[0] = fa
+            flat = Ka.reshape(len(_C) + 1, n * d)  # stage combinations as one matmul each
             for s in range(1, len(_C)):
-                dx = np.tensordot(_A[s, :s], Ka[:s], axes=(0, 0)) * ha[:, None]
+                dx = (_A[s, :s] @ flat[:s]).reshape(n, d) * ha[:, None]
                 Ka[s] = rhs(ta + _C[s] * ha, xa + dx, active)
-            x_new = xa + ha[:, None] * np.tensordot(_B, Ka[:-1], axes=(0, 0))
+            x_new = xa + ha[:, None] * (_B @ flat[:-1]).reshape(n, d)
             f_new = rhs(ta + ha, x_new, active)
             nfev += 1 + len(_C) - 1
             Ka[-1] = f_new
-            err = ha[:, None] * np.tensordot(_E, Ka, axes=(0, 0))
+            err = ha[:, None] * (_E @ flat).reshape(n, d)
             scale = atol + rtol * np.maximum(np.abs(xa), np.abs(x_new))
             en = np.sqrt(np.mean((err / scale) ** 2, axis=1))
             bad = ~np.isfinite(en) | ~np.all(np.isfinite(x_new), axis=1)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 __all__ = [
@@ -35,11 +36,26 @@ def _derivative_coefficients(c, k):
 _C9_DERIVATIVES = _derivative_coefficients(_C9, 4)
 
 
-def _horner(c, x):
-    y = np.full_like(x, c[-1])
-    for a in c[-2::-1]:
-        y = y * x + a
-    return y
+# (5, 10): row d = the coefficients of d^d s / dtau^d, zero-padded
+_C9_TABLE = np.array([np.pad(c, (0, _C9.size - c.size)) for c in _C9_DERIVATIVES])
+
+
+@numba.njit(cache=True)
+def _rest_to_rest(table, tau, derivatives):  # pragma: no cover - compiled
+    """Horner evaluation of the rows 0..derivatives of ``table``, held at the ends."""
+    out = np.zeros((derivatives + 1, tau.size))
+    nc = table.shape[1]
+    for i in range(tau.size):
+        x = min(max(tau[i], 0.0), 1.0)
+        inside = 0.0 < tau[i] < 1.0
+        for d in range(derivatives + 1):
+            if d > 0 and not inside:
+                continue
+            y = table[d, nc - 1]
+            for j in range(nc - 2, -1, -1):
+                y = y * x + table[d, j]
+            out[d, i] = y
+    return out
 
 
 def rest_to_rest(tau, derivatives: int = 2):
@@ -52,13 +68,8 @@ def rest_to_rest(tau, derivatives: int = 2):
     if not 0 <= derivatives <= 4:
         raise ValueError("derivatives must be between 0 and 4")
     tau = np.asarray(tau, dtype=float)
-    tc = np.clip(tau, 0.0, 1.0)
-    inside = (tau > 0.0) & (tau < 1.0)
-    out = []
-    for d in range(derivatives + 1):
-        val = _horner(_C9_DERIVATIVES[d], tc)
-        out.append(val if d == 0 else np.where(inside, val, 0.0))
-    return out
+    out = _rest_to_rest(_C9_TABLE, np.ascontiguousarray(tau.ravel()), derivatives)
+    return [row.reshape(tau.shape) for row in out]
 
 
 @dataclass(frozen=True)
@@ -112,25 +123,6 @@ def two_link_fk(y, l1: float, l2: float):
                     axis=-1)
 
 
-def _two_link_jac(y, l1, l2):
-    y1, y12 = y[..., 0], y[..., 0] + y[..., 1]
-    c1, s1, c12, s12 = np.cos(y1), np.sin(y1), np.cos(y12), np.sin(y12)
-    J = np.empty(y.shape[:-1] + (2, 2))
-    J[..., 0, 0] = l1 * c1 + l2 * c12
-    J[..., 0, 1] = l2 * c12
-    J[..., 1, 0] = l1 * s1 + l2 * s12
-    J[..., 1, 1] = l2 * s12
-    return J
-
-
-def _solve2(J, b):
-    """Solve the 2 x 2 systems J x = b (batched) by Cramer's rule."""
-    det = J[..., 0, 0] * J[..., 1, 1] - J[..., 0, 1] * J[..., 1, 0]
-    x0 = (J[..., 1, 1] * b[..., 0] - J[..., 0, 1] * b[..., 1]) / det
-    x1 = (J[..., 0, 0] * b[..., 1] - J[..., 1, 0] * b[..., 0]) / det
-    return np.stack([x0, x1], axis=-1)
-
-
 def two_link_ik(t, r, rd, rdd, l1: float, l2: float, branch: str = "positive",
                 margin: float = 1e-6):
     """Rigid inverse kinematics of Eq. (10) with analytic derivatives.
@@ -152,34 +144,48 @@ def two_link_ik(t, r, rd, rdd, l1: float, l2: float, branch: str = "positive",
     WorkspaceError naming the first time and point out of reach.
     """
     t = np.atleast_1d(np.asarray(t, float))
-    r, rd, rdd = (np.atleast_2d(np.asarray(a, float)) for a in (r, rd, rdd))
-    d2 = np.sum(r**2, axis=-1)
-    c2 = (d2 - l1**2 - l2**2) / (2 * l1 * l2)
-    bad = np.abs(c2) > 1.0 - margin
+    r, rd, rdd = (np.ascontiguousarray(np.atleast_2d(np.asarray(a, float)))
+                  for a in (r, rd, rdd))
+    sgn = 1.0 if branch == "positive" else -1.0
+    y, yd, ydd, bad = _two_link_ik(r, rd, rdd, float(l1), float(l2), sgn, float(margin))
     if np.any(bad):
         i = int(np.argmax(bad))
-        dist = np.sqrt(d2[i])
+        dist = np.hypot(*r[i])
         raise WorkspaceError(
             t[i], r[i], f"distance {dist:.6g} m from joint 1 not within the reach "
             f"[{abs(l1 - l2):.6g}, {l1 + l2:.6g}] m (or too close to a singular pose)")
-    sgn = 1.0 if branch == "positive" else -1.0
-    y2 = sgn * np.arccos(c2)
-    # r = l1 e(y1) + l2 e(y1 + y2) with e(a) = [sin a, -cos a]
-    k1 = l1 + l2 * np.cos(y2)
-    k2 = l2 * np.sin(y2)
-    y1 = np.arctan2(r[:, 0], -r[:, 1]) - np.arctan2(k2, k1)
-    y = np.stack([y1, y2], axis=-1)
-    J = _two_link_jac(y, l1, l2)
-    yd = _solve2(J, rd)
-    # rdd = J ydd + Jdot yd
-    y12d = yd[:, 0] + yd[:, 1]
-    y1, y12 = y[:, 0], y[:, 0] + y[:, 1]
-    a_loc = np.stack([
-        -l1 * np.sin(y1) * yd[:, 0] ** 2 - l2 * np.sin(y12) * y12d**2,
-        l1 * np.cos(y1) * yd[:, 0] ** 2 + l2 * np.cos(y12) * y12d**2,
-    ], axis=-1)
-    ydd = _solve2(J, rdd - a_loc)
     return y, yd, ydd
+
+
+@numba.njit(cache=True)
+def _two_link_ik(r, rd, rdd, l1, l2, sgn, margin):  # pragma: no cover - compiled
+    """The closed-form two-link inverse kinematics per point (see two_link_ik):
+    r = l1 e(y1) + l2 e(y1 + y2) with e(a) = [sin a, -cos a], then rd = J yd and
+    rdd = J ydd + Jdot yd solved by Cramer's rule."""
+    n = r.shape[0]
+    y, yd, ydd = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
+    bad = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        c2 = (r[i, 0] ** 2 + r[i, 1] ** 2 - l1**2 - l2**2) / (2.0 * l1 * l2)
+        if abs(c2) > 1.0 - margin:
+            bad[i] = True
+            continue
+        y2 = sgn * np.arccos(c2)
+        y1 = np.arctan2(r[i, 0], -r[i, 1]) - np.arctan2(l2 * np.sin(y2), l1 + l2 * np.cos(y2))
+        c1, s1, c12, s12 = np.cos(y1), np.sin(y1), np.cos(y1 + y2), np.sin(y1 + y2)
+        J00, J01 = l1 * c1 + l2 * c12, l2 * c12
+        J10, J11 = l1 * s1 + l2 * s12, l2 * s12
+        det = J00 * J11 - J01 * J10
+        v0 = (J11 * rd[i, 0] - J01 * rd[i, 1]) / det
+        v1 = (J00 * rd[i, 1] - J10 * rd[i, 0]) / det
+        w12 = v0 + v1
+        b0 = rdd[i, 0] - (-l1 * s1 * v0**2 - l2 * s12 * w12**2)
+        b1 = rdd[i, 1] - (l1 * c1 * v0**2 + l2 * c12 * w12**2)
+        y[i, 0], y[i, 1] = y1, y2
+        yd[i, 0], yd[i, 1] = v0, v1
+        ydd[i, 0] = (J11 * b0 - J01 * b1) / det
+        ydd[i, 1] = (J00 * b1 - J10 * b0) / det
+    return y, yd, ydd, bad
 
 
 class PathTrajectory:

@@ -397,6 +397,16 @@ def test_batched_evaluation_equals_looped_evaluation(system, make_states, rng):
     assert M.shape == (7, system.f, system.f) and k.shape == g.shape == (7, system.f)
 
 
+def test_compiled_kernel_equals_the_array_reference(system, make_states, rng):
+    """The compiled dynamics and end-effector position (relocate.model._kernels) against
+    the independent array code of the same recursion, on random states."""
+    q, qd = make_states(system, 9, rng)
+    for fast, ref in zip(system.dynamics(q, qd), system._dynamics_numpy(q, qd), strict=True):
+        np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max())
+    r = system.point(q, qd).r
+    np.testing.assert_allclose(system.point_position(q), r, rtol=0, atol=1e-14 * np.abs(r).max())
+
+
 def test_rigid_parts_data_reach_the_model(system):
     """Total masses from the parts equal the bodies' shape integrals."""
     for body in system.bodies:

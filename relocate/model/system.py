@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._kernels import tree_data, tree_dynamics, tree_point_position
 from .body import E2, Body
 
 __all__ = ["Joint", "MarkedPoint", "FlexibleMultibodySystem", "PointKinematics", "rot"]
@@ -157,6 +158,11 @@ class FlexibleMultibodySystem:
             self._D[sl, sl] = b.integrals.D
         self._point_cache: dict = {}
         self._eyes = [np.eye(b.n_modes) for b in bodies]
+        self._tree = None  # packed arrays of the compiled kernel, built on first use
+        self._B = np.zeros((self.f, self.m))
+        for c, i in enumerate(self.actuated):
+            self._B[i, c] = 1.0
+        self._B.setflags(write=False)
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -257,8 +263,20 @@ class FlexibleMultibodySystem:
 
         Returns arrays of shape (B, f, f), (B, f), (B, f) (unbatched for a single state).
         ``k`` holds the Coriolis, centrifugal and gyroscopic terms; ``g`` the elastic and
-        damping forces ``-K q_e - D qd_e`` and gravity.
+        damping forces ``-K q_e - D qd_e`` and gravity. Evaluated by the compiled kernel
+        of relocate.model._kernels (the recursion of ``_dynamics_numpy``, per member).
         """
+        q, qd, single = self._batch(q, qd)
+        if self._tree is None:
+            self._tree = tree_data(self)
+        M, k, g = tree_dynamics(self._tree, q, qd)
+        if single:
+            return M[0], k[0], g[0]
+        return M, k, g
+
+    def _dynamics_numpy(self, q, qd):
+        """``dynamics`` in array code over the batch: the reference implementation the
+        compiled kernel is tested against (tests/test_model.py)."""
         q, qd, single = self._batch(q, qd)
         nB, f = q.shape
         frames = self._frames(q, qd)
@@ -317,11 +335,9 @@ class FlexibleMultibodySystem:
         return self.dynamics(q, np.zeros_like(np.asarray(q, dtype=float)))[0]
 
     def input_matrix(self, q=None) -> np.ndarray:
-        """B (f x m): unit columns on the actuated joint coordinates (constant)."""
-        B = np.zeros((self.f, self.m))
-        for c, i in enumerate(self.actuated):
-            B[i, c] = 1.0
-        return B
+        """B (f x m): unit columns on the actuated joint coordinates (constant; a
+        read-only array)."""
+        return self._B
 
     def accelerations(self, q, qd, u=None):
         """qdd from Eq. (1) for inputs ``u`` (B, m) (zero if omitted)."""
@@ -332,19 +348,32 @@ class FlexibleMultibodySystem:
         return np.linalg.solve(M, rhs[..., None])[..., 0]
 
     # -------------------------------------------------------------------- kinematics
-    def point(self, q, qd=None, name: str | MarkedPoint = "end_effector") -> PointKinematics:
-        """Position, velocity, Jacobian H and local acceleration of a marked point."""
-        q, qd, single = self._batch(q, qd)
+    def _marked(self, name):
         mp = self.points[name] if isinstance(name, str) else name
         key = (mp.body, mp.x, mp.y)
         if key not in self._point_cache:
             self._point_cache[key] = self.bodies[mp.body].shape_at(mp.x, mp.y)
-        S, Psi = self._point_cache[key]
+        return mp, *self._point_cache[key]
+
+    def point(self, q, qd=None, name: str | MarkedPoint = "end_effector") -> PointKinematics:
+        """Position, velocity, Jacobian H and local acceleration of a marked point."""
+        q, qd, single = self._batch(q, qd)
+        mp, S, Psi = self._marked(name)
         fr = self._frames(q, qd)[mp.body]
         r, v, H, a = self._point_on(fr, np.array([mp.x, mp.y]), S, Psi, mp.body, q, qd)
         if single:
             return PointKinematics(r[0], v[0], H[0], a[0])
         return PointKinematics(r, v, H, a)
+
+    def point_position(self, q, name: str | MarkedPoint = "end_effector") -> np.ndarray:
+        """Only the position r (B, 2) of a marked point (``point(q).r``), by the compiled
+        kernel: for observers that sample r along many states."""
+        q, _, single = self._batch(q)
+        mp, S, _ = self._marked(name)
+        if self._tree is None:
+            self._tree = tree_data(self)
+        r = tree_point_position(self._tree, q, mp.body, (mp.x, mp.y), S)
+        return r[0] if single else r
 
     def frame(self, q, qd=None, body: int = 0):
         """Body frame of ``body``: ``(R, theta, R_dot, theta_dot, JR, Jtheta)``."""
