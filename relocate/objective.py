@@ -21,7 +21,12 @@ import numpy as np
 
 from .integrate import integrate_batch
 from .inversion.classical import DIVERGENCE_BOUND
-from .inversion.normal_form import check_gamma, inverse_model
+from .inversion.normal_form import (
+    DECOUPLING_RCOND,
+    check_gamma,
+    decoupling_matrix,
+    inverse_model,
+)
 from .outputs import gamma_mask, geometric_gamma
 from .zero_dynamics import batch_margins
 
@@ -165,11 +170,13 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
         yg, ydg, _ = trajectory(tg)
         rdg = trajectory.end_effector(tg)
         Gf = G[feas]
-        # singular decoupling at the start (NaN from the masked solve)
-        y0, yd0, ydd0 = trajectory(np.full(feas.size, t0))
-        z = np.zeros((feas.size, n_e))
-        qedd0, *_ = inverse_model(system, Gf, y0, yd0, ydd0, z, z, check="mask")
-        sing = ~np.all(np.isfinite(qedd0), axis=1)
+        # singular decoupling at the start: H M^-1 B at the rest configuration (q_e = 0)
+        # with a reciprocal condition number <= DECOUPLING_RCOND
+        q0 = np.zeros((feas.size, system.f))
+        q0[:, :system.n_r] = outputs[0]
+        with np.errstate(all="ignore"):
+            rc = 1.0 / np.linalg.cond(decoupling_matrix(system, Gf, q0))
+        sing = ~(rc > DECOUPLING_RCOND)
         emax = np.zeros(feas.size)
 
         def rhs(t, x, idx):
@@ -183,7 +190,7 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
             qe = x[:, :n_e]
             q[:, :system.n_r] = yg[k] - np.einsum("bij,bj->bi", Gf[idx], qe)
             q[:, system.n_r:] = qe
-            e = np.linalg.norm(rdg[k] - system.point(q).r, axis=1)
+            e = np.linalg.norm(rdg[k] - system.point_position(q), axis=1)
             np.maximum.at(emax, idx, e)
 
         def stop(x, idx):
