@@ -12,7 +12,9 @@ on its own coordinate only: ``B_r`` selects the actuated joints, ``B_e = 0``.
 
 Every method takes a batch of states on the leading axis, ``q`` and ``qd`` of shape
 ``(n_batch, f)`` (a single state ``(f,)`` is accepted and returns unbatched results), and
-is vectorised over the batch; the only Python loop runs over the bodies of the tree.
+is vectorised over the batch: ``dynamics`` and ``point_position`` (the swarm's hot path)
+by compiled kernels (relocate.model._kernels) that loop over the batch in machine code,
+the rest in array code whose only Python loop runs over the bodies of the tree.
 The equations are those of Newton-Euler / d'Alembert with the body-level mass matrix and
 quadratic velocity vector of the floating frame of reference formulation (Shabana,
 Dynamics of Multibody Systems, ch. 5, reduced to the plane).
