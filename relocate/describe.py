@@ -24,6 +24,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import scipy.linalg
 
+from .inversion.normal_form import decoupling_matrix
 from .model import ElasticPart, FlexibleMultibodySystem, RigidPart
 from .outputs import geometric_gamma
 from .systems import ManipulatorSpec, resolve
@@ -34,6 +35,7 @@ __all__ = [
     "locked_frequencies",
     "free_frequencies",
     "describe",
+    "decoupling_ratio",
     "reference_convergence",
     "fidelity_table",
     "fidelity_summary",
@@ -237,7 +239,10 @@ def describe(spec) -> dict:
       (see locked_frequencies, free_frequencies)
     - ``gamma_geometric``: the Gamma of Eqs. (13)-(16) (paper Eq. (22) for the default
       serial preset) as a list of rows, or None with ``gamma_geometric_note`` for
-      systems that are not serial chains of revolute joints.
+      systems that are not serial chains of revolute joints
+    - ``decoupling_ratio_geometric``: det(H M^-1 B) of the geometric output over that of
+      the collocated one (Gamma = 0) at the start configuration (see decoupling_ratio);
+      None without a geometric Gamma
     """
     spec = _spec(spec)
     system = _build(spec)
@@ -258,11 +263,28 @@ def describe(spec) -> dict:
         "frequencies_free_hz": free_frequencies(system, q0).tolist(),
     }
     try:
-        out["gamma_geometric"] = geometric_gamma(system).tolist()
+        G = geometric_gamma(system)
     except ValueError as exc:
-        out["gamma_geometric"] = None
+        out["gamma_geometric"] = out["decoupling_ratio_geometric"] = None
         out["gamma_geometric_note"] = str(exc)
+    else:
+        out["gamma_geometric"] = G.tolist()
+        out["decoupling_ratio_geometric"] = decoupling_ratio(system, G, q0)
     return out
+
+
+def decoupling_ratio(system, Gamma, q) -> float:
+    """det(H M^-1 B) (Eq. (4)) of the output y = q_r + Gamma q_e over that of the
+    collocated output (Gamma = 0), both at the configuration q (f,).
+
+    0 means the output has lost the relative degree {2, ..., 2} of Eq. (4) there. For the
+    geometric Gamma (the linearized end-effector) it falls towards 0 as shape functions
+    are added: a joint torque does not accelerate the tip of a continuous beam at once.
+    """
+    q = np.asarray(q, float)
+    d = np.linalg.det(decoupling_matrix(system, Gamma, q)[0])
+    d0 = np.linalg.det(decoupling_matrix(system, np.zeros_like(Gamma), q)[0])
+    return float(d / d0)
 
 
 def _spec_source(spec) -> Callable[[], ManipulatorSpec]:

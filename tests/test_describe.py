@@ -15,12 +15,14 @@ import scipy.linalg
 
 from relocate import cli
 from relocate.describe import (
+    decoupling_ratio,
     describe,
     fidelity_markdown,
     fidelity_summary,
     fidelity_table,
     free_frequencies,
     locked_frequencies,
+    start_configuration,
 )
 from relocate.outputs import geometric_gamma
 from relocate.systems import load_spec, resolve
@@ -30,7 +32,7 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "two_link.yaml"
 GAMMA_PAPER = np.array([[25.779, 47.552, 0.0, 0.0], [13.500, 88.897, 32.316, 39.470]])
 JSON_KEYS = {"name", "total_mass", "masses", "bodies", "frequencies_locked_hz",
              "frequencies_free_hz", "gamma_geometric", "modes", "reduction", "elements",
-             "coordinates", "start_configuration"}
+             "coordinates", "start_configuration", "decoupling_ratio_geometric"}
 CLAMPED_FREE_BETA_L = np.array([1.8751040687, 4.6940911330])
 
 
@@ -127,6 +129,23 @@ def test_gamma_geometric_is_eq_22(serial_description, serial):
     assert np.all(np.abs(G[nz] / GAMMA_PAPER[nz] - 1) < 6e-3)
 
 
+@pytest.mark.parametrize("reduction", ["bare", "arm"])
+def test_geometric_output_tends_to_lose_relative_degree_with_more_modes(reduction):
+    """A torque at the joint does not accelerate the tip of a continuous beam at once, so
+    the decoupling matrix of the linearized end-effector output (geometric Gamma) tends to
+    singular as shape functions are added: det(H M^-1 B) relative to the collocated
+    output's falls by more than a factor 3 per added shape function (to ~5e-6 with 4)."""
+    ratios = []
+    for modes in (1, 2, 3, 4):
+        spec = resolve("serial", modes=modes, reduction=reduction)
+        system = spec.build()
+        q0, _ = start_configuration(system, spec)
+        ratios.append(decoupling_ratio(system, geometric_gamma(system), q0))
+    ratios = np.array(ratios)
+    assert np.all(ratios > 0) and np.all(ratios[1:] < ratios[:-1] / 3), ratios
+    assert ratios[-1] < 1e-5
+
+
 def test_describe_with_options_and_user_spec():
     d = describe(resolve("serial", modes=3, reduction="arm", elements=8))
     assert d["coordinates"]["n_e"] == 6 and d["reduction"] == "arm" and d["elements"] == 8
@@ -146,7 +165,8 @@ def test_describe_systems_outside_eq_10(tree, tree_spec):
     d = describe(tree_spec)
     assert d["start_configuration"]["q_r"] == [0.0, 0.0, 0.0]
     assert "zero joint coordinates" in d["start_configuration"]["source"]
-    assert d["gamma_geometric"] is None and "prismatic" in d["gamma_geometric_note"]
+    assert d["gamma_geometric"] is None and d["decoupling_ratio_geometric"] is None
+    assert "prismatic" in d["gamma_geometric_note"]
     assert len(d["frequencies_free_hz"]) == tree.n_e
     assert d["bodies"][0]["modes"] == [] and d["bodies"][0]["tip_values_at"] is None
     np.testing.assert_allclose(d["frequencies_locked_hz"],

@@ -112,4 +112,6 @@ def format_description(d: dict) -> str:
         lines.append("Geometric Gamma (Eqs. (13)-(16)):")
         for row in d["gamma_geometric"]:
             lines.append("  [" + " ".join(f"{v:9.3f}" for v in row) + " ]")
+        lines.append(f"  det(H M^-1 B) at the start, over the collocated output's: "
+                     f"{d['decoupling_ratio_geometric']:.3e} (0: no relative degree 2)")
     return "\n".join(lines)
