@@ -1,13 +1,14 @@
-"""Compiled (numba) kernel of the tree dynamics M(q), k(q, qd), g(q, qd) of Eq. (1).
+"""Compiled (numba) kernels of the tree dynamics M(q), k(q, qd), g(q, qd) of Eq. (1).
 
 The same recursion as the array code of ``FlexibleMultibodySystem._dynamics_numpy``
 (body frames from the ground outwards, then the floating-frame body matrices projected
 with the body Jacobians), written per batch member with scalar loops. A right-hand side
 of the swarm's batched integrator calls the dynamics of a few dozen small systems
-(f ~ 6-10) several hundred thousand times per optimisation; in array code every call
-costs ~0.4 ms of interpreter and dispatch overhead whatever the batch size, here a few
-microseconds per member (benchmarks/bench_model.py). The array code stays as the
-independent reference the tests compare this kernel with.
+(f ~ 6-13) several hundred thousand times per optimisation; in array code every call
+cost ~0.2-0.3 ms of interpreter and dispatch overhead whatever the batch size, here ~6 us
+for one state and under 1 us per state in batches (benchmarks/bench_model.py). The array
+code stays as the independent reference the tests compare this kernel with. The module
+also holds the positions-only kernel of a marked point (``tree_point_position``).
 
 The tree is passed as padded arrays (``TreeData``): per body its parent, joint kind,
 attachment on the parent and the shape integrals, zero-padded to the largest number of
