@@ -56,9 +56,16 @@ def test_installs_the_checkout_and_runs_as_non_root(docker):
     assert "useradd" in runs
     users = args_of(docker, "USER")
     assert users and users[-1] not in ("root", "0")
-    # the USER switch comes after the last RUN that installs (which needs root)
-    order = [w for w, _ in docker]
-    assert max(i for i, w in enumerate(order) if w == "RUN") < order.index("USER")
+    # the USER switch comes after the last RUN that installs or adds users (root's work);
+    # what runs after it (the kernels' compilation into the user's cache) runs as the user
+    installs = [i for i, (w, rest) in enumerate(docker)
+                if w == "RUN" and re.search(r"pip install|useradd|apt-get", rest)]
+    first_user = next(i for i, (w, _) in enumerate(docker) if w == "USER")
+    assert installs and max(installs) < first_user
+    # ... into a cache the user owns
+    assert any(w == "RUN" and "s.dynamics" in rest for w, rest in docker[first_user:])
+    env = " ".join(args_of(docker, "ENV"))
+    assert re.search(r"NUMBA_CACHE_DIR=/home/relocate/", env)
 
 
 def test_expose_healthcheck_and_cmd(docker):
