@@ -106,6 +106,9 @@ def tree_dynamics(data: TreeData, q, qd):
 @numba.njit(cache=True)
 def _dynamics(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1,
               Mt, Mee, G0, Gs, K, D, grav, M, k, g):  # pragma: no cover - compiled
+    # Every frame angle is linear in q (joint angles plus slopes Psi q_e of the parents),
+    # so the local angular accelerations vanish and only the frames' origins carry local
+    # accelerations aR, as in the array code.
     nB, f = q.shape
     nb = parent.shape[0]
     nmax = C1.shape[2]
