@@ -327,11 +327,10 @@ def tree_point_position(data: TreeData, q, body: int, p0, S):
     """Position (B, 2) of the material point p0 + S q_e(body) of ``body`` (S: 2 x n_body),
     the positions-only part of the frame recursion."""
     q = np.ascontiguousarray(q, dtype=float)
-    Sp = np.zeros((2, data.C1.shape[2]))
-    Sp[:, :S.shape[1]] = S
     out = np.empty((q.shape[0], 2))
     _point_position(q, data.parent, data.prismatic, data.angle, data.axis, data.at, data.S,
-                    data.Psi, data.e0, data.n, int(body), np.asarray(p0, float), Sp, out)
+                    data.Psi, data.e0, data.n, int(body), np.asarray(p0, float),
+                    np.ascontiguousarray(S, dtype=float), out)
     return out
 
 

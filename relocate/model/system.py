@@ -22,6 +22,7 @@ Dynamics of Multibody Systems, ch. 5, reduced to the plane).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,13 +161,17 @@ class FlexibleMultibodySystem:
             self._D[sl, sl] = b.integrals.D
         self._point_cache: dict = {}
         self._eyes = [np.eye(b.n_modes) for b in bodies]
-        self._tree = None  # packed arrays of the compiled kernel, built on first use
         self._B = np.zeros((self.f, self.m))
         for c, i in enumerate(self.actuated):
             self._B[i, c] = 1.0
         self._B.setflags(write=False)
 
     # ------------------------------------------------------------------ helpers
+    @functools.cached_property
+    def _tree_data(self):
+        """The packed arrays of the compiled kernels (relocate.model._kernels)."""
+        return tree_data(self)
+
     @property
     def r_slice(self) -> slice:
         return slice(0, self.n_r)
@@ -269,9 +274,7 @@ class FlexibleMultibodySystem:
         of relocate.model._kernels (the recursion of ``_dynamics_numpy``, per member).
         """
         q, qd, single = self._batch(q, qd)
-        if self._tree is None:
-            self._tree = tree_data(self)
-        M, k, g = tree_dynamics(self._tree, q, qd)
+        M, k, g = tree_dynamics(self._tree_data, q, qd)
         if single:
             return M[0], k[0], g[0]
         return M, k, g
@@ -372,9 +375,7 @@ class FlexibleMultibodySystem:
         kernel: for observers that sample r along many states."""
         q, _, single = self._batch(q)
         mp, S, _ = self._marked(name)
-        if self._tree is None:
-            self._tree = tree_data(self)
-        r = tree_point_position(self._tree, q, mp.body, (mp.x, mp.y), S)
+        r = tree_point_position(self._tree_data, q, mp.body, (mp.x, mp.y), S)
         return r[0] if single else r
 
     def frame(self, q, qd=None, body: int = 0):
