@@ -330,6 +330,16 @@ class ConstrainedSystem:
         return qd[0] if single else qd
 
     # ------------------------------------------------------------------- dynamics
+    def _loaded(self, q, qd, u):
+        """``M`` (B, f, f), the constraint kinematics, ``g - k + B u`` (B, f) and whether a
+        single state was given: what both forms of Eq. (25) start from."""
+        q, qd, single = FlexibleMultibodySystem._batch(q, qd)
+        M, k, g = self.tree.dynamics(q, qd)
+        rhs = g - k
+        if u is not None:
+            rhs = rhs + np.atleast_2d(np.asarray(u, float)) @ self.tree.input_matrix().T
+        return M, self.constraints(q, qd), rhs, single
+
     def accelerations(self, q, qd, u=None):
         """qdd and the reactions lambda of the index-reduced DAE: Eq. (25a) with the
         constraints on acceleration level, Eq. (27),
@@ -338,13 +348,8 @@ class ConstrainedSystem:
 
         Returns ``(qdd (B, f), lam (B, n_c))`` (unbatched for a single state).
         """
-        q, qd, single = FlexibleMultibodySystem._batch(q, qd)
-        nB, f = q.shape
-        M, k, g = self.tree.dynamics(q, qd)
-        ck = self.constraints(q, qd)
-        rhs = g - k
-        if u is not None:
-            rhs = rhs + np.atleast_2d(np.asarray(u, float)) @ self.tree.input_matrix().T
+        M, ck, rhs, single = self._loaded(q, qd, u)
+        nB, f = rhs.shape
         nc = self.n_c
         A = np.zeros((nB, f + nc, f + nc))
         A[:, :f, :f] = M
@@ -365,12 +370,7 @@ class ConstrainedSystem:
 
         Same result as ``accelerations`` (the augmented system) up to rounding.
         """
-        q, qd, single = FlexibleMultibodySystem._batch(q, qd)
-        M, k, g = self.tree.dynamics(q, qd)
-        ck = self.constraints(q, qd)
-        rhs = g - k
-        if u is not None:
-            rhs = rhs + np.atleast_2d(np.asarray(u, float)) @ self.tree.input_matrix().T
+        M, ck, rhs, single = self._loaded(q, qd, u)
         nc = self.n_c
         Q, R = np.linalg.qr(ck.C.transpose(0, 2, 1), mode="complete")
         Q1, Jr, R1 = Q[:, :, :nc], Q[:, :, nc:], R[:, :nc, :]
