@@ -4,13 +4,15 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .model import FlexibleMultibodySystem
 
-__all__ = ["LinearOutput", "geometric_gamma", "serial_chain", "gamma_mask"]
+__all__ = ["LinearOutput", "geometric_gamma", "serial_chain", "gamma_mask", "read_output_file"]
 
 
 def serial_chain(system: FlexibleMultibodySystem) -> list[int]:
@@ -103,3 +105,16 @@ class LinearOutput:
         if self.batched:
             return qr + np.einsum("pij,pj->pi", self.Gamma, qe)
         return qr + qe @ self.Gamma.T
+
+
+def read_output_file(path) -> dict:
+    """The parsed JSON of an output file (``{"gamma": ...}``, ``{"weights": ...}``), or a
+    FileNotFoundError / ValueError with a one-line message; the caller checks its form."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no such output file: {path}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    return data

@@ -46,10 +46,8 @@ The library never prints; tolerances are stated where they are set.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_bvp
@@ -65,6 +63,7 @@ from .inversion.servo import (
 )
 from .model.constraints import AssemblyError, SingularConstraintError
 from .model.system import MarkedPoint
+from .outputs import read_output_file
 from .parallel import deformed_closure, parallel_trajectories
 from .parallel_objective import ServoFamily
 from .simulate_parallel import (
@@ -967,13 +966,7 @@ def parallel_output_from_file(path) -> dict:
     """An output from a JSON file: ``{"weights": [...]}`` (Eq. (57)) or
     ``{"gamma": [[...]]}`` (Eq. (34)); ValueError / FileNotFoundError with a one-line
     message."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"no such output file: {path}") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    data = read_output_file(path)
     if not isinstance(data, dict) or len({"weights", "gamma"} & set(data)) != 1:
         raise ValueError(f'{path}: expected an object {{"weights": [...]}} or '
                          '{"gamma": [[...], [...]]}')

@@ -4,7 +4,6 @@ an optional verification simulation (feedforward + joint PID, paper Sec. 4)."""
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -14,7 +13,7 @@ from ..cases import inversion_columns
 from ..inversion.classical import classical_inversion
 from ..inversion.normal_form import check_gamma
 from ..inversion.stable import STABLE_TOL, stable_inversion
-from ..outputs import geometric_gamma
+from ..outputs import geometric_gamma, read_output_file
 from ..report import plot_errors, write_csv, write_json
 from ..simulate import PID_BANDWIDTH_HZ, path_errors, simulate
 from ..systems import resolve
@@ -84,12 +83,7 @@ def load_gamma(choice: str, system) -> tuple[np.ndarray, str]:
     path = Path(choice)
     if path.suffix != ".json":
         raise ValueError(f"--output must be rigid, geometric or a .json file, not {choice!r}")
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"no such output file: {choice}") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{choice}: not valid JSON ({exc})") from None
+    data = read_output_file(path)
     if not isinstance(data, dict) or "gamma" not in data:
         raise ValueError(f'{choice}: expected an object {{"gamma": [[...], [...]]}}')
     try:
