@@ -17,6 +17,8 @@ import httpx
 import numpy as np
 import pytest
 
+from relocate.jobs import JobStore
+
 #: requests small enough for the API tests (the real task, 8-12 particles, 3-6 iterations)
 SMALL = {"kind": "optimize", "system": "serial",
          "options": {"particles": 12, "iterations": 4, "seed": 3}}
@@ -24,6 +26,14 @@ SMALL = {"kind": "optimize", "system": "serial",
 
 class SmallCancelled(Exception):
     """The small task's cancellation."""
+
+
+@pytest.fixture
+def store(tmp_path):
+    """A fresh job store in the test's temporary folder, closed afterwards."""
+    s = JobStore(tmp_path / "jobs.db")
+    yield s
+    s.close()
 
 
 def random_search(request, workdir, progress=None, should_cancel=None, delay=0.02):

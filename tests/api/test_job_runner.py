@@ -25,13 +25,6 @@ def wait_for(predicate, timeout=10.0, step=0.01):
     raise AssertionError("condition not reached in time")
 
 
-@pytest.fixture
-def store(tmp_path):
-    s = JobStore(tmp_path / "jobs.db")
-    yield s
-    s.close()
-
-
 def finished(store, job_id):
     return lambda: store.get(job_id).status in (JobStatus.succeeded, JobStatus.failed,
                                                 JobStatus.cancelled)

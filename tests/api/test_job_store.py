@@ -18,13 +18,6 @@ from relocate.jobs import store as store_module
 REQUEST = {"kind": "optimize", "system": "serial", "options": {"particles": 3}}
 
 
-@pytest.fixture
-def store(tmp_path):
-    s = JobStore(tmp_path / "jobs.db")
-    yield s
-    s.close()
-
-
 def test_wal_mode_and_schema_version(store, tmp_path):
     assert store.schema_version == SCHEMA_VERSION
     db = sqlite3.connect(tmp_path / "jobs.db")
