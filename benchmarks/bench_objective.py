@@ -71,6 +71,9 @@ def main():
           f"candidates/s ({t_ref:.1f} s)")
     print(f"(b) batched engine (RK45 per-candidate control, rtol {obj.settings['rtol']:g}): "
           f"{len(p) / t_bat:8.2f} candidates/s ({t_bat:.2f} s)")
+    print(f"    {crit.nfev} right-hand-side calls of the whole batch, "
+          f"{t_bat / crit.nfev * 1e3:.3f} ms of the evaluation per call (RK45: 6 calls per "
+          f"step attempt, so the stiffest candidate took about {crit.nfev // 6} attempts)")
     print(f"    ratio batched / reference: {t_ref / t_bat:.1f}")
     print(f"    largest relative difference of f on {ok.sum()} feasible candidates: {rel:.2e}")
 
