@@ -303,7 +303,12 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
     rest configurations (servo_zero_dynamics_matrix), as real left Schur bases
     (relocate.inversion.stable.boundary_matrices, shared with the serial stable
     inversion). States are block-scaled by the quasi-static elastic response, as in
-    relocate.inversion.stable, so ``tol`` is a relative accuracy of the elastic motion.
+    relocate.inversion.stable, so ``tol`` is a relative accuracy of the elastic motion,
+    and that response q_e = -A21^-1 b(t) (with its time derivative) is the initial guess:
+    from a zero guess the first Newton iterates leave the bounded region once the stiff
+    zero-dynamics eigenvalues are far beyond the mesh (14 long-arm shape functions,
+    eigenvalues to ~-8e4 1/s on the 1 ms mesh), and the guess also saves iterations for the
+    default 6 (4.3 s instead of 6.7 s for P4's inverse).
 
     Parameters
     ----------
@@ -359,8 +364,9 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
     try:
         b = F(mesh, np.zeros((mesh.size, n)))[:, ni:]
         qs = -np.linalg.solve(A0[ni:, :ni], b.T).T
+        qsd = np.gradient(qs, mesh, axis=0)
         s_qe = float(np.abs(qs).max())
-        s_qed = float(np.abs(np.gradient(qs, mesh, axis=0)).max())
+        s_qed = float(np.abs(qsd).max())
     except _NUMERIC_ERRORS as exc:
         return failed(f"Eq. (54) cannot be evaluated along the trajectory at q_e = 0: {exc}")
     if not (s_qe > 0 and s_qed > 0):
@@ -369,6 +375,7 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
     info["scale"] = [s_qe, s_qed]
     W0s, WTs = W0 * s[None, :], WT * s[None, :]
     k0 = W0.shape[0]
+    z_guess = (np.concatenate([qs, qsd], axis=1) / s).T
     Ja = np.vstack([W0s, np.zeros((n - k0, n))])
     Jb = np.vstack([np.zeros((k0, n)), WTs])
     nfev = [0]
@@ -406,7 +413,7 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
 
     try:
         with np.errstate(all="ignore"):
-            sol = solve_bvp(fun, bc, mesh, np.zeros((n, mesh.size)), fun_jac=fun_jac,
+            sol = solve_bvp(fun, bc, mesh, z_guess, fun_jac=fun_jac,
                             bc_jac=bc_jac, tol=tol, bc_tol=tol, max_nodes=max_nodes)
     except _Abort as exc:
         return failed(f"solve_bvp: {exc}")

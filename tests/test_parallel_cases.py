@@ -131,6 +131,23 @@ def test_p3_error_is_the_approximation_of_the_linear_output(p3, p4):
     assert p4.inverse.info["residual_ends"] < RESIDUAL  # position level at 0 and T
 
 
+def test_p4_stable_inversion_converges_under_mode_refinement(p4):
+    """The servo BVP with 14 long-arm shape functions (zero-dynamics eigenvalues down to
+    about -8e4 1/s on the 1 ms mesh) still solves, and its u_d agrees with the default
+    6 shape functions' to 1e-4 of the peak force (measured: 6e-5 N of 6.6 N)."""
+    from relocate.parallel_cases import invert_parallel
+    from relocate.systems.parallel import parallel_spec
+
+    fine = invert_parallel(ParallelProblem.build(parallel_spec(14, 3)), "exact", "stable",
+                           approach="servo")
+    assert fine.ok, fine.message
+    assert np.max(fine.e_abs) < 1e-9
+    coarse = p4.inverse
+    assert np.array_equal(coarse.t, fine.t)
+    peak = np.abs(fine.u).max()
+    assert np.abs(coarse.u - fine.u).max() < 1e-4 * peak
+
+
 def test_constraint_residuals_along_every_trajectory(runs):
     for name, run in runs.items():
         inv, sim = run.inverse, run.simulation
