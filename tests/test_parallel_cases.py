@@ -131,6 +131,19 @@ def test_p3_error_is_the_approximation_of_the_linear_output(p3, p4):
     assert p4.inverse.info["residual_ends"] < RESIDUAL  # position level at 0 and T
 
 
+def test_exact_output_forward_integration_diverges(problem, p4):
+    """The verdict of P4's zero dynamics, seen by the other method: forward integration
+    of Eq. (54) for the exact output runs away within a few time constants of the largest
+    unstable eigenvalue after the motion starts, and says so (``diverged``)."""
+    from relocate.parallel_cases import invert_parallel
+
+    r = invert_parallel(problem, "exact", "classical", approach="servo")
+    assert r.status == "diverged", r.message
+    t_stop = r.info["t_stop"]
+    t0, rate = problem.trajectory.t0, p4.summary["margin"]
+    assert t0 < t_stop < t0 + 50.0 / rate
+
+
 def test_p4_stable_inversion_converges_under_mode_refinement(p4):
     """The servo BVP with 14 long-arm shape functions (zero-dynamics eigenvalues down to
     about -8e4 1/s on the 1 ms mesh) still solves, and its u_d agrees with the default

@@ -526,8 +526,10 @@ class ServoConstraintInversion:
 
         Returns
         -------
-        ServoResult; an unbounded or failing integration is returned with status
-        ``diverged`` / ``failed`` and a message, not raised.
+        ServoResult; an unbounded integration (|q_e| beyond the bound, or the step size
+        collapsing before the end) is returned with status ``diverged`` and the time it
+        stopped in ``info["t_stop"]``, a failing one with ``failed``, each with a message,
+        not raised.
         """
         horizon = getattr(self.trajectory, "horizon", 1.6)
         if t_eval is None:
@@ -542,7 +544,7 @@ class ServoConstraintInversion:
 
         blowup.terminal = True
         t_start = time.perf_counter()
-        status, message = "ok", ""
+        status, message, t_stop = "ok", "", None
         try:
             with np.errstate(all="ignore"):
                 sol = solve_ivp(self.internal_dynamics, t_span, x0, method=method,
@@ -550,9 +552,15 @@ class ServoConstraintInversion:
                                 dense_output=True, events=blowup, max_step=max_step,
                                 first_step=first_step)
             if sol.status == 1:
-                status = "diverged"
+                status, t_stop = "diverged", float(sol.t_events[0][0])
                 message = f"internal dynamics unbounded: |q_e| > {divergence_bound:g} at " \
-                          f"t = {sol.t_events[0][0]:.4g} s"
+                          f"t = {t_stop:.4g} s"
+            elif sol.status != 0 and sol.t.size and sol.t[-1] < t_span[1]:
+                # the step size collapsed before the end: the internal dynamics run away
+                # (a non-minimum-phase output) or the model turned singular on the way
+                status, t_stop = "diverged", float(sol.t[-1])
+                message = f"integrator stopped at t = {t_stop:.4g} s with |q_e| = " \
+                          f"{np.abs(sol.y[:n_i, -1]).max():.3g}: {sol.message}"
             elif sol.status != 0:
                 status, message = "failed", sol.message
         except (AssemblyError, ValueError, np.linalg.LinAlgError) as exc:
@@ -567,7 +575,8 @@ class ServoConstraintInversion:
                 self.trajectory(t_eval)[0], self.trajectory(t_eval)[0],
                 nan((nT, 2), np.nan), nan(nT, np.inf), nan(nT, np.nan), nan(nT, np.nan),
                 nan(nT, np.nan), self.weights.copy(), status, message, sol,
-                {"elapsed": elapsed, "rtol": rtol, "atol": atol, "method": method})
+                {"elapsed": elapsed, "rtol": rtol, "atol": atol, "method": method,
+                 "t_stop": t_stop})
         result = self.along(sol.t, sol.y.T)
         result.sol = sol
         result.info.update({"elapsed": elapsed, "rtol": rtol, "atol": atol, "method": method,
