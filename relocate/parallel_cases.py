@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_bvp
 
-from .inversion.classical import TrajectoryResultStatus
+from .inversion.classical import TrajectoryResultStatus, classical_inversion
 from .inversion.minimal import MinimalCoordinates, parallel_minimal
 from .inversion.servo import (
     OutputKinematics,
@@ -563,64 +563,6 @@ def _grid(T, dt):
     return np.linspace(0.0, T, int(round(T / dt)) + 1)
 
 
-def _transform_classical(mc, G, trajectory, t_eval, rtol, atol):
-    """Classical inversion of Eq. (9) on the minimal form: a thin adapter of
-    relocate.inversion.classical (its right-hand side internal_rhs and
-    evaluate_inverse_model) with a small first step (1e-4 s). At rest the right-hand side
-    vanishes, and the automatic first step of solve_ivp then jumps across the rest phase
-    into states where the loop cannot be closed (Newton of Eq. (26)-(29) fails); such
-    evaluations give NaN, which rejects the step, instead of an exception."""
-    from scipy.integrate import solve_ivp
-
-    from .inversion.classical import (
-        DIVERGENCE_BOUND,
-        InversionResult,
-        evaluate_inverse_model,
-        internal_rhs,
-    )
-
-    f = internal_rhs(mc, G, trajectory)
-    n_e = mc.n_e
-    T = float(trajectory.horizon)
-
-    def rhs(t, x):
-        try:
-            return f(t, x)
-        except _NUMERIC_ERRORS:
-            return np.full(np.shape(x), np.nan)
-
-    def blowup(t, x):
-        return DIVERGENCE_BOUND - np.max(np.abs(x[:n_e])) if np.all(np.isfinite(x)) else -1.0
-
-    blowup.terminal = True
-
-    def failed(status, message, tb=None):
-        nT = len(t_eval)
-        y, yd, ydd = trajectory(t_eval)
-        return InversionResult(t_eval, np.full((nT, mc.f), np.nan),
-                               np.full((nT, mc.f), np.nan), np.full((nT, mc.n_r), np.nan),
-                               y, yd, ydd, G, "classical", status=status, message=message,
-                               t_blowup=tb)
-
-    with np.errstate(all="ignore"):
-        sol = solve_ivp(rhs, (0.0, T), np.zeros(2 * n_e), method="DOP853", t_eval=t_eval,
-                        rtol=rtol, atol=atol, events=blowup, vectorized=True,
-                        first_step=1e-4)
-    if sol.status == 1:
-        tb = float(sol.t_events[0][0])
-        return failed("diverged", f"internal dynamics unbounded: |q_e| reached "
-                      f"{DIVERGENCE_BOUND} at t = {tb:.4g} s", tb)
-    if sol.status != 0:
-        return failed("failed", sol.message)
-    try:
-        return evaluate_inverse_model(mc, G, trajectory, sol.t, sol.y[:n_e].T,
-                                      sol.y[n_e:].T, "classical",
-                                      info={"rtol": rtol, "atol": atol,
-                                            "integrator": "DOP853", "nfev": int(sol.nfev)})
-    except _NUMERIC_ERRORS as exc:
-        return failed("failed", str(exc))
-
-
 def invert_parallel(problem: ParallelProblem | None = None, output="rigid",
                     method: str = "classical", approach: str | None = None, *,
                     rtol: float = SERVO_CASE_RTOL, atol: float = SERVO_CASE_ATOL,
@@ -704,7 +646,10 @@ def invert_parallel(problem: ParallelProblem | None = None, output="rigid",
         mc = pb.minimal
         zd = analyze(mc, G, pb.rest_outputs())
         if method == "classical":
-            r = _transform_classical(mc, G, pb.rigid_trajectory, tf, rtol, atol)
+            # a small first step: from rest the automatic one jumps across the rest phase
+            # into states where the loop cannot be closed (Newton of Eq. (26)-(29) fails)
+            r = classical_inversion(mc, G, pb.rigid_trajectory, t_eval=tf, rtol=rtol,
+                                    atol=atol, first_step=1e-4)
         else:
             r = stable_inversion(mc, G, pb.rigid_trajectory, tol=tol, t_eval=tf)
         info = dict(r.info)

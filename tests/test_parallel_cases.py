@@ -191,6 +191,24 @@ def test_servo_and_transform_give_the_same_u_d(problem, rng):
     np.testing.assert_allclose(q, mc.independent_of(st.q), atol=1e-12)
 
 
+def test_forward_integration_of_both_approaches_agrees(problem):
+    """One output, Eq. (34) with Gamma(w = 0), inverted forward in time twice along the
+    whole trajectory: as servo-constraint (Eq. (54), Radau) and in the normal form of the
+    minimal model (Eq. (9), DOP853), both at rtol 1e-8. The feedforward agrees to 1e-6 of
+    the peak force (measured 7e-8), the motion to 1e-8 (measured 8e-11), and the loop
+    stays closed along the minimal model's trajectory."""
+    from relocate.parallel_cases import invert_parallel
+
+    out = {"gamma": parallel_gamma(problem.system, 0.0).tolist()}
+    tr = invert_parallel(problem, out, "classical", approach="transform")
+    servo = invert_parallel(problem, out, "classical", approach="servo")
+    assert tr.ok and servo.ok, (tr.message, servo.message)
+    assert np.array_equal(tr.t, servo.t)
+    np.testing.assert_allclose(tr.u, servo.u, rtol=0, atol=1e-6 * np.abs(servo.u).max())
+    np.testing.assert_allclose(tr.q, servo.q, rtol=0, atol=1e-8)
+    assert np.max(tr.loop_residual) < RESIDUAL
+
+
 def test_geometric_gamma_includes_the_chord_rotation(problem):
     """Gamma_2 = Phi / l = v_s / x_s + Phi^s / l, and its zero dynamics are those of the
     exact output w = 1 of Eq. (57)."""

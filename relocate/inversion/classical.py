@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..model.constraints import AssemblyError, SingularConstraintError
 from .normal_form import SingularDecouplingError, check_gamma, inverse_model
 
 __all__ = ["InversionResult", "TrajectoryResultStatus", "classical_inversion", "internal_rhs",
@@ -22,6 +23,11 @@ __all__ = ["InversionResult", "TrajectoryResultStatus", "classical_inversion", "
 #: as diverged; 1.0 corresponds to tip deflections of metres for the presets, orders of
 #: magnitude beyond any bounded solution (|q_e| ~ 1e-3 .. 1e-2).
 DIVERGENCE_BOUND = 1.0
+
+#: errors of a model evaluation at a state where it has no solution (a minimal-coordinate
+#: model whose loop cannot be closed there, a singular system): the right-hand side is
+#: NaN there, which makes the integrator reject the step, and the result says why
+_EVALUATION_ERRORS = (AssemblyError, SingularConstraintError, np.linalg.LinAlgError)
 
 
 class TrajectoryResultStatus:
@@ -107,6 +113,7 @@ def evaluate_inverse_model(system, Gamma, trajectory, t, qe, qed, method: str,
 
 def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float = 1e-8,
                         atol: float = 1e-11, method: str = "DOP853",
+                        first_step: float | None = None,
                         bound: float = DIVERGENCE_BOUND) -> InversionResult:
     """Classical inversion along ``trajectory`` on [0, horizon] from rest (q_e = 0).
 
@@ -120,12 +127,20 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
         units ~ 1e-3)
     method : solve_ivp method; DOP853 (explicit) suits the moderately stiff internal
         dynamics of minimum-phase outputs, use ``Radau`` for very stiff ones
+    first_step : initial step (s; default: solve_ivp's choice). At rest the right-hand
+        side vanishes and the automatic first step can jump across the rest phase; a
+        model that cannot be evaluated everywhere (the minimal coordinates of a closed
+        loop) wants a small one
     bound : divergence bound on |q_e|_inf
 
     Returns
     -------
     InversionResult, with status ``diverged`` (and ``t_blowup``) when the internal
-    dynamics grow without bound, ``singular_decoupling`` when Eq. (4) is singular.
+    dynamics grow without bound or the step size collapses before the horizon,
+    ``singular_decoupling`` when Eq. (4) is singular at the start, ``failed`` (with the
+    reason) when the integrator or the model fails otherwise. States where the model
+    cannot be evaluated (``_EVALUATION_ERRORS``) give a NaN right-hand side, which the
+    integrator rejects, instead of an exception.
     """
     G = check_gamma(system, Gamma)
     T = trajectory.horizon
@@ -136,7 +151,13 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
         inverse_model(system, G, y0, yd0, ydd0, np.zeros((1, n_e)), np.zeros((1, n_e)))
     except SingularDecouplingError as exc:
         return _failed(system, G, trajectory, t_eval, "singular_decoupling", str(exc))
-    f = internal_rhs(system, G, trajectory)
+    f_model = internal_rhs(system, G, trajectory)
+
+    def f(t, x):
+        try:
+            return f_model(t, x)
+        except _EVALUATION_ERRORS:
+            return np.full(np.shape(x), np.nan)
 
     def blowup(t, x):
         return bound - np.max(np.abs(x[:n_e])) if np.all(np.isfinite(x)) else -1.0
@@ -146,7 +167,7 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
     with np.errstate(all="ignore"):
         try:
             sol = solve_ivp(f, (0.0, T), x0, method=method, t_eval=t_eval, rtol=rtol,
-                            atol=atol, events=blowup, vectorized=True)
+                            atol=atol, events=blowup, vectorized=True, first_step=first_step)
         except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
             return _failed(system, G, trajectory, t_eval, "failed", f"integration failed: {exc}")
     info = {"rtol": rtol, "atol": atol, "integrator": method, "nfev": int(sol.nfev)}
@@ -161,7 +182,12 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
     if sol.status < 0:
         return _failed(system, G, trajectory, t_eval, "failed", sol.message)
     qe, qed = sol.y[:n_e].T, sol.y[n_e:].T
-    return evaluate_inverse_model(system, G, trajectory, sol.t, qe, qed, "classical", info=info)
+    try:
+        return evaluate_inverse_model(system, G, trajectory, sol.t, qe, qed, "classical",
+                                      info=info)
+    except _EVALUATION_ERRORS as exc:
+        return _failed(system, G, trajectory, t_eval, "failed",
+                       f"the inverse model cannot be evaluated along the solution: {exc}")
 
 
 def _failed(system, G, trajectory, t, status, message) -> InversionResult:
