@@ -304,6 +304,18 @@ def test_api_optimize_weights_through_run_task(tmp_path):
         assert (tmp_path / name).stat().st_size > 0, name
 
 
+def test_cli_optimize_weights_prints_the_weights(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["optimize", "parallel", "--parameters", "weights", "--particles", "2",
+               "--iters", "1", "--seed", "0", "--out", str(out), "--quiet"])
+    printed = capsys.readouterr().out
+    assert rc == 0, printed
+    saved = json.loads((out / "result.json").read_text())
+    shown = json.loads(printed.split("weights (secant frame) =")[1].splitlines()[0])
+    assert shown == [round(w, 4) for w in saved["weights"]]
+    assert f"best f = {saved['best_cost'] * 1e3:.4f} mm" in printed
+
+
 def test_cli_invert_parallel_csv_columns_in_order(tmp_path, capsys):
     out_csv, out_json = tmp_path / "p1.csv", tmp_path / "p1.json"
     rc = main(["invert", "parallel", "--output", "rigid", "--method", "classical",

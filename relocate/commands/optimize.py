@@ -77,11 +77,14 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    G = result["gamma"]
     print(f"best f = {result['best_cost'] * 1e3:.4f} mm ({result['verdict']}, largest Re of the "
           f"zero dynamics {result['margin']:.4g} 1/s) after {result['iterations_run']} "
           f"iterations, {result['seconds']:.1f} s")
-    print("Gamma =", json.dumps([[round(x, 4) for x in row] for row in G]))
+    if "weights" in result:  # the parallel manipulator's Eq. (57)
+        print(f"weights ({result['frame']} frame) =",
+              json.dumps([round(x, 4) for x in result["weights"]]))
+    else:
+        print("Gamma =", json.dumps([[round(x, 4) for x in row] for row in result["gamma"]]))
     print(f"written: {args.out}/result.json, history.csv, convergence.png, error.png, "
           "eigenvalues.png")
     return 0
