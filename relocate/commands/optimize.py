@@ -47,10 +47,15 @@ def run(args) -> int:
     """Run the optimisation and print a summary; returns the exit code."""
     from tqdm import tqdm
 
+    from ..systems import PRESETS, resolve
     from ..tasks import Cancelled, run_task, validate_request
 
+    # a spec file is read here and goes into the request as data (run_task takes preset
+    # names or inline specs only: the API must not open paths)
+    system = (args.system if args.system in PRESETS
+              else resolve(args.system).model_dump(mode="json"))
     request = {
-        "kind": "optimize", "system": args.system, "modes": args.modes,
+        "kind": "optimize", "system": system, "modes": args.modes,
         "reduction": args.reduction, "parameters": args.parameters,
         "bounds": None if args.bounds is None else {"relative": args.bounds},
         "options": {"particles": args.particles, "iterations": args.iters, "seed": args.seed,
