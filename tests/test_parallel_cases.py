@@ -103,7 +103,9 @@ def test_p2_minimum_phase_and_better_than_p1(p1, p2):
     "stability boundary of the zero dynamics (a pair near 100 rad/s crossing the "
     "imaginary axis; nearby a real eigenvalue passes through infinity, spectral radius "
     "~1e4 1/s at the optimum) caps w1 ~ 0.89, w2 ~ 0.76 within [-1, 1], leaving part of "
-    "the first two shape functions' deflection in the error (paper: 12 mm -> 0.6 mm)."))
+    "the first two shape functions' deflection in the error (paper: 12 mm -> 0.6 mm). "
+    "The factor grows with the end-effector mass: 60 x 25 particles give 7.2x with the "
+    "preset's 0.30 kg, 9.6x with 0.60 kg (examples/parallel_heavy_tip.yaml)."))
 def test_p2_ten_times_better_than_p1(p1, p2):
     assert p2.summary["max_e_abs_m"] * 10 <= p1.summary["max_e_abs_m"]
 
