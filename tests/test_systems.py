@@ -158,3 +158,21 @@ def test_default_ground_joint_builds():
         "end_effector": {"body": "arm"},
     })
     assert spec.build().joints[0].at == (0.0, 0.0)
+
+
+def test_heavy_tip_example_is_the_parallel_preset_but_for_the_end_effector():
+    """examples/parallel_heavy_tip.yaml, compared in the README with the preset, differs
+    from it only in rigid C's mass and inertia (both doubled)."""
+    heavy = load_spec(EXAMPLE.parent / "parallel_heavy_tip.yaml").model_dump(mode="json")
+    base = preset("parallel").model_dump(mode="json")
+    tip_h, tip_b = heavy["bodies"][2]["parts"].pop(), base["bodies"][2]["parts"].pop()
+    assert (tip_h["mass"], tip_h["inertia"]) == (2 * tip_b["mass"], 2 * tip_b["inertia"])
+    assert {k: v for k, v in tip_h.items() if k not in ("mass", "inertia")} == \
+        {k: v for k, v in tip_b.items() if k not in ("mass", "inertia")}
+    for d in (heavy, base):
+        d.pop("name")
+    th, tb = heavy.pop("trajectory"), base.pop("trajectory")
+    for key in ("start", "end"):  # the file writes the preset's points to 1e-16
+        assert th.pop(key) == pytest.approx(tb.pop(key), abs=1e-15)
+    assert th == tb
+    assert heavy == base
