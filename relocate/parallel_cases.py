@@ -304,7 +304,8 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
     (relocate.inversion.stable.boundary_matrices, shared with the serial stable
     inversion). States are block-scaled by the quasi-static elastic response, as in
     relocate.inversion.stable, so ``tol`` is a relative accuracy of the elastic motion,
-    and that response q_e = -A21^-1 b(t) (with its time derivative) is the initial guess:
+    and that response q_e = -A21^-1 b(t) (with its time derivative,
+    relocate.inversion.stable.quasi_static_motion) is the initial guess:
     from a zero guess the first Newton iterates leave the bounded region once the stiff
     zero-dynamics eigenvalues are far beyond the mesh (14 long-arm shape functions,
     eigenvalues to ~-8e4 1/s on the 1 ms mesh), and the guess also saves iterations for the
@@ -327,7 +328,7 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
     residual, nodes, iterations, the eigenvalue counts, scale, seconds and
     ``residual_ends`` (max |xi| at t = 0 and t = horizon).
     """
-    from .inversion.stable import boundary_matrices
+    from .inversion.stable import boundary_matrices, quasi_static_motion
 
     t_start = time.perf_counter()
     T = float(inv.trajectory.horizon)
@@ -363,19 +364,14 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
     # block scales from the quasi-static elastic response q_e = -A21^-1 b(t)
     try:
         b = F(mesh, np.zeros((mesh.size, n)))[:, ni:]
-        qs = -np.linalg.solve(A0[ni:, :ni], b.T).T
-        qsd = np.gradient(qs, mesh, axis=0)
-        s_qe = float(np.abs(qs).max())
-        s_qed = float(np.abs(qsd).max())
     except _NUMERIC_ERRORS as exc:
         return failed(f"Eq. (54) cannot be evaluated along the trajectory at q_e = 0: {exc}")
-    if not (s_qe > 0 and s_qed > 0):
-        s_qe = s_qed = 1.0
+    x_qs, s_qe, s_qed = quasi_static_motion(b, np.asarray(A0), mesh)
     s = np.concatenate([np.full(ni, s_qe), np.full(ni, s_qed)])
     info["scale"] = [s_qe, s_qed]
     W0s, WTs = W0 * s[None, :], WT * s[None, :]
     k0 = W0.shape[0]
-    z_guess = (np.concatenate([qs, qsd], axis=1) / s).T
+    z_guess = (x_qs / s).T
     Ja = np.vstack([W0s, np.zeros((n - k0, n))])
     Jb = np.vstack([np.zeros((k0, n)), WTs])
     nfev = [0]

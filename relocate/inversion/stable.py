@@ -31,6 +31,13 @@ control) with
   so that ``tol``, which bounds the collocation residual relative to ``1 + |z'|``, is a
   relative accuracy of the elastic motion rather than an absolute one in mixed units.
 
+The direct solve starts from q_e = 0. The quasi-static motion (``quasi_static_motion``),
+the servo BVP's starting guess (relocate.parallel_cases), would make case P3 with 14
+long-arm shape functions three times faster (34 s instead of 110 s), but from it the
+direct solve of the geometric serial output on part of its path (S2 up to the amplitude
+where the continuation stalls) fails where the zero guess converges, so it is not used
+here.
+
 Continuation. When the direct solve fails, the trajectory amplitude is continued,
 ``y_lam(t) = y(0) + lam (y(t) - y(0))`` from small ``lam`` to 1, each step starting from
 the previous solution scaled by the amplitude ratio (the first-order predictor: for small
@@ -81,6 +88,7 @@ from .normal_form import (
 __all__ = [
     "stable_inversion",
     "boundary_matrices",
+    "quasi_static_motion",
     "AmplitudeScaled",
     "decoupling_ratio",
     "STABLE_TOL",
@@ -182,23 +190,29 @@ def decoupling_ratio(system, Gamma, trajectory, t, qe) -> np.ndarray:
     return s[:, -1] / s[:, 0]
 
 
-def _quasi_static_scale(system, G, trajectory, A0, t):
-    """Block scales (s_qe, s_qed) from the quasi-static deflection q_e = -A21^-1 b(t),
-    b the elastic acceleration forced at q_e = 0 (Eq. (9) with the linear stiffness of
-    A0); 1 for a trajectory at rest."""
-    n_e = system.n_e
-    y, yd, ydd = trajectory(t)
-    z = np.zeros((t.size, n_e))
-    b, *_ = inverse_model(system, G, y, yd, ydd, z, z, check="mask")
+def quasi_static_motion(b, A0, t):
+    """The quasi-static elastic motion of internal dynamics x' = [qd_e, A21 q_e + ... + b(t)]:
+    q_e = -A21^-1 b(t), with b (T, n_e) the elastic accelerations forced at q_e = 0 along
+    the trajectory at times t (T,) and A21 the stiffness block of the zero-dynamics matrix
+    A0 (2 n_e, 2 n_e) at the start.
+
+    Returns ``(x_s, s_qe, s_qed)``: x_s = [q_e, qd_e] (T, 2 n_e), the starting guess of the
+    servo BVP (relocate.parallel_cases; the bounded solution's stiff part follows it), and
+    its largest |q_e|, |qd_e|, the block scales of both stable inversions. Zero motion and
+    scales 1 for a trajectory at rest or where it cannot be computed.
+    """
+    n_e = b.shape[1]
     try:
         qs = -np.linalg.solve(A0[n_e:, :n_e], b.T).T
     except np.linalg.LinAlgError:
-        return 1.0, 1.0
-    s_qe = float(np.nanmax(np.abs(qs))) if np.all(np.isfinite(qs)) else 0.0
-    s_qed = float(np.nanmax(np.abs(np.gradient(qs, t, axis=0)))) if s_qe > 0 else 0.0
+        qs = np.full_like(b, np.nan)
+    if not np.all(np.isfinite(qs)):
+        return np.zeros((t.size, 2 * n_e)), 1.0, 1.0
+    qsd = np.gradient(qs, t, axis=0)
+    s_qe, s_qed = float(np.abs(qs).max()), float(np.abs(qsd).max())
     if not (s_qe > 0 and s_qed > 0):
-        return 1.0, 1.0
-    return s_qe, s_qed
+        return np.zeros((t.size, 2 * n_e)), 1.0, 1.0
+    return np.concatenate([qs, qsd], axis=1), s_qe, s_qed
 
 
 class _Problem:
@@ -369,7 +383,10 @@ def stable_inversion(system, Gamma, trajectory, *, tol: float = STABLE_TOL,
             f"unstable eigenvalues at the start, {counts['n_unstable_end']} at the end, giving "
             f"{W0.shape[0] + WT.shape[0]} boundary conditions for {n} states; the two-point "
             "BVP of stable inversion is not well posed"))
-    s_qe, s_qed = _quasi_static_scale(system, G, tr1, A0, mesh)
+    y, yd, ydd = tr1(mesh)
+    z = np.zeros((mesh.size, n_e))
+    b, *_ = inverse_model(system, G, y, yd, ydd, z, z, check="mask")
+    _, s_qe, s_qed = quasi_static_motion(b, A0, mesh)
     scale = np.concatenate([np.full(n_e, s_qe), np.full(n_e, s_qed)])
     info["scale"] = [s_qe, s_qed]
     info["ivp"] = counts["n_unstable_start"] == 0 and counts["n_unstable_end"] == 0
