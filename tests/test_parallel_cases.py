@@ -7,9 +7,9 @@ better than P2), constraint residuals along every inverse-model and simulated tr
 the batched criterion against per-particle runs and against the solve_ivp reference,
 the two inversion approaches against each other, the CSV column order.
 
-Run time: the four cases with their verification simulations dominate (about 3 min on
-two cores); P2's swarm is smaller here (TEST_SWARM) than in the case (P2_SWARM), which the
-checks below do not depend on.
+Run time: the four cases with their verification simulations dominate (with the mode
+refinement of P4, about 3.5 min on two cores); P2's swarm is smaller here (TEST_SWARM)
+than in the case (P2_SWARM), which the checks below do not depend on.
 """
 
 from __future__ import annotations
@@ -135,8 +135,9 @@ def test_p3_error_is_the_approximation_of_the_linear_output(p3, p4):
 
 def test_exact_output_forward_integration_diverges(problem, p4):
     """The verdict of P4's zero dynamics, seen by the other method: forward integration
-    of Eq. (54) for the exact output runs away within a few time constants of the largest
-    unstable eigenvalue after the motion starts, and says so (``diverged``)."""
+    of Eq. (54) for the exact output runs away soon after the motion starts, within 50
+    time constants 1 / Re(lambda) of the largest unstable eigenvalue (measured: 17), and
+    says so (``diverged``)."""
     from relocate.parallel_cases import invert_parallel
 
     r = invert_parallel(problem, "exact", "classical", approach="servo")
