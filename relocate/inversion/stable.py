@@ -31,12 +31,12 @@ control) with
   so that ``tol``, which bounds the collocation residual relative to ``1 + |z'|``, is a
   relative accuracy of the elastic motion rather than an absolute one in mixed units.
 
-The direct solve starts from q_e = 0. The quasi-static motion (``quasi_static_motion``),
-the servo BVP's starting guess (relocate.parallel_cases), would make case P3 with 14
-long-arm shape functions three times faster (34 s instead of 110 s), but from it the
-direct solve of the geometric serial output on part of its path (S2 up to the amplitude
-where the continuation stalls) fails where the zero guess converges, so it is not used
-here.
+The direct solve starts from the quasi-static motion (``quasi_static_motion``, also the
+servo BVP's starting guess in relocate.parallel_cases) and, where that fails, from
+q_e = 0. Measured: case P3 with 14 long-arm shape functions converges from either, in
+38 s from the quasi-static guess (2930 nodes) against 120 s from zero (11277 nodes); the
+geometric serial output on part of its path (S2 up to the amplitude where its
+continuation stalls) converges only from zero.
 
 Continuation. When the direct solve fails, the trajectory amplitude is continued,
 ``y_lam(t) = y(0) + lam (y(t) - y(0))`` from small ``lam`` to 1, each step starting from
@@ -310,7 +310,8 @@ def stable_inversion(system, Gamma, trajectory, *, tol: float = STABLE_TOL,
     t_eval : output times (default: ``mesh_dt`` grid on the horizon)
     mesh_dt : spacing of the initial uniform mesh (s, default 1 ms); solve_bvp refines it
     max_nodes : mesh limit of the final solve (default 100000)
-    direct : first try the full trajectory from q_e = 0 (False: start with continuation)
+    direct : first try the full trajectory, from the quasi-static motion and then from
+        q_e = 0 (False: start with continuation)
     continuation : continue the trajectory amplitude when the direct solve fails; the
         amplitude step doubles after a converged step and halves after a failed one or
         when the first-order predictor crosses a singular decoupling matrix
@@ -386,7 +387,7 @@ def stable_inversion(system, Gamma, trajectory, *, tol: float = STABLE_TOL,
     y, yd, ydd = tr1(mesh)
     z = np.zeros((mesh.size, n_e))
     b, *_ = inverse_model(system, G, y, yd, ydd, z, z, check="mask")
-    _, s_qe, s_qed = quasi_static_motion(b, A0, mesh)
+    x_qs, s_qe, s_qed = quasi_static_motion(b, A0, mesh)
     scale = np.concatenate([np.full(n_e, s_qe), np.full(n_e, s_qed)])
     info["scale"] = [s_qe, s_qed]
     info["ivp"] = counts["n_unstable_start"] == 0 and counts["n_unstable_end"] == 0
@@ -430,7 +431,13 @@ def stable_inversion(system, Gamma, trajectory, *, tol: float = STABLE_TOL,
         return (sol if ok else None), tr
 
     zeros = np.zeros((n, mesh.size))
-    sol = attempt(1.0, mesh, zeros, tol, max_nodes)[0] if direct else None
+    guesses = [(x_qs / scale).T, zeros] if np.any(x_qs) else [zeros]
+    sol, n_direct = None, 0
+    for guess in guesses if direct else []:
+        sol = attempt(1.0, mesh, guess, tol, max_nodes)[0]
+        n_direct += 1
+        if sol is not None:
+            break
     lam_ok, sol_ok = 0.0, None
     if sol is None and continuation:
         x_prev, z_prev = mesh, zeros
@@ -457,7 +464,7 @@ def stable_inversion(system, Gamma, trajectory, *, tol: float = STABLE_TOL,
                 step *= 0.5
     info["continuation"] = history
     info["solves"] = n_solves[0]
-    info["continuation_steps"] = n_solves[0] - (1 if direct else 0)
+    info["continuation_steps"] = n_solves[0] - n_direct
     if sol is None:
         reached = lam_ok
         msg = ("solve_bvp did not converge "
