@@ -196,10 +196,11 @@ def quasi_static_motion(b, A0, t):
     the trajectory at times t (T,) and A21 the stiffness block of the zero-dynamics matrix
     A0 (2 n_e, 2 n_e) at the start.
 
-    Returns ``(x_s, s_qe, s_qed)``: x_s = [q_e, qd_e] (T, 2 n_e), the starting guess of the
-    servo BVP (relocate.parallel_cases; the bounded solution's stiff part follows it), and
-    its largest |q_e|, |qd_e|, the block scales of both stable inversions. Zero motion and
-    scales 1 for a trajectory at rest or where it cannot be computed.
+    Returns ``(x_s, s_qe, s_qed)``: x_s = [q_e, qd_e] (T, 2 n_e), the starting guess of
+    both stable inversions' BVPs (this module's and the servo BVP of
+    relocate.parallel_cases; the bounded solution's stiff part follows it), and its
+    largest |q_e|, |qd_e|, their block scales. Zero motion and scales 1 for a trajectory
+    at rest or where it cannot be computed.
     """
     n_e = b.shape[1]
     try:
