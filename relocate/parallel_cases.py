@@ -61,7 +61,7 @@ from .inversion.servo import (
     servo_zero_dynamics,
     servo_zero_dynamics_matrix,
 )
-from .model.constraints import AssemblyError, SingularConstraintError
+from .model.constraints import EVALUATION_ERRORS
 from .model.system import MarkedPoint
 from .outputs import read_output_file
 from .parallel import deformed_closure, parallel_trajectories
@@ -149,7 +149,6 @@ PARALLEL_CASES = {
 CSV_HEAD = ("t", "F1", "F2", "s1", "s2", "s1_dot", "s2_dot", "x_d", "y_d", "alpha", "beta")
 
 _DEFAULT_GAINS = CarPID()
-_NUMERIC_ERRORS = (AssemblyError, SingularConstraintError, np.linalg.LinAlgError)
 
 
 # ---------------------------------------------------------------- outputs
@@ -364,7 +363,7 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
     # block scales from the quasi-static elastic response q_e = -A21^-1 b(t)
     try:
         b = F(mesh, np.zeros((mesh.size, n)))[:, ni:]
-    except _NUMERIC_ERRORS as exc:
+    except EVALUATION_ERRORS as exc:
         return failed(f"Eq. (54) cannot be evaluated along the trajectory at q_e = 0: {exc}")
     x_qs, s_qe, s_qed = quasi_static_motion(b, np.asarray(A0), mesh)
     s = np.concatenate([np.full(ni, s_qe), np.full(ni, s_qed)])
@@ -381,7 +380,7 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
             raise _Abort("a Newton iterate left the bounded region")
         try:
             out = F(t, Z * s) / s
-        except _NUMERIC_ERRORS as exc:
+        except EVALUATION_ERRORS as exc:
             raise _Abort(f"Eq. (54) cannot be evaluated at a Newton iterate: {exc}") from exc
         nfev[0] += Z.shape[0]
         if not np.all(np.isfinite(out)):
@@ -422,7 +421,7 @@ def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None
     try:
         res = inv.along(t_eval, dense.sol(t_eval).T)
         ends = inv.along(np.array([0.0, T]), dense.sol(np.array([0.0, T])).T)
-    except _NUMERIC_ERRORS as exc:
+    except EVALUATION_ERRORS as exc:
         return failed(f"the BVP solution cannot be evaluated on the output grid: {exc}")
     res.sol = dense
     info["residual_ends"] = float(ends.residual_position.max())
@@ -504,7 +503,6 @@ class ParallelInverse(TrajectoryResultStatus):
     message: str = ""
     seconds: float = 0.0
     info: dict = field(default_factory=dict)
-
 
     @property
     def max_constraint_residual(self) -> float:

@@ -54,7 +54,7 @@ from .inversion.servo import (
     parallel_servo,
     servo_batch_margins,
 )
-from .model.constraints import AssemblyError, SingularConstraintError
+from .model.constraints import EVALUATION_ERRORS
 from .objective import DEFAULT_COST, GRID_DT, Criterion
 
 __all__ = [
@@ -78,7 +78,7 @@ ATOL = 1.0e-9
 #: dynamics up to ~1.3e4 1/s (RK45's stability bound over the 1.4 s) are integrated.
 MAX_STEPS = 6000
 
-_ERRORS = (AssemblyError, SingularConstraintError, np.linalg.LinAlgError, ValueError)
+_ERRORS = (*EVALUATION_ERRORS, ValueError)
 
 
 class ServoFamily:

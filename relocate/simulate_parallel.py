@@ -138,7 +138,6 @@ class ParallelSimulation(TrajectoryResultStatus):
     message: str = ""
     info: dict = field(default_factory=dict)
 
-
     @property
     def max_constraint_residual(self) -> float:
         """Largest |c| over the trajectory, including the drift before projection (m)."""

@@ -229,7 +229,6 @@ class OutputTrajectory(PathTrajectory):
         return two_link_ik(t, r, rd, rdd, self.l1, self.l2, self.branch)
 
 
-
 def serial_output_trajectory(system, spec) -> OutputTrajectory:
     """y_d for a two-arm serial manipulator: the spec's straight path through Eq. (10),
     with link lengths from joint 1 to joint 2 and from joint 2 to the end-effector."""

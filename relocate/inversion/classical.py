@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..model.constraints import AssemblyError, SingularConstraintError
+from ..model.constraints import EVALUATION_ERRORS
 from .normal_form import SingularDecouplingError, check_gamma, inverse_model
 
 __all__ = ["InversionResult", "TrajectoryResultStatus", "classical_inversion", "internal_rhs",
@@ -23,11 +23,6 @@ __all__ = ["InversionResult", "TrajectoryResultStatus", "classical_inversion", "
 #: as diverged; 1.0 corresponds to tip deflections of metres for the presets, orders of
 #: magnitude beyond any bounded solution (|q_e| ~ 1e-3 .. 1e-2).
 DIVERGENCE_BOUND = 1.0
-
-#: errors of a model evaluation at a state where it has no solution (a minimal-coordinate
-#: model whose loop cannot be closed there, a singular system): the right-hand side is
-#: NaN there, which makes the integrator reject the step, and the result says why
-_EVALUATION_ERRORS = (AssemblyError, SingularConstraintError, np.linalg.LinAlgError)
 
 
 class TrajectoryResultStatus:
@@ -139,8 +134,9 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
     dynamics grow without bound or the step size collapses before the horizon,
     ``singular_decoupling`` when Eq. (4) is singular at the start, ``failed`` (with the
     reason) when the integrator or the model fails otherwise. States where the model
-    cannot be evaluated (``_EVALUATION_ERRORS``) give a NaN right-hand side, which the
-    integrator rejects, instead of an exception.
+    cannot be evaluated (relocate.model.constraints.EVALUATION_ERRORS, e.g. a
+    minimal-coordinate model whose loop cannot be closed) give a NaN right-hand side,
+    which the integrator rejects, instead of an exception.
     """
     G = check_gamma(system, Gamma)
     T = trajectory.horizon
@@ -156,7 +152,7 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
     def f(t, x):
         try:
             return f_model(t, x)
-        except _EVALUATION_ERRORS:
+        except EVALUATION_ERRORS:
             return np.full(np.shape(x), np.nan)
 
     def blowup(t, x):
@@ -185,7 +181,7 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
     try:
         return evaluate_inverse_model(system, G, trajectory, sol.t, qe, qed, "classical",
                                       info=info)
-    except _EVALUATION_ERRORS as exc:
+    except EVALUATION_ERRORS as exc:
         return _failed(system, G, trajectory, t_eval, "failed",
                        f"the inverse model cannot be evaluated along the solution: {exc}")
 

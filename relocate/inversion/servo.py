@@ -309,7 +309,6 @@ class ServoResult(TrajectoryResultStatus):
     sol: object = field(default=None, repr=False)
     info: dict = field(default_factory=dict)
 
-
     @property
     def max_constraint_residual(self) -> float:
         """Largest |xi| over the trajectory (servo- and loop constraints, m)."""

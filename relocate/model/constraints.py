@@ -38,6 +38,7 @@ __all__ = [
     "ConstrainedSystem",
     "AssemblyError",
     "SingularConstraintError",
+    "EVALUATION_ERRORS",
     "points_and_frames",
     "newton",
     "ASSEMBLY_TOL",
@@ -114,6 +115,14 @@ class SingularConstraintError(ValueError):
             f"the constraint Jacobian C_d with respect to the dependent coordinates [{dep}] is "
             f"singular at the configuration ({conf}): condition number {self.cond:.3g} "
             f"(limit {limit:.3g}); choose other dependent coordinates or avoid this pose")
+
+
+#: the errors of a model evaluation at a state where the model has no solution: the loop
+#: cannot be closed there (AssemblyError), its partitioning is singular
+#: (SingularConstraintError) or a linear system is (LinAlgError). Integrators and BVP
+#: solvers that meet them treat the state as not evaluable (a rejected step, a failure
+#: with the reason) instead of passing the exception on.
+EVALUATION_ERRORS = (AssemblyError, SingularConstraintError, np.linalg.LinAlgError)
 
 
 def points_and_frames(tree: FlexibleMultibodySystem, q, qd, points):
