@@ -119,7 +119,7 @@ def test_s2_geometric_gamma_has_no_inverse_on_the_full_path(serial, trajectory, 
     info = s2.info
     assert 0.01 < info["lambda_reached"] < 0.2
     assert info["continuation_steps"] >= 1
-    assert info["decoupling_ratio_min"] < 0.05 * info["decoupling_ratio_rest"]
+    assert info["decoupling_rcond_min"] < 0.05 * info["decoupling_rcond_rest"]
     assert np.all(np.isnan(s2.u)) and np.all(np.isnan(s2.q))
     # the last converged amplitude really has a bounded inverse: solve it directly
     part = stable_inversion(serial, geometric_gamma(serial),

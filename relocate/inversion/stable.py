@@ -90,7 +90,7 @@ __all__ = [
     "boundary_matrices",
     "quasi_static_motion",
     "AmplitudeScaled",
-    "decoupling_ratio",
+    "decoupling_rcond",
     "STABLE_TOL",
     "MAX_NODES",
     "GRID_DT",
@@ -109,9 +109,9 @@ _CONT_TOL = 1e-4
 _Z_BOUND = 1e4
 #: relative forward-difference step of the batched Jacobian (scaled states are O(1))
 _FD_STEP = 1e-7
-#: ratio sigma_min / sigma_max of the decoupling matrix below which it counts as
-#: numerically singular in the diagnosis of a stalled continuation
-_SINGULAR_RATIO = 1e-4
+#: reciprocal condition number sigma_min / sigma_max of the decoupling matrix below which
+#: it counts as numerically singular in the diagnosis of a stalled continuation
+_SINGULAR_RCOND = 1e-4
 
 
 class _Abort(Exception):
@@ -181,7 +181,7 @@ def boundary_matrices(A0: np.ndarray, AT: np.ndarray, tol: float = MARGINAL_TOL)
     return W0, WT, counts
 
 
-def decoupling_ratio(system, Gamma, trajectory, t, qe) -> np.ndarray:
+def decoupling_rcond(system, Gamma, trajectory, t, qe) -> np.ndarray:
     """sigma_min / sigma_max of the decoupling matrix H M^-1 B (Eq. (4)) along a solution
     (T,); 0 where it is singular."""
     y, yd, _ = trajectory(t)
@@ -331,8 +331,9 @@ def stable_inversion(system, Gamma, trajectory, *, tol: float = STABLE_TOL,
     converged), ``solves`` (all solve_bvp calls), ``continuation`` (amplitude, outcome,
     nodes, residual, tolerance, time of every attempt), ``lambda_reached``, the
     eigenvalue counts and eigenvalues at both ends, ``scale`` (s_qe, s_qed) and
-    ``seconds``; after a stalled continuation also the decoupling ratio
-    sigma_min/sigma_max at rest and its minimum along the last converged solution.
+    ``seconds``; after a stalled continuation also the decoupling matrix's reciprocal
+    condition number sigma_min/sigma_max at rest and its minimum along the last converged
+    solution (``decoupling_rcond_rest``, ``decoupling_rcond_min``, ``decoupling_t_min``).
 
     Raises
     ------
@@ -474,18 +475,18 @@ def stable_inversion(system, Gamma, trajectory, *, tol: float = STABLE_TOL,
         if sol_ok is not None:
             s, tr_lam = sol_ok
             qe = (s.y * scale[:, None])[:n_e].T
-            ratio = decoupling_ratio(system, G, tr_lam, s.x, qe)
-            rest = decoupling_ratio(system, G, tr_lam, np.array([0.0]), qe[:1] * 0)[0]
-            i = int(np.argmin(ratio))
-            extra.update(decoupling_ratio_rest=float(rest),
-                         decoupling_ratio_min=float(ratio[i]), decoupling_t_min=float(s.x[i]))
+            rcond = decoupling_rcond(system, G, tr_lam, s.x, qe)
+            rest = decoupling_rcond(system, G, tr_lam, np.array([0.0]), qe[:1] * 0)[0]
+            i = int(np.argmin(rcond))
+            extra.update(decoupling_rcond_rest=float(rest),
+                         decoupling_rcond_min=float(rcond[i]), decoupling_t_min=float(s.x[i]))
             crossing = any("crosses a singular" in h.get("reason", "") for h in history)
-            if crossing or ratio[i] < _SINGULAR_RATIO or ratio[i] < 1e-2 * rest:
+            if crossing or rcond[i] < _SINGULAR_RCOND or rcond[i] < 1e-2 * rest:
                 return done("singular_decoupling", (
                     f"no bounded inverse along the whole trajectory: the continuation of the "
                     f"trajectory amplitude stalled at {reached:.4g} of the path, where the "
                     f"decoupling matrix H M^-1 B (Eq. (4)) along the solution becomes "
-                    f"singular (sigma_min/sigma_max {ratio[i]:.2g} at t = {s.x[i]:.4g} s, "
+                    f"singular (sigma_min/sigma_max {rcond[i]:.2g} at t = {s.x[i]:.4g} s, "
                     f"{rest:.2g} at rest): the output loses relative degree (2, ..., 2)"),
                     **extra)
             msg = (f"the continuation of the trajectory amplitude stalled at {reached:.4g} "
