@@ -22,7 +22,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
+import httpx2
 
 __all__ = ["Client", "ApiError", "FINISHED"]
 
@@ -56,7 +56,7 @@ class Client:
         self.base_url = base_url.rstrip("/")
         token = token if token is not None else os.environ.get("RELOCATE_TOKEN") or None
         headers = {"Authorization": f"Bearer {token}"} if token else {}
-        self._http = httpx.Client(base_url=self.base_url, headers=headers, timeout=timeout)
+        self._http = httpx2.Client(base_url=self.base_url, headers=headers, timeout=timeout)
 
     def close(self) -> None:
         """Close the HTTP connections."""
@@ -69,10 +69,10 @@ class Client:
         self.close()
 
     # ----------------------------------------------------------------- transport
-    def _request(self, method: str, path: str, **kwargs) -> httpx.Response:
+    def _request(self, method: str, path: str, **kwargs) -> httpx2.Response:
         try:
             response = self._http.request(method, path, **kwargs)
-        except httpx.HTTPError as exc:
+        except httpx2.HTTPError as exc:
             raise ApiError(0, f"cannot reach {self.base_url}: {exc}") from exc
         if response.status_code >= 400:
             raise _error_of(response)
@@ -171,8 +171,8 @@ class Client:
         try:
             with self._http.stream("GET", f"/jobs/{job_id}/events",
                                    params={"interval": interval},
-                                   timeout=httpx.Timeout(self._http.timeout.connect,
-                                                         read=None)) as response:
+                                   timeout=httpx2.Timeout(self._http.timeout.connect,
+                                                          read=None)) as response:
                 if response.status_code >= 400:
                     response.read()
                     raise _error_of(response)
@@ -188,7 +188,7 @@ class Client:
                         event = line[6:].strip()
                     elif line.startswith("data:"):
                         data.append(line[5:].lstrip())
-        except httpx.HTTPError as exc:
+        except httpx2.HTTPError as exc:
             raise ApiError(0, f"lost the event stream of job {job_id}: {exc}") from exc
 
     def wait(self, job_id: str, progress: bool = True, timeout: float | None = None,
@@ -231,7 +231,7 @@ class Client:
                 bar.close()
 
 
-def _error_of(response: httpx.Response) -> ApiError:
+def _error_of(response: httpx2.Response) -> ApiError:
     try:
         body = response.json()
     except ValueError:

@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-import httpx
+import httpx2
 import numpy as np
 import pytest
 
@@ -124,9 +124,9 @@ class Server:
                 raise RuntimeError(f"server exited with {self.proc.returncode}:\n"
                                    + self.log.read_text(errors="replace")[-3000:])
             try:
-                if httpx.get(self.url + "/health", timeout=2).status_code == 200:
+                if httpx2.get(self.url + "/health", timeout=2).status_code == 200:
                     return self
-            except httpx.HTTPError:
+            except httpx2.HTTPError:
                 pass
             time.sleep(0.1)
         self.kill()

@@ -14,7 +14,7 @@ import subprocess
 import sys
 import time
 
-import httpx
+import httpx2
 import pytest
 
 from relocate.client import ApiError, Client
@@ -123,7 +123,7 @@ def test_sigkill_restart_resumes_with_the_same_result(real_tasks, server_factory
 
 def test_bad_input_gets_a_4xx_naming_the_problem(real_tasks, server_factory):
     server = server_factory(workers=0)
-    post = lambda body, **kw: httpx.post(server.url + "/jobs", timeout=30, **kw)  # noqa: E731
+    post = lambda body, **kw: httpx2.post(server.url + "/jobs", timeout=30, **kw)  # noqa: E731
     cases = [
         (post(None, content=b'{"system": "serial",', headers={"content-type":
                                                                 "application/json"}),
@@ -140,8 +140,8 @@ def test_bad_input_gets_a_4xx_naming_the_problem(real_tasks, server_factory):
         (post(None, json={"modes": 99}), ["modes"]),
         (post(None, content=b"[" + b"1," * 600_000 + b"1]",
               headers={"content-type": "application/json"}), ["exceeds the limit", "bytes"]),
-        (httpx.get(server.url + "/jobs", params={"status": "done"}), ["status"]),
-        (httpx.get(server.url + "/jobs/0123/artifacts/x.csv"), ["no job with id"]),
+        (httpx2.get(server.url + "/jobs", params={"status": "done"}), ["status"]),
+        (httpx2.get(server.url + "/jobs/0123/artifacts/x.csv"), ["no job with id"]),
     ]
     for response, words in cases:
         assert 400 <= response.status_code < 500, response.text
@@ -153,11 +153,11 @@ def test_bad_input_gets_a_4xx_naming_the_problem(real_tasks, server_factory):
 
 def test_token_401_without_200_with(real_tasks, server_factory):
     server = server_factory(workers=0, env={"RELOCATE_TOKEN": "n1ght-0wl"})
-    assert httpx.get(server.url + "/health").status_code == 200
+    assert httpx2.get(server.url + "/health").status_code == 200
     for path in ("/jobs", "/systems", "/jobs/abc", "/openapi.json"):
         expected = 200 if path == "/openapi.json" else 401
-        assert httpx.get(server.url + path).status_code == expected, path
-    r = httpx.post(server.url + "/jobs", json=SMALL)
+        assert httpx2.get(server.url + path).status_code == expected, path
+    r = httpx2.post(server.url + "/jobs", json=SMALL)
     assert r.status_code == 401 and r.json()["detail"] == "missing bearer token"
     with pytest.raises(ApiError) as err:
         Client(server.url, token="wrong").list()
