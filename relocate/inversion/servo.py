@@ -58,6 +58,7 @@ from ..model.body import E2
 from ..model.constraints import (
     ASSEMBLY_TOL,
     COND_MAX,
+    EVALUATION_ERRORS,
     AssemblyError,
     ConstrainedSystem,
     newton,
@@ -562,7 +563,7 @@ class ServoConstraintInversion:
                           f"{np.abs(sol.y[:n_i, -1]).max():.3g}: {sol.message}"
             elif sol.status != 0:
                 status, message = "failed", sol.message
-        except (AssemblyError, ValueError, np.linalg.LinAlgError) as exc:
+        except (*EVALUATION_ERRORS, ValueError) as exc:
             status, message, sol = "failed", str(exc), None
         elapsed = time.perf_counter() - t_start
         if status != "ok":
