@@ -125,3 +125,12 @@ def make_states():
 def rng():
     """A fresh seeded generator per test (deterministic, order-independent)."""
     return np.random.default_rng(20240601)
+
+
+@pytest.fixture(scope="session")
+def fidelity_rows():
+    """``relocate fidelity serial`` as data (relocate.describe.fidelity_table)."""
+    from relocate.describe import fidelity_table
+
+    return fidelity_table("serial")
+

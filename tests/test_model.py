@@ -368,8 +368,11 @@ def test_geometric_gamma_reproduces_eq_22(serial):
     G = geometric_gamma(serial)
     nz = GAMMA_PAPER != 0
     np.testing.assert_array_equal(G[~nz], 0.0)
+    # the values against Eq. (22) (largest difference 0.56 %, in the arm-2 entries) are
+    # pinned to the README's printed digits in tests/test_readme_numbers.py; here: the
+    # arm-1 entries, which depend on arm 1's data only, agree to 0.13 %
     rel = np.abs(G[nz] / GAMMA_PAPER[nz] - 1)
-    assert np.all(rel < 6e-3), rel
+    assert np.all(rel[:2] < 1.5e-3), rel
 
 
 # ------------------------------------------------------------------ batch vs loop

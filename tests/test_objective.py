@@ -91,5 +91,8 @@ def test_singular_decoupling_is_reported(objective):
     G[1, 3] = x
     assert abs(det(x)) < 1e-9 * abs(a)
     c = evaluate_gammas(s, tr, G)
-    assert c.reason[0] in ("singular_decoupling", "unstable_zero_dynamics")
+    # step 1 passes (the zero dynamics at rest are stable: largest Re -0.041 1/s), so it
+    # is the decoupling check of step 2 that must catch it, not the eigenvalues
+    assert c.margin[0] < 0
+    assert c.reason[0] == "singular_decoupling"
     assert c.cost[0] == DEFAULT_COST

@@ -8,8 +8,8 @@ the batched criterion against per-particle runs and against the solve_ivp refere
 the two inversion approaches against each other, the CSV column order.
 
 Run time: the four cases with their verification simulations dominate (with the mode
-refinement of P4, about 3.5 min on two cores); P2's swarm is smaller here (TEST_SWARM)
-than in the case (P2_SWARM), which the checks below do not depend on.
+refinement of P4, about 5 min on two cores); P2 runs the case's own swarm (P2_SWARM), so
+that the README's case table is pinned here (test_parallel_case_table).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import pickle
 
 import numpy as np
 import pytest
+from readme_tables import README, assert_printed, numbers, table_after
 
 from relocate.cli import main
 from relocate.inversion.normal_form import inverse_model
@@ -36,13 +37,12 @@ from relocate.parallel_cases import (
 )
 from relocate.parallel_objective import WeightsObjective, evaluate_weights
 from relocate.systems import preset
+from relocate.systems.parallel import initial_configuration
 from relocate.tasks import build_problem, run_task, validate_request
 from relocate.zero_dynamics import analyze
 
 #: constraint residuals demanded along every trajectory (m)
 RESIDUAL = 1e-9
-#: P2's swarm in these tests (the case's default is relocate.parallel_cases.P2_SWARM)
-TEST_SWARM = {"particles": 12, "iterations": 4, "seed": 0, "workers": 2}
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +57,7 @@ def p1(problem):
 
 @pytest.fixture(scope="module")
 def p2(problem):
-    return solve_parallel_case("P2", problem, swarm=TEST_SWARM)
+    return solve_parallel_case("P2", problem)  # P2_SWARM: the README's case
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +73,40 @@ def p4(problem):
 @pytest.fixture(scope="module")
 def runs(p1, p2, p3, p4):
     return {"P1": p1, "P2": p2, "P3": p3, "P4": p4}
+
+
+# ------------------------------------------------------------ the README's table
+def test_parallel_case_table(runs):
+    """Every number of the README's table of P1-P4 (``relocate cases parallel``), at the
+    precision it is printed with (tests/readme_tables.py). Measured spread: repeated runs
+    give the same bits (P2's swarm is seeded); tightening the servo integration (rtol
+    1e-8 -> 1e-9), the BVP tolerance (1e-6 -> 5e-7) and the simulation (rtol 1e-8 ->
+    1e-9) moves P1's and P3's errors by 4.8e-10 and 2.3e-9 relative, their peak forces
+    by < 3e-9. P4's error is the solver's
+    (2.9e-8 mm, printed to 2 digits), and the constraint residuals are rounding (3e-16 m):
+    those are checked to be below 1e-9 m and within a factor 10 of what is printed."""
+    printed = {row["case"]: row for row in table_after("### Parallel manipulator: cases P1-P4")}
+    assert list(printed) == ["P1", "P2", "P3", "P4"] == list(PARALLEL_CASES)
+    verdicts = {"minimum phase": "minimum_phase", "non-minimum phase": "non_minimum_phase"}
+    for name, row in printed.items():
+        s = runs[name].summary
+        assert s["status"] == "ok", (name, s["message"])
+        assert s["verdict"] == verdicts[row["verdict"]], name
+        e_text = numbers(row["max e_abs (simulation)"])[0]
+        assert_printed(s["max_e_abs_m"], e_text, scale=1e3, what=f"{name} e_abs (mm)")
+        for v, text in zip(s["peak_input"], numbers(row["peak F1, F2 (N)"]), strict=True):
+            assert_printed(v, text, what=f"{name} peak force")
+        res = float(numbers(row["max constraint residual"])[0])
+        assert s["max_constraint_residual"] < min(RESIDUAL, 10 * res), name
+    # P2's weights, as the README's note under the table prints them
+    w_text = " ".join(README.read_text().split())
+    head = w_text.index("P2's weights ") + len("P2's weights ")
+    printed_w = numbers(w_text[head:w_text.index(" from a swarm", head)])
+    for v, text in zip(runs["P2"].summary["weights"], printed_w, strict=True):
+        assert_printed(v, text, what="P2 weight")
+    # "P2 is 6.0 times better than P1"
+    assert_printed(runs["P1"].summary["max_e_abs_m"] / runs["P2"].summary["max_e_abs_m"], "6.0",
+                   what="P1 / P2")
 
 
 # ------------------------------------------------------------ the paper's pattern
@@ -118,10 +152,16 @@ def test_p3_p4_non_minimum_phase_stable_inversion_better_than_p2(name, runs):
     assert s["method"] == "stable"
     assert s["bvp"]["residual"] <= s["bvp"]["tol"]
     assert s["max_e_abs_m"] < s2["max_e_abs_m"]
-    # the same eigenvalues: Eq. (34) with the geometric Gamma linearizes Eq. (57), w = 1
-    assert s["margin"] == pytest.approx(runs["P4"].summary["margin"], rel=1e-6)
     # bounded inputs of the same size as the rigid output's (no blow-up)
     assert max(s["peak_input"]) < 2 * max(runs["P1"].summary["peak_input"])
+
+
+def test_p3_and_p4_have_the_same_zero_dynamics(p3, p4):
+    """Eq. (34) with the geometric Gamma linearizes Eq. (57) with w = 1, so the two
+    outputs' zero dynamics at rest agree (two different formulations: the minimal form
+    with the linearly combined output, the projected servo-constraint dynamics)."""
+    assert p3.summary["approach"] != p4.summary["approach"]
+    assert p3.summary["margin"] == pytest.approx(p4.summary["margin"], rel=1e-6)
 
 
 def test_p3_error_is_the_approximation_of_the_linear_output(p3, p4):
@@ -220,7 +260,25 @@ def test_geometric_gamma_includes_the_chord_rotation(problem):
     phi_s = out.phi - (out.x / out.x_s) * out.v_s
     cols = np.arange(problem.system.f)[out.e_slice] - problem.system.n_r
     np.testing.assert_allclose(G[1, cols], out.v_s / out.x_s + phi_s / out.x, atol=1e-14)
-    np.testing.assert_allclose(G[1, cols], out.phi / out.x, atol=1e-14)
+    # independently: the derivative of the end-effector's direction seen from the car-1
+    # joint with respect to q_e, by central differences of the full deformed kinematics
+    # (step 1e-6 in mass-normalised units; truncation ~1e-12, rounding ~1e-10 rad/unit)
+    tree = problem.system.tree
+    q0 = initial_configuration(problem.system)
+
+    def direction(q):
+        R = tree.frame(q, body=out.body)[0]
+        d = tree.point_position(q) - R
+        return np.arctan2(d[1], d[0])
+
+    h = 1e-6
+    dtheta = []
+    for j in cols + problem.system.n_r:
+        qp, qm = q0.copy(), q0.copy()
+        qp[j] += h
+        qm[j] -= h
+        dtheta.append((direction(qp) - direction(qm)) / (2 * h))
+    np.testing.assert_allclose(G[1, cols], dtheta, rtol=1e-6, atol=1e-8)
     assert np.all(G[0] == 0) and np.all(np.delete(G[1], cols) == 0)
     zd_t = analyze(problem.minimal, G, problem.rest_outputs())
     zd_s = servo_zero_dynamics(problem.family.base, np.ones(6))

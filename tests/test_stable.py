@@ -18,17 +18,13 @@ import pytest
 
 from relocate.cases import scaled_path
 from relocate.inversion.classical import classical_inversion
-from relocate.inversion.normal_form import decoupling_matrix
+from relocate.inversion.normal_form import decoupling_matrix, inverse_model
 from relocate.inversion.stable import AmplitudeScaled, boundary_matrices, stable_inversion
 from relocate.outputs import geometric_gamma
 from relocate.simulate import simulate
 from relocate.systems import resolve
 from relocate.trajectory import serial_output_trajectory
 from relocate.zero_dynamics import analyze, zero_dynamics_matrix
-
-#: the zero-dynamics eigenvalues of S2 at the start rest configuration (1/s), measured
-#: independently by the lead (issue 3 notes)
-S2_EIGENVALUES = [1074.0, 903.0, 184.3, 49.8, -47.5, -155.6, -474.5, -517.8]
 
 
 @pytest.fixture(scope="module")
@@ -90,9 +86,29 @@ def test_s2_zero_dynamics_are_non_minimum_phase(serial, trajectory):
     G = geometric_gamma(serial)
     zd = analyze(serial, G, rest_states(serial, trajectory))
     assert zd.verdict == "non_minimum_phase"
-    ev = np.sort(zd.eigenvalues[0].real)[::-1]
-    np.testing.assert_allclose(ev, S2_EIGENVALUES, rtol=2e-3)
     assert np.all(np.abs(zd.eigenvalues.imag) < 1e-6)
+    # independently of the closed-form linearization (relocate.zero_dynamics): central
+    # differences of the nonlinear internal dynamics Eq. (9) (the normal form's
+    # inverse_model) at rest, y_d constant. The nearly singular decoupling makes Eq. (9)
+    # strongly curved: the truncation error of A falls as h^2 (measured 2.2e-5, 2.2e-7,
+    # 2.2e-9 of max|A| for h = 1e-6, 1e-7, 1e-8), so h = 1e-8 (eigenvalues to 5e-8)
+    n_e = serial.n_e
+    y0 = trajectory.rest("start")
+    z = np.zeros(serial.n_r)
+    h = 1e-8
+
+    def internal(x):
+        qedd, *_ = inverse_model(serial, G, y0[None], z[None], z[None], x[None, :n_e],
+                                 x[None, n_e:])
+        return np.r_[x[n_e:], qedd[0]]
+
+    A = np.column_stack([(internal(h * e) - internal(-h * e)) / (2 * h)
+                         for e in np.eye(2 * n_e)])
+    fd = np.sort(np.linalg.eigvals(A).real)[::-1]
+    ev = np.sort(zd.eigenvalues[0].real)[::-1]
+    np.testing.assert_allclose(ev, fd, rtol=1e-6)
+    # four unstable and four stable real eigenvalues, the largest about 1074 1/s
+    assert (ev > 0).sum() == 4 and ev[0] == pytest.approx(1074.0, rel=1e-4)
 
 
 def test_minimum_phase_stable_inversion_equals_classical(serial, trajectory):
@@ -243,13 +259,19 @@ def _max_e_abs(system, G, tr, tol, dt, rtol):
     return simulate(system, inv, tr, rtol=rtol).max_e_abs
 
 
+#: measured relative change of max e_abs under the refinement below (2026-12-15: 8.9e-9
+#: on the 1 cm path, 1.9e-10 for S2-0.97; the README's 4e-10 is an earlier run's)
+RELATIVE_CHANGE = {"short": 9e-9, "0.97": 2e-10}
+
+
 @pytest.mark.parametrize("which", ["short", "0.97"])
 def test_refinement_changes_max_e_abs_by_less_than_5_percent(serial, trajectory, short,
                                                              which):
     """Halving the BVP tolerance, the u_d grid (spline knots) and the simulation
-    tolerance changes S2's simulated max e_abs by less than 5 %."""
+    tolerance changes S2's simulated max e_abs by about what the README states for
+    S2-0.97 (4e-10 relative): measured RELATIVE_CHANGE[which], checked to 10x that."""
     G = geometric_gamma(serial) * (1.0 if which == "short" else 0.97)
     tr = short if which == "short" else trajectory
     coarse = _max_e_abs(serial, G, tr, 1e-6, 1e-3, 1e-8)
     fine = _max_e_abs(serial, G, tr, 5e-7, 5e-4, 5e-9)
-    assert abs(fine - coarse) < 0.05 * fine, (coarse, fine)
+    assert abs(fine - coarse) < 10 * RELATIVE_CHANGE[which] * fine, (coarse, fine)

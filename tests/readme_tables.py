@@ -1,0 +1,52 @@
+"""The README's result tables as data, for the tests that pin every number in them.
+
+A number printed in the README is checked at the precision it is printed with: half a
+unit of its last digit (``printed_tolerance``), unless a test states a wider tolerance
+from a measured spread. So a README edited by hand, or a result that moved, fails a test.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", re.IGNORECASE)
+
+
+def table_after(marker: str, readme: Path = README) -> list[dict[str, str]]:
+    """The first markdown table after the first line containing ``marker``: a list of
+    rows, each a dict from the header's cells to the row's cells (stripped)."""
+    lines = readme.read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if marker in line)
+    i = next(j for j in range(start, len(lines)) if lines[j].lstrip().startswith("|"))
+    rows = []
+    while i < len(lines) and lines[i].lstrip().startswith("|"):
+        rows.append([c.strip() for c in lines[i].strip().strip("|").split("|")])
+        i += 1
+    head, body = rows[0], rows[2:]  # rows[1] is the |---| separator
+    return [dict(zip(head, r, strict=True)) for r in body]
+
+
+def numbers(cell: str) -> list[str]:
+    """The numbers written in a cell, as printed (``"1.70, 7.77"`` -> ``["1.70", "7.77"]``)."""
+    return _NUMBER.findall(cell)
+
+
+def printed_tolerance(text: str) -> float:
+    """Half a unit of the last printed digit of a number (``"116.3"`` -> 0.05,
+    ``"2.9e-8"`` -> 0.05e-8)."""
+    mant, _, exp = text.lower().partition("e")
+    decimals = len(mant.split(".")[1]) if "." in mant else 0
+    return 0.5 * 10.0 ** (-decimals) * 10.0 ** (int(exp) if exp else 0)
+
+
+def assert_printed(value: float, text: str, *, scale: float = 1.0, rel: float = 0.0,
+                   what: str = "") -> None:
+    """``value * scale`` equals the printed number ``text`` to its printed precision
+    (or to ``rel`` relative, if that is wider)."""
+    printed = float(text)
+    tol = max(printed_tolerance(text), rel * abs(printed)) * (1 + 1e-9)
+    got = value * scale
+    assert abs(got - printed) <= tol, f"{what}: computed {got!r}, README {text} (+/- {tol:g})"
