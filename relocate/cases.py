@@ -4,7 +4,7 @@ Sec. 4) as data, and a runner that reproduces them on the project's model.
 A case is an output (a factory giving Gamma for a built system and its trajectory) and an
 inversion method. ``run_case`` builds the system, analyses the zero dynamics at the rest
 configurations, computes the inverse model, runs the verification simulation (feedforward
-plus joint PID, relocate.simulate) and reports the maxima. More cases (S3 from the
+plus joint PID, relocate.simulation.tree) and reports the maxima. More cases (S3 from the
 optimizer) are added with ``register_case``.
 """
 
@@ -20,7 +20,7 @@ import numpy as np
 from .inversion.classical import classical_inversion
 from .inversion.stable import STABLE_TOL, stable_inversion
 from .outputs import geometric_gamma
-from .simulate import PID_BANDWIDTH_HZ, SIM_RTOL, simulate
+from .simulation.tree import PID_BANDWIDTH_HZ, SIM_RTOL, simulate
 from .systems import resolve
 from .trajectory import OutputTrajectory, StraightLine, serial_output_trajectory
 from .zero_dynamics import analyze
@@ -116,9 +116,9 @@ S3_OPTIONS = {"particles": 100, "iterations": 50, "seed": 1}
 
 def _optimized(system, trajectory, **options):
     """Gamma of case S3: the particle swarm over the non-zero entries of the geometric
-    Gamma within +/- 20 % (relocate.optimize), two-step criterion of Sec. 3.2."""
-    from .objective import SerialObjective
-    from .optimize import SwarmOptions, particle_swarm
+    Gamma within +/- 20 % (relocate.relocation.swarm), two-step criterion of Sec. 3.2."""
+    from .relocation.criterion import SerialObjective
+    from .relocation.swarm import SwarmOptions, particle_swarm
 
     objective = SerialObjective(system.spec)
     lo, hi = objective.bounds
@@ -295,7 +295,7 @@ def run_inversion_request(request: dict, workdir) -> dict:
     from pathlib import Path
 
     from .report import plot_errors, to_jsonable, write_csv
-    from .simulate import path_errors
+    from .simulation.tree import path_errors
 
     t0 = time.perf_counter()
     workdir = Path(workdir)

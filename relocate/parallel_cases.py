@@ -35,10 +35,10 @@ weighted output Eq. (57), so Eq. (34) with Gamma(w) and Eq. (57) with w have the
 zero dynamics at rest.
 
 Cases (paper Sec. 7, ``PARALLEL_CASES``): P1 rigid output w = 0, servo, forward integration; P2
-weights from the particle swarm in [-1, 1] (relocate.parallel_objective), servo, forward
+weights from the particle swarm in [-1, 1] (relocate.relocation.weights), servo, forward
 integration; P3 Eq. (34) with the geometric Gamma, coordinate transformation, stable
 inversion; P4 exact end-effector w = 1, servo, stable inversion. Each case is verified by
-the closed-loop simulation (relocate.simulate_parallel: u_d plus the car PID, constraint
+the closed-loop simulation (relocate.simulation.loops: u_d plus the car PID, constraint
 drift below 1e-9) and summarised by ``run_parallel_case``.
 
 The library never prints; tolerances are stated where they are set.
@@ -53,20 +53,23 @@ import numpy as np
 from scipy.integrate import solve_bvp
 
 from .inversion.classical import TrajectoryResultStatus, classical_inversion
+from .inversion.linearization import (
+    rest_configurations,
+    servo_zero_dynamics_matrix,
+    zero_dynamics_matrix,
+)
 from .inversion.minimal import MinimalCoordinates, parallel_minimal
 from .inversion.servo import (
     OutputKinematics,
     ServoConstraintInversion,
     ServoResult,
-    servo_zero_dynamics,
-    servo_zero_dynamics_matrix,
 )
 from .model.constraints import EVALUATION_ERRORS
 from .model.system import MarkedPoint
 from .outputs import read_output_file
 from .parallel import deformed_closure, parallel_trajectories
-from .parallel_objective import ServoFamily
-from .simulate_parallel import (
+from .relocation.weights import ServoFamily
+from .simulation.loops import (
     SIM_ATOL,
     SIM_RTOL,
     CarPID,
@@ -120,7 +123,7 @@ _FD_STEP = 1.0e-7
 #: integration tolerances of the classical servo inversion (solve_ivp Radau) in the cases
 SERVO_CASE_RTOL, SERVO_CASE_ATOL = 1.0e-8, 1.0e-10
 
-#: Particle swarm of case P2 (relocate.optimize.particle_swarm, its default coefficients,
+#: Particle swarm of case P2 (relocate.relocation.swarm.particle_swarm, its default coefficients,
 #: seed 0), chosen so that P2 runs in a few minutes on two cores. Measured with the
 #: preset: 24 particles cost about 20 s per iteration on 2 workers (the batched RK45 of
 #: step 2 is stability-bound: 560 steps for w = 0, ~4500 near the stability boundary
@@ -584,7 +587,7 @@ def invert_parallel(problem: ParallelProblem | None = None, output="rigid",
     ParallelInverse (status ``ok``, or the failing status and message of the inversion:
     ``diverged`` for a non-minimum-phase output with ``classical``, ...)
     """
-    from .zero_dynamics import analyze
+    from .zero_dynamics import analyze, servo_zero_dynamics
 
     if method not in ("classical", "stable"):
         raise ValueError(f"method {method!r}: use 'classical' or 'stable'")
@@ -611,14 +614,10 @@ def invert_parallel(problem: ParallelProblem | None = None, output="rigid",
         else:
             if kind == "weights":
                 qs = [inv.trajectory.rest("start"), inv.trajectory.rest("end")]
-                from .inversion.servo import rest_configurations
-
                 q0, qT = rest_configurations(inv, qs)
                 A0 = servo_zero_dynamics_matrix(inv, val, q0)
                 AT = servo_zero_dynamics_matrix(inv, val, qT)
             else:
-                from .zero_dynamics import zero_dynamics_matrix
-
                 y0, yT = pb.rest_outputs()
                 A0 = zero_dynamics_matrix(pb.minimal, G, y0)
                 AT = zero_dynamics_matrix(pb.minimal, G, yT)
@@ -679,7 +678,7 @@ def invert_parallel(problem: ParallelProblem | None = None, output="rigid",
 def verify_parallel(problem: ParallelProblem, inverse: ParallelInverse, *,
                     gains: CarPID | None = _DEFAULT_GAINS, rtol: float = SIM_RTOL,
                     atol: float = SIM_ATOL) -> ParallelSimulation:
-    """The verification simulation (relocate.simulate_parallel, formulation
+    """The verification simulation (relocate.simulation.loops, formulation
     ``partitioning``: |c| at the Newton tolerance): the DAE Eq. (25) driven by the
     inverse model's u_d plus the car PID, from its initial state, on its output grid;
     the end-effector error against the desired path."""
@@ -695,13 +694,13 @@ def verify_parallel(problem: ParallelProblem, inverse: ParallelInverse, *,
 # ------------------------------------------------------------------ cases
 def optimize_weights(problem: ParallelProblem | None = None, swarm: dict | None = None,
                      callback=None, checkpoint=None):
-    """Case P2's output relocation: relocate.optimize.particle_swarm over the weights in
-    [-1, 1] with the two-step criterion of relocate.parallel_objective.WeightsObjective.
+    """Case P2's output relocation: relocate.relocation.swarm.particle_swarm over the weights in
+    [-1, 1] with the two-step criterion of relocate.relocation.weights.WeightsObjective.
 
     ``swarm``: particles, iterations, seed, workers (default P2_SWARM). Returns the
     OptimizationResult."""
-    from .optimize import ParallelConfig, SwarmOptions, particle_swarm
-    from .parallel_objective import WeightsObjective
+    from .relocation.swarm import ParallelConfig, SwarmOptions, particle_swarm
+    from .relocation.weights import WeightsObjective
 
     pb = ParallelProblem.build() if problem is None else problem
     o = dict(P2_SWARM if swarm is None else swarm)
@@ -795,7 +794,7 @@ def solve_parallel_case(name: str, problem: ParallelProblem | None = None, *,
     simulate : run the verification simulation
     swarm : P2's particle swarm settings (default P2_SWARM)
     weights : P2 only: skip the optimisation and use these weights
-    callback : P2's per-iteration callback (relocate.optimize.IterationInfo)
+    callback : P2's per-iteration callback (relocate.relocation.swarm.IterationInfo)
 
     Returns
     -------
@@ -953,7 +952,7 @@ def run_parallel_inversion(output, method: str = "classical", approach: str | No
     inversion is a summary with its status, not an exception.
     """
     from .report import plot_errors, write_csv, write_json
-    from .simulate_parallel import path_errors
+    from .simulation.loops import path_errors
 
     t0 = time.perf_counter()
     pb = ParallelProblem.build(spec)

@@ -56,13 +56,13 @@ def build_problem(request: dict):
 
     Returns ``(objective, lower, upper, meta)``. Raises ValueError for a bad request.
     """
-    from .objective import GammaParameterization, SerialObjective
     from .outputs import gamma_mask, geometric_gamma
+    from .relocation.criterion import GammaParameterization, SerialObjective
 
     spec = _spec_of(request)
     parameters = request.get("parameters", "gamma")
-    if spec.loops:  # parallel manipulator: the weights of Eq. (57), relocate.parallel_objective
-        from .parallel_objective import build_weights_problem
+    if spec.loops:  # parallel manipulator: the weights of Eq. (57), relocate.relocation.weights
+        from .relocation.weights import build_weights_problem
 
         return build_weights_problem(spec, request)
     if parameters != "gamma":
@@ -170,7 +170,12 @@ def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None
 
 
 def _run_optimize(request, workdir, progress, should_cancel) -> dict:
-    from .optimize import OptimizationCancelled, ParallelConfig, SwarmOptions, particle_swarm
+    from .relocation.swarm import (
+        OptimizationCancelled,
+        ParallelConfig,
+        SwarmOptions,
+        particle_swarm,
+    )
     from .zero_dynamics import analyze
 
     objective, lower, upper, meta = build_problem(request)
@@ -191,7 +196,7 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
                              meta=meta)
     except OptimizationCancelled as exc:
         raise Cancelled(str(exc)) from exc
-    if hasattr(objective, "optimize_result"):  # weights (relocate.parallel_objective)
+    if hasattr(objective, "optimize_result"):  # weights (relocate.relocation.weights)
         return objective.optimize_result(res, workdir, lower, upper, par)
     system, tr = objective.system, objective.trajectory
     G = objective.parameterization.gammas(res.best_parameters)[0]

@@ -1,14 +1,9 @@
-"""Linearized zero dynamics of the linearly combined output (paper Eq. (18), (19)).
-
-The zero dynamics are the internal dynamics (Eq. (9)) with the output held constant,
-y = y0. At a rest configuration q0 = [y0, 0] (q_e = 0 is an equilibrium in the
-horizontal plane) their linearization is exact in closed form: the velocity-quadratic
-terms k vanish to first order, M(q) qdd vanishes with qdd, and g = -K q - D qd is linear.
-With the normal-form matrix N = [M T_e, -B] at q0,
-
-    N [dqdd_e; du] = -K T_e dq_e - D T_e dqd_e,
-
-so the elastic rows of N^-1 give A(p) = [[0, I], [A_21, A_22]] (Eq. (18) linearized).
+"""Zero dynamics for the criterion's step 1 (paper Eq. (19)): eigenvalues of the
+linearized zero dynamics (relocate.inversion.linearization) at rest configurations, their
+largest real part (the margin) and the verdict minimum phase / non-minimum phase /
+marginal, for one output or a batch of candidates; the same for the linearly combined
+output of the normal form (Gamma) and for the servo-constraint output (weights w of
+Eq. (57)).
 """
 
 from __future__ import annotations
@@ -17,60 +12,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .inversion.normal_form import _input_matrix, check_gamma
+from .inversion.linearization import (
+    MARGINAL_TOL,
+    rest_configurations,
+    servo_zero_dynamics_matrix,
+    zero_dynamics_matrix,
+)
+from .inversion.normal_form import check_gamma
 
 __all__ = [
-    "zero_dynamics_matrix",
     "ZeroDynamics",
     "analyze",
     "batch_margins",
+    "servo_batch_margins",
+    "servo_zero_dynamics",
     "verdict_of",
     "MARGINAL_TOL",
 ]
-
-#: a largest real part within this tolerance (relative to the spectral radius, plus an
-#: absolute 1e-9 1/s) counts as "marginal"
-MARGINAL_TOL = 1e-9
-
-
-def zero_dynamics_matrix(system, Gamma, y0) -> np.ndarray:
-    """A(p) of the zero dynamics at the rest configuration with output y0.
-
-    Parameters
-    ----------
-    system : FlexibleMultibodySystem (constant K and D, no in-plane gravity)
-    Gamma : (m, f_e) or a batch (P, m, f_e)
-    y0 : (m,) output at rest
-
-    Returns
-    -------
-    A : (2 f_e, 2 f_e) or (P, 2 f_e, 2 f_e)
-    """
-    G = check_gamma(system, Gamma)
-    single = G.ndim == 2
-    Gb = G[None] if single else G
-    P = Gb.shape[0]
-    if np.any(getattr(system, "gravity", np.zeros(2))):
-        raise ValueError("zero_dynamics_matrix: the closed-form linearization assumes no "
-                         "in-plane gravity (q_e = 0 must be an equilibrium)")
-    n_r, n_e, f = system.n_r, system.n_e, system.f
-    q0 = np.zeros((1, f))
-    q0[0, :n_r] = np.asarray(y0, float)
-    M = system.mass_matrix(q0)[0]
-    B = _input_matrix(system, q0)[0]
-    K, D = system.stiffness, system.damping
-    Te = np.zeros((P, f, n_e))
-    Te[:, :n_r] = -Gb
-    Te[:, n_r:] = np.eye(n_e)
-    N = np.empty((P, f, f))
-    N[:, :, :n_e] = M @ Te
-    N[:, :, n_e:] = -B
-    rhs = np.concatenate([-(K @ Te), -(D @ Te)], axis=2)  # (P, f, 2 n_e)
-    X = np.linalg.solve(N, rhs)[:, :n_e]
-    A = np.zeros((P, 2 * n_e, 2 * n_e))
-    A[:, :n_e, n_e:] = np.eye(n_e)
-    A[:, n_e:] = X
-    return A[0] if single else A
 
 
 def verdict_of(max_real, scale) -> np.ndarray:
@@ -106,19 +64,19 @@ class ZeroDynamics:
         }
 
 
-def analyze(system, Gamma, outputs) -> ZeroDynamics:
-    """Zero-dynamics eigenvalues and verdict for one Gamma at the rest outputs ``outputs``
-    (n_conf, m): typically the trajectory's start and end configurations (optionally also
-    frozen configurations along the path, taken as rest points)."""
-    outputs = np.atleast_2d(np.asarray(outputs, float))
-    G = check_gamma(system, Gamma)
-    if G.ndim != 2:
-        raise ValueError("analyze takes one Gamma; use zero_dynamics_matrix for batches")
-    ev = np.array([np.linalg.eigvals(zero_dynamics_matrix(system, G, y0)) for y0 in outputs])
+def _eigenvalues(matrices) -> np.ndarray:
+    """Eigenvalues (P, n_conf, n) of the zero-dynamics matrices, one (P, n, n) stack per
+    rest configuration."""
+    return np.stack([np.linalg.eigvals(A) for A in matrices], axis=1)
+
+
+def _summary(ev: np.ndarray, outputs) -> ZeroDynamics:
+    """ZeroDynamics of one candidate's eigenvalues (n_conf, n): sorted by decreasing real
+    part, the margin and the verdict."""
     ev = np.array([row[np.argsort(-row.real)] for row in ev])
     margin = float(ev.real.max())
-    scale = float(np.abs(ev).max())
-    return ZeroDynamics(ev, margin, str(verdict_of(margin, scale)), outputs)
+    return ZeroDynamics(ev, margin, str(verdict_of(margin, float(np.abs(ev).max()))),
+                        np.atleast_2d(np.asarray(outputs, float)))
 
 
 def batch_margins(system, Gammas, outputs) -> tuple[np.ndarray, np.ndarray]:
@@ -127,7 +85,48 @@ def batch_margins(system, Gammas, outputs) -> tuple[np.ndarray, np.ndarray]:
     G = check_gamma(system, Gammas)
     G = G[None] if G.ndim == 2 else G
     outputs = np.atleast_2d(np.asarray(outputs, float))
-    ev = np.stack([np.linalg.eigvals(zero_dynamics_matrix(system, G, y0)) for y0 in outputs],
-                  axis=1)
+    ev = _eigenvalues(zero_dynamics_matrix(system, G, y0) for y0 in outputs)
     return ev.real.max(axis=(1, 2)), ev
 
+
+def analyze(system, Gamma, outputs) -> ZeroDynamics:
+    """Zero-dynamics eigenvalues and verdict for one Gamma at the rest outputs ``outputs``
+    (n_conf, m): typically the trajectory's start and end configurations (optionally also
+    frozen configurations along the path, taken as rest points)."""
+    G = check_gamma(system, Gamma)
+    if G.ndim != 2:
+        raise ValueError("analyze takes one Gamma; use batch_margins for batches")
+    return _summary(batch_margins(system, G, outputs)[1][0], outputs)
+
+
+def servo_batch_margins(inv, weights, outputs=None):
+    """Step 1 of the criterion (Eq. (19)) for a swarm of weight vectors of the
+    servo-constraint output Eq. (57): the largest real part of the zero-dynamics
+    eigenvalues per candidate (P,) over the rest configurations with the output at
+    ``outputs`` (n_conf, m; default: the trajectory's start and end), and the eigenvalues
+    (P, n_conf, 2 n_i)."""
+    W = np.atleast_2d(np.asarray(weights, float))
+    if outputs is None:
+        outputs = [inv.trajectory.rest("start"), inv.trajectory.rest("end")]
+    qs = rest_configurations(inv, outputs)
+    ev = _eigenvalues(servo_zero_dynamics_matrix(inv, W, q) for q in qs)
+    return ev.real.max(axis=(1, 2)), ev
+
+
+def servo_zero_dynamics(inv, weights=None, outputs=None) -> ZeroDynamics:
+    """Eigenvalues of the linearized zero dynamics of the servo-constraint problem with
+    the output of Eq. (57) for one weight vector (default: the inverse model's), at the
+    rest configurations with the output at ``outputs`` (default: the trajectory's start
+    and end), and the verdict of Eq. (19).
+
+    Returns
+    -------
+    ZeroDynamics: ``eigenvalues`` (n_conf, 2 n_i) sorted by decreasing real part,
+    ``margin`` (largest real part, 1/s), ``verdict`` (``minimum_phase`` /
+    ``non_minimum_phase`` / ``marginal``), ``configurations`` (the rest outputs).
+    """
+    w = inv.weights if weights is None else np.asarray(weights, float)
+    if outputs is None:
+        outputs = [inv.trajectory.rest("start"), inv.trajectory.rest("end")]
+    outputs = np.atleast_2d(np.asarray(outputs, float))
+    return _summary(servo_batch_margins(inv, np.atleast_2d(w), outputs)[1][0], outputs)

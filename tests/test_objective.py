@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from relocate.inversion.classical import classical_inversion
-from relocate.objective import DEFAULT_COST, SerialObjective, evaluate_gammas
+from relocate.relocation.criterion import DEFAULT_COST, SerialObjective, evaluate_gammas
 from relocate.systems import preset
 
 

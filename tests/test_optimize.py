@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from relocate.objective import SerialObjective
-from relocate.optimize import (
+from relocate.relocation.criterion import SerialObjective
+from relocate.relocation.swarm import (
     OptimizationCancelled,
     ParallelConfig,
     SwarmOptions,

@@ -14,18 +14,15 @@ import copy
 import numpy as np
 import pytest
 
+from relocate.inversion.linearization import rest_configurations, servo_zero_dynamics_matrix
 from relocate.inversion.minimal import MinimalCoordinates, parallel_minimal
-from relocate.inversion.servo import (
-    parallel_servo,
-    rest_configurations,
-    servo_zero_dynamics,
-    servo_zero_dynamics_matrix,
-)
+from relocate.inversion.servo import parallel_servo
 from relocate.model.constraints import ConstrainedSystem, SingularConstraintError
 from relocate.parallel import long_arm_fk, long_arm_ik, parallel_trajectories
-from relocate.simulate_parallel import Feedforward, simulate_parallel
+from relocate.simulation.loops import Feedforward, simulate_parallel
 from relocate.systems import SpecError, load_spec, preset
 from relocate.systems.parallel import initial_configuration
+from relocate.zero_dynamics import servo_zero_dynamics
 
 #: tolerances of the forward integrations in these tests (the library defaults are
 #: tighter; these keep the suite fast and are ample for the checks below)

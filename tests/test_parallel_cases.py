@@ -24,8 +24,6 @@ from readme_tables import README, assert_printed, numbers, table_after
 
 from relocate.cli import main
 from relocate.inversion.normal_form import inverse_model
-from relocate.inversion.servo import servo_zero_dynamics
-from relocate.objective import DEFAULT_COST, REASONS
 from relocate.parallel_cases import (
     CSV_HEAD,
     PARALLEL_CASES,
@@ -35,11 +33,12 @@ from relocate.parallel_cases import (
     parallel_gamma,
     solve_parallel_case,
 )
-from relocate.parallel_objective import WeightsObjective, evaluate_weights
+from relocate.relocation.criterion import DEFAULT_COST, REASONS
+from relocate.relocation.weights import WeightsObjective, evaluate_weights
 from relocate.systems import preset
 from relocate.systems.parallel import initial_configuration
 from relocate.tasks import build_problem, run_task, validate_request
-from relocate.zero_dynamics import analyze
+from relocate.zero_dynamics import analyze, servo_zero_dynamics
 
 #: constraint residuals demanded along every trajectory (m)
 RESIDUAL = 1e-9

@@ -1,4 +1,4 @@
-"""Verification simulation (relocate.simulate): u_d and q_d of the inverse model are
+"""Verification simulation (relocate.simulation.tree): u_d and q_d of the inverse model are
 exact, the joint PID is stable and idle, and the errors of S1 and S2 (paper Sec. 4)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import pytest
 from relocate.inversion.classical import classical_inversion
 from relocate.inversion.stable import stable_inversion
 from relocate.outputs import geometric_gamma
-from relocate.simulate import path_errors, pid_gains, simulate
+from relocate.simulation.tree import path_errors, pid_gains, simulate
 
 
 @pytest.fixture(scope="module")

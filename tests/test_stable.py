@@ -18,13 +18,14 @@ import pytest
 
 from relocate.cases import scaled_path
 from relocate.inversion.classical import classical_inversion
+from relocate.inversion.linearization import zero_dynamics_matrix
 from relocate.inversion.normal_form import decoupling_matrix, inverse_model
 from relocate.inversion.stable import AmplitudeScaled, boundary_matrices, stable_inversion
 from relocate.outputs import geometric_gamma
-from relocate.simulate import simulate
+from relocate.simulation.tree import simulate
 from relocate.systems import resolve
 from relocate.trajectory import serial_output_trajectory
-from relocate.zero_dynamics import analyze, zero_dynamics_matrix
+from relocate.zero_dynamics import analyze
 
 
 @pytest.fixture(scope="module")

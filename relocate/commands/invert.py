@@ -15,7 +15,7 @@ from ..inversion.normal_form import check_gamma
 from ..inversion.stable import STABLE_TOL, stable_inversion
 from ..outputs import geometric_gamma, read_output_file
 from ..report import plot_errors, write_csv, write_json
-from ..simulate import PID_BANDWIDTH_HZ, path_errors, simulate
+from ..simulation.tree import PID_BANDWIDTH_HZ, path_errors, simulate
 from ..systems import resolve
 from ..trajectory import serial_output_trajectory
 from ..zero_dynamics import analyze

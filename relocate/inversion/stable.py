@@ -7,7 +7,7 @@ rest outside [t0, tf]) the bounded solution starts in the unstable eigenspace E^
 linearized internal dynamics at the start equilibrium and ends in the stable eigenspace
 E^s_f at the end equilibrium. These are the local approximations of the unstable and
 stable manifolds W^u_0, W^s_f; with the output at rest at both ends, the linearization is
-the zero-dynamics matrix A(p) of Eq. (18) (relocate.zero_dynamics), the equilibria are
+the zero-dynamics matrix A(p) of Eq. (18) (relocate.inversion.linearization), the equilibria are
 q_e = 0 (no in-plane gravity).
 
 Boundary conditions. A real Schur basis of the *left* invariant subspaces keeps complex
@@ -75,8 +75,8 @@ import numpy as np
 import scipy.linalg
 from scipy.integrate import solve_bvp
 
-from ..zero_dynamics import MARGINAL_TOL, zero_dynamics_matrix
 from .classical import InversionResult, evaluate_inverse_model
+from .linearization import MARGINAL_TOL, zero_dynamics_matrix
 from .normal_form import (
     SingularDecouplingError,
     check_gamma,

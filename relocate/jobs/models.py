@@ -98,16 +98,16 @@ class WeightsOutput(_Strict):
 
 class SwarmOptions(_Strict):
     """Particle-swarm options and the seed of the run; those left out (None) take the
-    defaults of :class:`relocate.optimize.SwarmOptions`."""
+    defaults of :class:`relocate.relocation.swarm.SwarmOptions`."""
 
     particles: int = Field(100, ge=1, description="swarm size")
     iterations: int = Field(50, ge=1, description="PSO iterations")
     c1: float | None = Field(None, ge=0, le=10, description="cognitive coefficient "
-                             "(default: relocate.optimize's, Clerc-Kennedy 1.49618)")
+                             "(default: relocate.relocation.swarm's, Clerc-Kennedy 1.49618)")
     c2: float | None = Field(None, ge=0, le=10, description="social coefficient "
-                             "(default: relocate.optimize's, 1.49618)")
+                             "(default: relocate.relocation.swarm's, 1.49618)")
     w: float | None = Field(None, ge=0, le=10, description="inertia weight "
-                            "(default: relocate.optimize's, 0.7298)")
+                            "(default: relocate.relocation.swarm's, 0.7298)")
     seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of every random step")
     tol: float | None = Field(None, ge=0, description="stop early when the relative "
                               "improvement of the best f stays below tol")

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
-from .inversion.normal_form import _input_matrix
+from ..inversion.normal_form import _input_matrix
 
 __all__ = [
     "PIDGains",

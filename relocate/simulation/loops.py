@@ -31,9 +31,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
-from .inversion.classical import TrajectoryResultStatus
-from .inversion.minimal import MinimalCoordinates, parallel_minimal
-from .model.constraints import ConstrainedSystem
+from ..inversion.classical import TrajectoryResultStatus
+from ..inversion.minimal import MinimalCoordinates, parallel_minimal
+from ..model.constraints import ConstrainedSystem
 
 __all__ = [
     "CarPID",

@@ -19,16 +19,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .integrate import integrate_batch
-from .inversion.classical import DIVERGENCE_BOUND
-from .inversion.normal_form import (
+from ..integrate import integrate_batch
+from ..inversion.classical import DIVERGENCE_BOUND
+from ..inversion.normal_form import (
     DECOUPLING_RCOND,
     check_gamma,
     decoupling_matrix,
     inverse_model,
 )
-from .outputs import gamma_mask, geometric_gamma
-from .zero_dynamics import batch_margins
+from ..outputs import gamma_mask, geometric_gamma
+from ..zero_dynamics import batch_margins
 
 __all__ = [
     "DEFAULT_COST",
@@ -256,7 +256,7 @@ class SerialObjective:
     def __init__(self, spec, parameterization: GammaParameterization | None = None, *,
                  rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
                  max_steps: int = MAX_STEPS, bound: float = DIVERGENCE_BOUND):
-        from .trajectory import serial_output_trajectory
+        from ..trajectory import serial_output_trajectory
 
         self.spec = spec
         self.system = spec.build()
@@ -283,7 +283,7 @@ class SerialObjective:
         key = json.dumps(state, sort_keys=True)
         cached = _WORKER_CACHE.get(key)
         if cached is None:
-            from .systems import ManipulatorSpec
+            from ..systems import ManipulatorSpec
 
             base, mask, lo, hi = (np.asarray(a) for a in state["param"])
             cached = SerialObjective(

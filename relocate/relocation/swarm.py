@@ -15,7 +15,7 @@ that:
 - a cancel flag is checked between iterations; a callback reports every iteration.
 
 Candidate evaluations go through joblib: the swarm is split into one chunk per worker and
-each chunk is evaluated by the batched criterion (relocate.objective). The backend is
+each chunk is evaluated by the batched criterion (relocate.relocation.criterion). The backend is
 configuration: ``loky`` (local processes, default), ``threading``, ``sequential``, or
 ``dask`` (a dask.distributed scheduler address).
 """
@@ -35,7 +35,7 @@ from pyswarms.backend.operators import compute_pbest
 from pyswarms.backend.swarms import Swarm
 from pyswarms.backend.topology import Star
 
-from . import __version__
+from .. import __version__
 
 __all__ = [
     "SwarmOptions",

@@ -6,7 +6,7 @@ default) of the servo-constraint output Eq. (57), in the paper's secant frame
 (relocate.inversion.servo.WeightedOutput); the paper varies them in [-1, 1].
 
 Step 1 (Eq. (19)): the eigenvalues of the linearized zero dynamics of the
-servo-constraint problem (relocate.inversion.servo.servo_batch_margins, closed form,
+servo-constraint problem (relocate.zero_dynamics.servo_batch_margins, closed form,
 batched over the weight vectors) at the start and end rest configurations of the test
 trajectory; any Re >= 0 gives DEFAULT_COST with reason ``unstable_zero_dynamics``.
 
@@ -46,16 +46,16 @@ import json
 
 import numpy as np
 
-from .integrate import integrate_batch
-from .inversion.servo import (
+from ..integrate import integrate_batch
+from ..inversion.servo import (
     SERVO_DIVERGENCE_BOUND,
     ServoConstraintInversion,
     closed_form_start,
     parallel_servo,
-    servo_batch_margins,
 )
-from .model.constraints import EVALUATION_ERRORS
-from .objective import DEFAULT_COST, GRID_DT, Criterion
+from ..model.constraints import EVALUATION_ERRORS
+from ..zero_dynamics import servo_batch_margins
+from .criterion import DEFAULT_COST, GRID_DT, Criterion
 
 __all__ = [
     "WeightsObjective",
@@ -146,8 +146,9 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
 
     Returns
     -------
-    relocate.objective.Criterion with ``cost`` (m), ``reason`` (relocate.objective.REASONS),
-    ``margin`` (largest Re of the zero dynamics, 1/s), ``eigenvalues`` (P, 2, 2 n_e),
+    relocate.relocation.criterion.Criterion with ``cost`` (m), ``reason``
+    (relocate.relocation.criterion.REASONS), ``margin`` (largest Re of the zero
+    dynamics, 1/s), ``eigenvalues`` (P, 2, 2 n_e),
     ``t_blowup``, ``nfev``; ``extra`` holds ``spectral_radius`` (P,) and ``nsteps`` (P,)
     (accepted steps, 0 where not integrated).
     """
@@ -267,7 +268,7 @@ class WeightsObjective:
     def __init__(self, spec, lower=-1.0, upper=1.0, *, frame: str = "secant",
                  rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
                  max_steps: int = MAX_STEPS, bound: float = SERVO_DIVERGENCE_BOUND):
-        from .parallel import parallel_trajectories
+        from ..parallel import parallel_trajectories
 
         if not spec.loops:
             raise ValueError(f"system {spec.name!r} has no kinematic loop: the weights of "
@@ -302,7 +303,7 @@ class WeightsObjective:
         key = json.dumps(state, sort_keys=True)
         cached = _WORKER_CACHE.get(key)
         if cached is None:
-            from .systems import ManipulatorSpec
+            from ..systems import ManipulatorSpec
 
             cached = WeightsObjective(ManipulatorSpec.model_validate(state["spec"]),
                                       state["lower"], state["upper"], frame=state["frame"],
@@ -323,7 +324,7 @@ class WeightsObjective:
     # ------------------------------------------------ result of an optimisation
     def zero_dynamics(self, w):
         """relocate.zero_dynamics.ZeroDynamics of the output with weights w (n_w,)."""
-        from .inversion.servo import servo_zero_dynamics
+        from ..zero_dynamics import servo_zero_dynamics
 
         return servo_zero_dynamics(self.inverse, np.asarray(w, float))
 
@@ -362,8 +363,8 @@ class WeightsObjective:
         inverse model of the best weights by classical inversion) into ``workdir``."""
         from pathlib import Path
 
-        from . import __version__, report
-        from .tasks import _write_history_csv
+        from .. import __version__, report
+        from ..tasks import _write_history_csv
 
         workdir = Path(workdir)
         w = np.asarray(res.best_parameters, float)
@@ -393,7 +394,7 @@ class WeightsObjective:
               "exact (w = 1)": np.array([complex(*z) for z in fields["eigenvalues_exact"]])}
         report.plot_eigenvalues(ev, workdir / "eigenvalues.png")
         if np.isfinite(res.best_cost) and fields["verdict"] == "minimum_phase":
-            from .simulate_parallel import path_errors
+            from ..simulation.loops import path_errors
 
             inv = parallel_servo(self.system, self.trajectory, w, frame=self.frame)
             r = inv.classical()
