@@ -27,6 +27,7 @@ from relocate.jobs import JobNotFound, JobStateError, JobStore, Runner
 from relocate.jobs.runner import TaskFunction
 from relocate.systems import SpecError
 
+from . import ui
 from .routes import health, jobs, systems
 from .settings import LimitExceeded, Settings
 
@@ -180,7 +181,7 @@ class BodyLimitMiddleware:
 
 #: paths open without the token: liveness, and the API description with its viewers
 OPEN_PATHS = frozenset({"/health", "/openapi.json", "/docs", "/docs/oauth2-redirect",
-                        "/redoc"})
+                        "/redoc"}) | ui.PUBLIC_PATHS  # the dashboard asks for the token
 
 
 class TokenMiddleware:
@@ -264,4 +265,5 @@ def create_app(settings: Settings | None = None, task: TaskFunction | None = Non
     app.include_router(health.router)
     app.include_router(systems.router)
     app.include_router(jobs.router)
+    app.include_router(ui.router)
     return app
