@@ -58,6 +58,15 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _quantize(path: Path, colors: int) -> None:
+    """Rewrite the PNG with a palette of ``colors`` colours (a third of the bytes)."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        small = im.convert("RGB").quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
+    small.save(path, optimize=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Save a screenshot of a job page; returns the exit code."""
     p = argparse.ArgumentParser(prog="python -m api.ui.screenshot", description=__doc__,
@@ -67,7 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--token", default=os.environ.get("RELOCATE_TOKEN"))
     p.add_argument("--job", help="the job to show (default: run a small optimization)")
     p.add_argument("--width", type=int, default=1200)
-    p.add_argument("--height", type=int, default=1400)
+    p.add_argument("--height", type=int, default=1500)
+    p.add_argument("--full-page", action="store_true", help="the whole page, not the window")
+    p.add_argument("--colors", type=int, default=128,
+                   help="palette size of the PNG (Pillow; 0: keep full colour)")
     args = p.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
@@ -104,12 +116,13 @@ def main(argv: list[str] | None = None) -> int:
                     page.add_init_script(f"sessionStorage.setItem('relocate.token', "
                                          f"{json.dumps(args.token)})")
                 page.goto(f"{url}/ui#/job/{job}")
-                page.wait_for_selector("#errors svg, #errors + p, #h-err ~ p",
-                                       timeout=60_000)
+                page.wait_for_selector("#sec-errors[data-ready]", timeout=60_000)
                 page.wait_for_selector("#params-table", timeout=30_000)
                 args.out.parent.mkdir(parents=True, exist_ok=True)
-                page.screenshot(path=str(args.out), full_page=True)
+                page.screenshot(path=str(args.out), full_page=args.full_page)
                 ctx.close()
+            if args.colors:
+                _quantize(args.out, args.colors)
         finally:
             if proc is not None:
                 proc.terminate()

@@ -73,13 +73,25 @@ def test_cancel_a_running_job(server, api, browser):
     big = {**TINY, "options": {"particles": 40, "iterations": 200, "seed": 2}}
     job_id = api.post("/jobs", json=big).json()["id"]
     page = browser.page
-    page.goto(f"{server.url}/ui#/job/{job_id}")
-    page.wait_for_selector("#job-status .st-running", timeout=60_000)
+    # the list follows the running job: its progress bar moves without a reload
+    page.goto(f"{server.url}/ui#/jobs")
+    row = page.locator(f"tr[data-id='{job_id}']")
+    expect(row).to_have_attribute("data-status", "running", timeout=60_000)
+    expect(row.locator(".prog")).not_to_have_attribute("data-iteration", "0", timeout=60_000)
+    assert row.locator(".prog").get_attribute("data-iterations") == "200"
+    row.locator("a").click()
+    page.wait_for_url(f"**/ui#/job/{job_id}")
+    # the convergence plot grows while the job runs
+    page.wait_for_selector("#job-status .st-running")
+    plot = page.locator("#convergence svg")
+    expect(plot).to_have_attribute("data-points", re.compile(r"^[1-9]\d*$"))
+    shown = int(plot.get_attribute("data-points"))
+    expect(plot).not_to_have_attribute("data-points", str(shown), timeout=60_000)
     page.click("#cancel")
     page.wait_for_selector("#job-status .st-cancelled", timeout=60_000)
     job = api.get(f"/jobs/{job_id}").json()
     assert job["status"] == "cancelled" and job["cancel_requested"]
-    assert job["progress"]["iteration"] < 200
+    assert 0 < job["progress"]["iteration"] < 200
     assert page.locator("#cancel").count() == 0  # no cancel button for a finished job
 
 
@@ -125,6 +137,11 @@ def test_the_token_page_refuses_a_wrong_token(playwright, tmp_path):
         assert httpx2.get(f"{s.url}/ui/api/jobs").status_code == 401
         page.reload()
         page.wait_for_selector("#jobs-table")  # remembered for the tab
+        # a server that stops answering: the list says so, it does not keep "loading"
+        s.kill()
+        page.select_option("#f-status", "failed")
+        expect(page.locator("main .status.error")).to_contain_text("cannot reach the server")
+        expect(page.locator("main .status.error")).to_contain_text("retrying in")
     finally:
         b.close()
         s.kill()

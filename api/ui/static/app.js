@@ -225,7 +225,11 @@ function logTicks(lo, hi) {   // lo, hi: log10 of the range
       const v = Math.log10(m) + k;
       if (v >= lo - 1e-9 && v <= hi + 1e-9) out.push(v);
     }
-  return out.length > 9 ? out.filter(v => Math.abs(v - Math.round(v)) < 1e-9) : out;
+  if (out.length > 9) return out.filter(v => Math.abs(v - Math.round(v)) < 1e-9);
+  if (out.length < 3)   // less than a decade: linear steps, placed on the log axis
+    return niceTicks(Math.pow(10, lo), Math.pow(10, hi), 4).filter(v => v > 0)
+      .map(v => Math.log10(v)).filter(v => v >= lo && v <= hi);
+  return out;
 }
 function fmtTick(v) {
   const a = Math.abs(v);
@@ -322,8 +326,14 @@ function chart({id, title, xLabel, yLabel, series, logY = false, zeroX = false,
   return fig;
 }
 function convergenceSeries(history, name, color) {
-  return {name, color, markers: true, points: history.filter(p => p.best_cost !== null)
-    .map(p => [p.iteration, p.best_cost * 1000, p.feasible_fraction === 0]),
+  // hollow: no feasible candidate so far, best f is still the criterion's penalty value
+  let feasible = false;
+  const points = history.filter(p => p.best_cost !== null).map(p => {
+    feasible = feasible || p.feasible_fraction > 0 || p.feasible_fraction === null ||
+      p.feasible_fraction === undefined;
+    return [p.iteration, p.best_cost * 1000, !feasible];
+  });
+  return {name, color, markers: true, points,
   tip: p => `iteration ${p[0]}: best f = ${num(p[1], 5)} mm${p[2] ? ' (no feasible ' +
     'candidate yet: penalty value)' : ''}`};
 }
@@ -331,8 +341,8 @@ function convergenceChart(history, id = 'convergence') {
   return chart({id, title: 'Best f per iteration', xLabel: 'iteration',
     yLabel: 'best f (mm, log scale)', logY: true, integerX: true,
     series: [convergenceSeries(history, 'best f so far', 0)],
-    note: history.some(p => p.feasible_fraction === 0) ? 'Hollow markers: no feasible ' +
-      'candidate in the swarm yet (the criterion\'s penalty value).' : null});
+    note: convergenceSeries(history, '', 0).points.some(p => p[2]) ? 'Hollow markers: ' +
+      'no feasible candidate so far (best f is the criterion\'s penalty value).' : null});
 }
 function eigenChart(sets) {
   const series = Object.entries(sets).map(([name, zs], i) => ({name, line: false,
@@ -521,7 +531,7 @@ function viewJob(id) {
   const plots = h('div', {class: 'plots'});
   const conv = h('section', {'aria-labelledby': 'h-conv'}, h('h2', {id: 'h-conv'}, 'Convergence'));
   const eig = h('section', {'aria-labelledby': 'h-eig'}, h('h2', {id: 'h-eig'}, 'Zero dynamics'));
-  const err = h('section', {'aria-labelledby': 'h-err'}, h('h2', {id: 'h-err'},
+  const err = h('section', {'aria-labelledby': 'h-err', id: 'sec-errors'}, h('h2', {id: 'h-err'},
     'End-effector errors'));
   const params = h('section', {'aria-labelledby': 'h-par'}, h('h2', {id: 'h-par'}, 'Design'));
   const req = h('section', {'aria-labelledby': 'h-req'}, h('h2', {id: 'h-req'}, 'Request'));
@@ -628,6 +638,7 @@ function viewJob(id) {
       err.replaceChildren(err.firstChild, h('p', {class: 'muted'},
         `No error history: ${e.message}.`));
     }
+    err.dataset.ready = 'true';
   }
   async function follow() {
     // live: the server's event stream; polling with back-off if it breaks
