@@ -5,6 +5,7 @@ token page, and that nothing is fetched from anywhere but the server."""
 
 from __future__ import annotations
 
+import json
 import re
 import time
 
@@ -113,7 +114,40 @@ def test_validation_errors_are_shown_beside_their_field(server, api, browser):
     page.click("#submit")
     expect(page.locator("#err-options")).to_contain_text("exceeds the limit of 20000")
     assert page.text_content("#err-in-options-particles") == ""
+    # a field inside a union (bounds: relative or lower/upper) is found by its own name
+    page.fill("#in-options-iterations", "4")
+    page.fill("#in-bounds-relative", "-1")
+    page.click("#submit")
+    expect(page.locator("#err-in-bounds-relative")).to_contain_text("greater than 0")
     assert api.get("/jobs").json()["total"] == before  # nothing was stored
+
+
+def test_upload_a_spec_and_invert(server, api, browser, tmp_path):
+    spec = next(s for s in api.get("/systems").json() if s["name"] == "serial")["spec"]
+    bad = {**spec, "material": {**spec["material"], "E": -1.0}}
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    (tmp_path / "arm.json").write_text(json.dumps({**spec, "name": "my-arm"}))
+    page = browser.page
+    page.goto(f"{server.url}/ui#/submit")
+    page.check("#src-upload")
+    page.select_option("#in-kind", "invert")
+    page.select_option("#in-output", "rigid")
+    page.set_input_files("#in-system-upload", str(tmp_path / "bad.json"))
+    page.click("#submit")
+    slot = page.locator("#err-system")  # beside the system, with the path inside it
+    expect(slot).to_have_text("material.E: Input should be greater than 0")
+    page.set_input_files("#in-system-upload", str(tmp_path / "arm.json"))
+    page.click("#submit")
+    page.wait_for_url(re.compile(r"#/job/[0-9a-f]{32}$"))
+    job_id = page.url.rsplit("/", 1)[1]
+    page.wait_for_selector("#job-status .st-succeeded", timeout=60_000)
+    page.wait_for_selector("#errors svg", timeout=30_000)
+    assert "inversion.csv" in page.text_content("#errors")
+    result = api.get(f"/jobs/{job_id}/result").json()
+    errors = api.get(f"/ui/api/jobs/{job_id}/errors").json()
+    # e_abs from the CSV's end-effector columns is the task's own largest error
+    assert errors["max"]["e_abs"] == pytest.approx(result["max_e_inverse_m"], rel=1e-6)
+    assert "my-arm" in page.text_content("#main")
 
 
 def test_the_token_page_refuses_a_wrong_token(playwright, tmp_path):

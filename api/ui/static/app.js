@@ -892,13 +892,18 @@ function viewSubmit() {
   }
   function place(loc, msg) {
     // the element naming the longest prefix of loc gets the message
-    const parts = loc.replace(/^body\.?/, '').split('.');
+    // pydantic's union branch names (str, ManipulatorSpec, function-after[...]) say
+    // nothing to a user: they are dropped from the path before it is matched
+    const parts = loc.replace(/^body\.?/, '').split('.')
+      .filter(x => !/[[(]|^[A-Z][a-z]+[A-Z]\w*$|^str$/.test(x));
     for (let n = parts.length; n > 0; n--) {
       const key = parts.slice(0, n).join('.');
       const slot = form.querySelector(`.field-error[data-for="${CSS.escape(key)}"]`) ||
         (form.querySelector(`.field[data-loc="${CSS.escape(key)}"] .field-error`));
       if (slot && !slot.closest('[hidden]')) {
-        slot.textContent = slot.textContent ? `${slot.textContent}; ${msg}` : msg;
+        const rest = parts.slice(n).join('.');  // where inside the field
+        const text = rest ? `${rest}: ${msg}` : msg;
+        slot.textContent = slot.textContent ? `${slot.textContent}; ${text}` : text;
         const input = slot.parentElement.querySelector('input, select');
         if (input) { input.setAttribute('aria-invalid', 'true'); input.setAttribute('aria-describedby', slot.id); }
         return slot;
@@ -954,7 +959,11 @@ function viewSubmit() {
       general.textContent = e.status > 0 ? `The server refused the job (${e.status}): ${e.message}`
         : `Not submitted: ${e.message}`;
       let first = null;
-      for (const x of e.errors || []) { const slot = place(x.loc, x.msg); first = first || slot; }
+      // an uploaded spec is an object: the union's "should be a valid string" (a preset
+      // name) is not what went wrong
+      const errors = (e.errors || []).filter(x => srcPreset.checked ||
+        !/^(body\.)?system\.str$/.test(x.loc));
+      for (const x of errors) { const slot = place(x.loc, x.msg); first = first || slot; }
       const target = first && first.parentElement.querySelector('input, select');
       (target || submit).focus();
     } finally { submit.disabled = false; }
