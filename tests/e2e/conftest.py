@@ -35,7 +35,7 @@ def playwright():
     Playwright or the system Chromium is missing."""
     reason = _missing()
     if reason:
-        if os.environ.get("CI"):
+        if os.environ.get("CI", "").lower() not in ("", "0", "false", "no"):
             pytest.fail(f"{reason}: the dashboard's browser tests must run in CI",
                         pytrace=False)
         pytest.skip(reason)

@@ -80,7 +80,12 @@ def test_cancel_a_running_job(server, api, browser):
     expect(row).to_have_attribute("data-status", "running", timeout=60_000)
     expect(row.locator(".prog")).not_to_have_attribute("data-iteration", "0", timeout=60_000)
     assert row.locator(".prog").get_attribute("data-iterations") == "200"
-    row.locator("a").click()
+    # keyboard: the focus stays on the row's link across the live refreshes
+    row.locator("a").focus()
+    updated = page.text_content("main .status")
+    expect(page.locator("main .status")).not_to_have_text(updated)
+    assert page.evaluate("document.activeElement.dataset.key") == f"link-{job_id}"
+    page.keyboard.press("Enter")
     page.wait_for_url(f"**/ui#/job/{job_id}")
     # the convergence plot grows while the job runs
     page.wait_for_selector("#job-status .st-running")

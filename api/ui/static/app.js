@@ -294,7 +294,8 @@ function chart({id, title, xLabel, yLabel, series, logY = false, zeroX = false,
     const x = X(v);
     grid.append(svg('line', {x1: x, x2: x, y1: T, y2: H - B}),
       svg('text', {x, y: H - B + 16, class: 'tick', 'text-anchor': 'middle'},
-        xTime ? new Date(v).toLocaleDateString() : fmtTick(v)));
+        xTime ? (x1 - x0 < 2 * 86400e3 ? new Date(v).toLocaleTimeString()
+          : new Date(v).toLocaleDateString()) : fmtTick(v)));
   }
   root.append(grid, svg('rect', {x: L, y: T, width: W - L - R, height: H - T - B,
     class: 'frame'}));
@@ -487,7 +488,10 @@ function viewJobs(params) {
     system.value = keep;
     document.getElementById('th-best').setAttribute('aria-sort',
       key === 'best_cost' ? (order ? 'descending' : 'ascending') : 'none');
+    // a refresh must not take the keyboard focus away from a row's link or checkbox
+    const focused = document.activeElement && document.activeElement.dataset.key;
     body.replaceChildren(...data.items.map(row));
+    if (focused) { const el = body.querySelector(`[data-key="${focused}"]`); if (el) el.focus(); }
     if (!data.items.length)
       body.append(h('tr', {}, h('td', {colspan: 10, class: 'muted'}, data.total
         ? 'No jobs on this page.' : 'No jobs match. Submit one from the Submit page.')));
@@ -502,13 +506,15 @@ function viewJobs(params) {
   }
   function row(j) {
     const box = h('input', {type: 'checkbox', 'aria-label': `compare job ${short(j.id)}`,
+      'data-key': `box-${j.id}`,
       checked: selected.has(j.id), onchange: e => {
         if (e.target.checked) selected.add(j.id); else selected.delete(j.id);
         updateCompare();
       }});
     return h('tr', {'data-id': j.id, 'data-status': j.status},
-      h('td', {}, box),
-      h('td', {'data-label': 'job'}, h('a', {href: `#/job/${j.id}`}, short(j.id))),
+      h('td', {'data-label': 'compare'}, box),
+      h('td', {'data-label': 'job'}, h('a', {href: `#/job/${j.id}`, 'data-key': `link-${j.id}`},
+        short(j.id))),
       h('td', {'data-label': 'kind'}, j.kind),
       h('td', {'data-label': 'system'}, j.system),
       h('td', {'data-label': 'status'}, badge(j.status)),
