@@ -20,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Query
+from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import FileResponse, HTMLResponse
 
 from relocate.jobs import JobStatus
@@ -50,9 +50,12 @@ api = APIRouter(prefix="/ui/api", dependencies=[TokenDep], include_in_schema=Fal
 
 @router.get("/ui", response_class=HTMLResponse)
 @router.get("/ui/", response_class=HTMLResponse)
-def page() -> HTMLResponse:
-    """The dashboard's single page (its views are chosen by the URL's ``#`` part)."""
-    return HTMLResponse((STATIC / "index.html").read_text(encoding="utf-8"),
+def page(request: Request) -> HTMLResponse:
+    """The dashboard's single page (its views are chosen by the URL's ``#`` part); its
+    static files are named under the app's root path (a proxy's prefix)."""
+    root = request.scope.get("root_path", "").rstrip("/")
+    html = (STATIC / "index.html").read_text(encoding="utf-8")
+    return HTMLResponse(html.replace('"/ui/static/', f'"{root}/ui/static/'),
                         headers=_HEADERS)
 
 

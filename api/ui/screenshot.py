@@ -63,7 +63,7 @@ def _quantize(path: Path, colors: int) -> None:
     from PIL import Image
 
     with Image.open(path) as im:
-        small = im.convert("RGB").quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
+        small = im.convert("RGB").quantize(colors=colors, method=Image.Quantize.FASTOCTREE)
     small.save(path, optimize=True)
 
 
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--width", type=int, default=1200)
     p.add_argument("--height", type=int, default=1500)
     p.add_argument("--full-page", action="store_true", help="the whole page, not the window")
-    p.add_argument("--colors", type=int, default=128,
+    p.add_argument("--colors", type=int, default=256,
                    help="palette size of the PNG (Pillow; 0: keep full colour)")
     args = p.parse_args(argv)
     from playwright.sync_api import sync_playwright

@@ -11,6 +11,7 @@ const BASE = location.pathname.replace(/\/ui\/?$/, '');
 const TOKEN_KEY = 'relocate.token';
 const STATES = ['queued', 'running', 'succeeded', 'failed', 'cancelled'];
 const ACTIVE = new Set(['queued', 'running']);
+const JOB_ID = /^[0-9a-f]{32}$/;   // the store's ids (uuid4, hex)
 const SVGNS = 'http://www.w3.org/2000/svg';
 let token = sessionStorage.getItem(TOKEN_KEY) || localStorage.getItem(TOKEN_KEY) || '';
 let cleanups = [];          // stop timers and streams of the current view
@@ -324,6 +325,14 @@ function chart({id, title, xLabel, yLabel, series, logY = false, zeroX = false,
   });
   fig.append(cap, root, legend);
   if (note) fig.append(h('p', {class: 'muted small'}, note));
+  if (pts.length <= 300) {   // the numbers behind the picture, for screen readers and copying
+    fig.append(h('details', {class: 'data'}, h('summary', {}, 'Data'),
+      h('div', {class: 'scroll'}, h('table', {class: 'params'},
+        h('thead', {}, h('tr', {}, ['series', xLabel, yLabel].map(t => h('th', {scope: 'col'}, t)))),
+        h('tbody', {}, series.flatMap(s => s.points.map(p => h('tr', {},
+          h('td', {}, s.name), h('td', {class: 'num'}, xTime ? new Date(p[0]).toLocaleString()
+            : num(p[0], 6)), h('td', {class: 'num'}, num(p[1], 6))))))))));
+  }
   return fig;
 }
 function convergenceSeries(history, name, color) {
@@ -383,7 +392,10 @@ function route() {
   });
   document.getElementById('forget').hidden = !token;
   main.replaceChildren();
-  if (parts[0] === 'job' && parts[1]) viewJob(parts[1]);
+  if (parts[0] === 'job' && parts[1]) {
+    if (JOB_ID.test(parts[1])) viewJob(parts[1]);
+    else main.append(h('p', {class: 'error', role: 'alert'}, `"${parts[1]}" is not a job id.`));
+  }
   else if (parts[0] === 'compare') viewCompare(params);
   else if (parts[0] === 'submit') viewSubmit();
   else viewJobs(params);
@@ -696,7 +708,7 @@ function viewJob(id) {
 /* ------------------------------------------------------------------ compare */
 function viewCompare(params) {
   heading('Compare');
-  const ids = (params.get('ids') || '').split(',').filter(x => /^[0-9a-f]{6,64}$/.test(x));
+  const ids = (params.get('ids') || '').split(',').filter(x => JOB_ID.test(x));
   const line = statusLine();
   const picker = h('fieldset', {class: 'picker'}, h('legend', {}, 'Jobs to compare (two or more)'));
   const out = h('div', {class: 'compare-out'});
