@@ -24,7 +24,7 @@ def test_submit_through_the_form_and_follow_to_the_end(server, api, browser, tmp
     page.wait_for_selector("#in-system-preset option[value=serial]", state="attached")
     page.select_option("#in-system-preset", "serial")
     page.fill("#in-options-particles", "6")
-    page.fill("#in-options-iterations", "3")
+    page.fill("#in-options-iterations", "8")  # long enough to be seen running
     page.fill("#in-options-seed", "1")
     page.click("#submit")
     page.wait_for_url(re.compile(r"#/job/[0-9a-f]{32}$"))
@@ -39,17 +39,19 @@ def test_submit_through_the_form_and_follow_to_the_end(server, api, browser, tmp
             break
         time.sleep(0.1)
     assert seen[-1][0] == "succeeded", seen[-5:]
-    assert any(s == "running" for s, _ in seen), seen[:5]  # it was watched while running
+    running = [p for s, p in seen if s == "running"]
+    assert running, seen[:5]  # it was watched while running,
+    assert len(set(running)) >= 2, running  # and its progress moved on the page
     bar = page.locator("#job-progress progress")
-    assert bar.get_attribute("value") == bar.get_attribute("max") == "3"
-    assert page.text_content("#job-progress .prog-text") == "3 / 3"
+    assert bar.get_attribute("value") == bar.get_attribute("max") == "8"
+    assert page.text_content("#job-progress .prog-text") == "8 / 8"
 
     result = api.get(f"/jobs/{job_id}/result").json()
-    assert len(result["history"]) == result["iterations_run"] == 3
+    assert len(result["history"]) == result["iterations_run"] == 8
     page.wait_for_selector("#params-table")
     points = page.locator("#convergence circle.pt, #convergence rect.pt, #convergence path.pt")
-    assert points.count() == len(result["history"]) == 3
-    assert page.get_attribute("#convergence svg", "data-points") == "3"
+    assert points.count() == len(result["history"]) == 8
+    assert page.get_attribute("#convergence svg", "data-points") == "8"
     # the design table: one row per optimized entry, the value the result holds
     rows = page.locator("#params-table tbody tr")
     assert rows.count() == len(result["best_parameters"])
