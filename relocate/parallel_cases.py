@@ -50,7 +50,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_bvp
 
 from .inversion.classical import TrajectoryResultStatus, classical_inversion
 from .inversion.linearization import (
@@ -59,15 +58,10 @@ from .inversion.linearization import (
     zero_dynamics_matrix,
 )
 from .inversion.minimal import MinimalCoordinates, parallel_minimal
-from .inversion.servo import (
-    OutputKinematics,
-    ServoConstraintInversion,
-    ServoResult,
-)
-from .model.constraints import EVALUATION_ERRORS
-from .model.system import MarkedPoint
-from .outputs import read_output_file
-from .parallel import deformed_closure, parallel_trajectories
+from .inversion.servo_setup import linear_servo
+from .inversion.servo_stable import BVP_TOL, INVERSE_DT, servo_stable_inversion
+from .outputs import parallel_gamma, read_output_file
+from .parallel import parallel_trajectories
 from .relocation.weights import ServoFamily
 from .simulation.loops import (
     SIM_ATOL,
@@ -82,13 +76,10 @@ __all__ = [
     "PARALLEL_CASES",
     "P2_SWARM",
     "CSV_HEAD",
-    "LinearServoOutput",
     "ParallelInverse",
     "ParallelProblem",
     "CaseRun",
     "parallel_gamma",
-    "linear_servo",
-    "servo_stable_inversion",
     "invert_parallel",
     "verify_parallel",
     "solve_parallel_case",
@@ -108,18 +99,9 @@ __all__ = [
     "BVP_TOL",
 ]
 
-#: output grid of the inverse models and the verification (s): the 1 ms grid of Eq. (21)
-INVERSE_DT = 1.0e-3
 #: grid of the feedforward u_d handed to the verification simulation (s); u_d is
 #: interpolated by cubic splines between these samples
 FEEDFORWARD_DT = 2.5e-4
-#: collocation tolerance of the servo-constraint BVP (solve_bvp's relative residual of the
-#: block-scaled states, as in relocate.inversion.stable)
-BVP_TOL = 1.0e-6
-#: solve_bvp mesh limit of the servo-constraint BVP
-BVP_MAX_NODES = 100_000
-#: relative forward-difference step of the batched BVP Jacobian (scaled states are O(1))
-_FD_STEP = 1.0e-7
 #: integration tolerances of the classical servo inversion (solve_ivp Radau) in the cases
 SERVO_CASE_RTOL, SERVO_CASE_ATOL = 1.0e-8, 1.0e-10
 
@@ -152,285 +134,6 @@ PARALLEL_CASES = {
 CSV_HEAD = ("t", "F1", "F2", "s1", "s2", "s1_dot", "s2_dot", "x_d", "y_d", "alpha", "beta")
 
 _DEFAULT_GAINS = CarPID()
-
-
-# ---------------------------------------------------------------- outputs
-def parallel_gamma(system, weights=1.0, frame: str = "secant") -> np.ndarray:
-    """Gamma (2, n_e) of the linearly combined output Eq. (34), y1 = s1,
-    y2 = alpha + Gamma_2 q_e, in the minimal coordinates q_i = [s1, alpha, q_e].
-
-    Parameters
-    ----------
-    system : the ConstrainedSystem of the parallel manipulator
-    weights : the weights w of Eq. (57) whose angle Gamma linearizes (scalar or (n_w,));
-        1 (default) is the geometric Gamma of the end-effector
-    frame : frame of the weights (``secant``, the paper's, or ``tangent``)
-
-    Returns
-    -------
-    Gamma : (2, n_e); row 0 (y1 = s1) is zero, row 1 is c(w) / l_long over the long arm's
-    elastic coordinates (c the coefficients of Eq. (57), WeightedOutput.coefficients)
-    and zero over the short arm's. For w = 1 this is Phi / l_long = v_s / x_s +
-    Phi^s / l_long: the chord rotation v_s / x_s of the secant plus the end-effector's
-    deflection relative to it (see the module docstring).
-    """
-    from .inversion.servo import WeightedOutput
-
-    lp = system.loops[0]
-    out = WeightedOutput.at_point(system, weights, frame=frame, x_s=lp.b.x)
-    c = out.coefficients()
-    if c.ndim != 1:
-        raise ValueError("parallel_gamma takes one weight vector")
-    tree = system.tree
-    G = np.zeros((2, tree.n_e))
-    cols = np.arange(tree.f)[out.e_slice] - tree.n_r
-    G[1, cols] = c / out.x
-    return G
-
-
-@dataclass(frozen=True)
-class LinearServoOutput:
-    """The linearly combined output of Eq. (34) as servo-constraint h = y(q) - y_d of
-    Eq. (35b): y1 = s1, y2 = alpha + Gamma_2 q_e (Gamma (2, n_e) over the tree's elastic
-    coordinates; a general Gamma adds Gamma_1 q_e to y1).
-
-    Duck interface of relocate.inversion.servo.WeightedOutput for
-    ServoConstraintInversion: ``m``, ``origin``, ``weights`` (here Gamma) and
-    ``evaluate``. The output is linear in q: H is constant and the local acceleration
-    vanishes.
-    """
-
-    gamma: np.ndarray
-    rigid: tuple = (0, 2)
-    n_r: int = 4
-
-    @property
-    def m(self) -> int:
-        return 2
-
-    @property
-    def weights(self) -> np.ndarray:
-        return self.gamma
-
-    @property
-    def origin(self) -> MarkedPoint:
-        return MarkedPoint(0, 0.0)
-
-    def jacobian(self, f: int) -> np.ndarray:
-        """H (2, f) of y = H q."""
-        H = np.zeros((2, f))
-        H[0, self.rigid[0]] = 1.0
-        H[1, self.rigid[1]] = 1.0
-        H[:, self.n_r:] = self.gamma
-        return H
-
-    def evaluate(self, tree, q, qd, _pre=None) -> OutputKinematics:
-        """y, H, H qd and a = 0 at batched states (B, f)."""
-        q, qd = np.atleast_2d(q), np.atleast_2d(qd)
-        H = self.jacobian(q.shape[1])
-        Hb = np.broadcast_to(H, (q.shape[0],) + H.shape).copy()
-        return OutputKinematics(q @ H.T, Hb, qd @ H.T, np.zeros((q.shape[0], 2)))
-
-
-def linear_servo(system, gamma, trajectory) -> ServoConstraintInversion:
-    """The servo-constraint inverse model (Eq. (35), (54)) with the output Eq. (34)
-    tracking ``trajectory`` (relocate.parallel.RigidOutputTrajectory: y_d = [s1_d,
-    alpha_d]). Newton starts from the closed form s1 = y1 - Gamma_1 q_e,
-    alpha = y2 - Gamma_2 q_e and the closure of the deformed arms."""
-    tree = system.tree
-    G = np.asarray(gamma, float)
-    if G.shape != (2, tree.n_e):
-        raise ValueError(f"Gamma has shape {G.shape}; Eq. (34) needs (2, {tree.n_e})")
-    out = LinearServoOutput(G, (0, 2), tree.n_r)
-    lp = system.loops[0]
-    S_long = tree.bodies[lp.b.body].shape_at(lp.b.x)[0]
-    S_short = tree.bodies[lp.a.body].shape_at(lp.a.x)[0]
-    sl_long, sl_short = tree.e_slices[lp.b.body], tree.e_slices[lp.a.body]
-
-    def guess(q, y):
-        qe = q[:, tree.n_r:]
-        s1 = y[:, 0] - qe @ G[0]
-        alpha = y[:, 1] - qe @ G[1]
-        s2, beta = deformed_closure(s1, alpha, S_long, q[:, sl_long], S_short,
-                                    q[:, sl_short], lp.b.x, lp.a.x)
-        return np.stack([s1, s2, alpha, beta], axis=1)
-
-    return ServoConstraintInversion(system, out, trajectory, driven=[0, 1, 2, 3], guess=guess)
-
-
-# -------------------------------------------------- stable inversion, servo form
-class _Abort(Exception):
-    """An iterate of solve_bvp left the region where Eq. (54) can be evaluated."""
-
-
-class _ScaledSolution:
-    """Dense output x(t) = s * z(t) of a solve_bvp solution (``sol(t)`` -> (n, T)), the
-    attribute Feedforward.from_inverse reads."""
-
-    def __init__(self, bvp, scale):
-        self.bvp = bvp
-        self.scale = np.asarray(scale, float)
-
-    def sol(self, t):
-        return self.bvp.sol(np.asarray(t, float)) * self.scale[:, None]
-
-
-def _servo_rhs(inv: ServoConstraintInversion):
-    """x' = F(t, x) of the differential part of Eq. (54) for batched rows x (N, 2 n_i)."""
-    ni, internal = inv.n_i, inv.internal
-
-    def F(t, X):
-        st = inv.evaluate(t, X)
-        return np.concatenate([X[:, ni:], st.qdd[:, internal]], axis=1)
-
-    return F
-
-
-def servo_stable_inversion(inv: ServoConstraintInversion, A0, AT, *, t_eval=None,
-                           tol: float = BVP_TOL, mesh_dt: float = INVERSE_DT,
-                           max_nodes: int = BVP_MAX_NODES) -> ServoResult:
-    """Stable inversion of the servo-constraint problem (paper Sec. 6.3): a bounded
-    solution of the differential part of Eq. (54) on [0, horizon] by solve_bvp.
-
-    The internal states x = [q_e, qd_e] are the unknowns of the BVP; at every collocation
-    node the driven coordinates (s1, s2, alpha, beta) are solved algebraically from
-    xi(q, t) = 0 (Newton, tolerance 1e-12 m), so the servo- and loop-closing constraints
-    hold on position (and velocity) level along the whole solution, in particular at both
-    ends of the horizon (Sec. 6.3: "the constraint equations on position level at t0 and
-    tf"). This is the paper's first candidate representation (the internal dynamics with
-    a root search per time), the one that avoids the drift of Eq. (50), (53).
-
-    Boundary conditions: x(0) in the unstable eigenspace E^u_0 and x(T) in the stable
-    eigenspace E^s_f of the linearized zero dynamics ``A0``, ``AT`` at the start and end
-    rest configurations (servo_zero_dynamics_matrix), as real left Schur bases
-    (relocate.inversion.stable.boundary_matrices, shared with the serial stable
-    inversion). States are block-scaled by the quasi-static elastic response, as in
-    relocate.inversion.stable, so ``tol`` is a relative accuracy of the elastic motion,
-    and that response q_e = -A21^-1 b(t) (with its time derivative,
-    relocate.inversion.stable.quasi_static_motion) is the initial guess:
-    from a zero guess the first Newton iterates leave the bounded region once the stiff
-    zero-dynamics eigenvalues are far beyond the mesh (14 long-arm shape functions,
-    eigenvalues to ~-8e4 1/s on the 1 ms mesh), and the guess also saves iterations for the
-    default 6 (4.3 s instead of 6.7 s for P4's inverse).
-
-    Parameters
-    ----------
-    inv : the servo-constraint inverse model (trajectory at rest at 0 and horizon)
-    A0, AT : (2 n_i, 2 n_i) zero-dynamics matrices at the start and end
-    t_eval : output times (default: ``mesh_dt`` grid)
-    tol : solve_bvp tolerance (default BVP_TOL = 1e-6); bc_tol the same
-    mesh_dt : spacing of the initial mesh (s)
-    max_nodes : solve_bvp mesh limit
-
-    Returns
-    -------
-    ServoResult with dense output (``sol.sol(t)``) for Feedforward.from_inverse; status
-    ``failed`` with the reason (no dichotomy, different splittings, solver failure, an
-    iterate where Eq. (54) cannot be evaluated). ``info`` holds tol, residual, bc
-    residual, nodes, iterations, the eigenvalue counts, scale, seconds and
-    ``residual_ends`` (max |xi| at t = 0 and t = horizon).
-    """
-    from .inversion.stable import boundary_matrices, quasi_static_motion
-
-    t_start = time.perf_counter()
-    T = float(inv.trajectory.horizon)
-    mesh = np.linspace(0.0, T, int(round(T / mesh_dt)) + 1)
-    t_eval = mesh if t_eval is None else np.asarray(t_eval, float)
-    ni = inv.n_i
-    n = 2 * ni
-    info: dict = {"tol": tol, "max_nodes": max_nodes, "mesh_dt": mesh_dt}
-
-    def failed(message):
-        info["seconds"] = time.perf_counter() - t_start
-        nT, f = len(t_eval), inv.tree.f
-        full = np.full
-        y_d = inv.trajectory(t_eval)[0]
-        r_d = inv.trajectory.end_effector(t_eval)
-        return ServoResult(
-            t_eval, full((nT, f), np.nan), full((nT, f), np.nan), full((nT, f), np.nan),
-            full((nT, inv.output.m), np.nan), full((nT, inv.system.n_c), np.nan), y_d, r_d,
-            full((nT, 2), np.nan), full(nT, np.inf), full(nT, np.nan), full(nT, np.nan),
-            full(nT, np.nan), np.asarray(inv.weights).copy(), "failed", message, None, info)
-
-    try:
-        W0, WT, counts = boundary_matrices(np.asarray(A0), np.asarray(AT))
-    except ValueError as exc:
-        return failed(str(exc))
-    info.update({k: (v if not isinstance(v, np.ndarray) else
-                     [[float(z.real), float(z.imag)] for z in v]) for k, v in counts.items()})
-    if W0.shape[0] + WT.shape[0] != n:
-        return failed(f"the stable/unstable splitting differs between the ends "
-                      f"({counts['n_unstable_start']} unstable eigenvalues at the start, "
-                      f"{counts['n_unstable_end']} at the end): the BVP is not well posed")
-    F = _servo_rhs(inv)
-    # block scales from the quasi-static elastic response q_e = -A21^-1 b(t)
-    try:
-        b = F(mesh, np.zeros((mesh.size, n)))[:, ni:]
-    except EVALUATION_ERRORS as exc:
-        return failed(f"Eq. (54) cannot be evaluated along the trajectory at q_e = 0: {exc}")
-    x_qs, s_qe, s_qed = quasi_static_motion(b, np.asarray(A0), mesh)
-    s = np.concatenate([np.full(ni, s_qe), np.full(ni, s_qed)])
-    info["scale"] = [s_qe, s_qed]
-    W0s, WTs = W0 * s[None, :], WT * s[None, :]
-    k0 = W0.shape[0]
-    z_guess = (x_qs / s).T
-    Ja = np.vstack([W0s, np.zeros((n - k0, n))])
-    Jb = np.vstack([np.zeros((k0, n)), WTs])
-    nfev = [0]
-
-    def Fz(t, Z):
-        if not np.all(np.isfinite(Z)) or np.abs(Z).max(initial=0.0) > 1e4:
-            raise _Abort("a Newton iterate left the bounded region")
-        try:
-            out = F(t, Z * s) / s
-        except EVALUATION_ERRORS as exc:
-            raise _Abort(f"Eq. (54) cannot be evaluated at a Newton iterate: {exc}") from exc
-        nfev[0] += Z.shape[0]
-        if not np.all(np.isfinite(out)):
-            raise _Abort("non-finite right-hand side at a Newton iterate")
-        return out
-
-    def fun(t, z):
-        return Fz(t, z.T).T
-
-    def fun_jac(t, z):
-        N = t.size
-        h = _FD_STEP * np.maximum(1.0, np.abs(z))  # (n, N)
-        Z = np.repeat(z.T[:, None, :], n + 1, axis=1)  # (N, n + 1, n)
-        idx = np.arange(n)
-        Z[:, 1 + idx, idx] += h.T
-        Fv = Fz(np.repeat(t, n + 1), Z.reshape(-1, n)).reshape(N, n + 1, n)
-        J = (Fv[:, 1:, :] - Fv[:, :1, :]) / h.T[:, :, None]
-        return J.transpose(2, 1, 0)
-
-    def bc(za, zb):
-        return np.concatenate([W0s @ za, WTs @ zb])
-
-    def bc_jac(za, zb):
-        return Ja, Jb
-
-    try:
-        with np.errstate(all="ignore"):
-            sol = solve_bvp(fun, bc, mesh, z_guess, fun_jac=fun_jac,
-                            bc_jac=bc_jac, tol=tol, bc_tol=tol, max_nodes=max_nodes)
-    except _Abort as exc:
-        return failed(f"solve_bvp: {exc}")
-    info.update(nfev=nfev[0], nodes=int(sol.x.size), niter=int(sol.niter),
-                residual=float(np.max(sol.rms_residuals)) if sol.rms_residuals.size else 0.0,
-                bc_residual=float(np.abs(bc(sol.y[:, 0], sol.y[:, -1])).max(initial=0.0)))
-    if sol.status != 0 or not np.all(np.isfinite(sol.y)):
-        return failed(f"solve_bvp did not converge: {sol.message}")
-    dense = _ScaledSolution(sol, s)
-    try:
-        res = inv.along(t_eval, dense.sol(t_eval).T)
-        ends = inv.along(np.array([0.0, T]), dense.sol(np.array([0.0, T])).T)
-    except EVALUATION_ERRORS as exc:
-        return failed(f"the BVP solution cannot be evaluated on the output grid: {exc}")
-    res.sol = dense
-    info["residual_ends"] = float(ends.residual_position.max())
-    info["seconds"] = time.perf_counter() - t_start
-    res.info.update(info)
-    return res
 
 
 # ------------------------------------------------------------ inverse models

@@ -16,7 +16,7 @@ import pytest
 
 from relocate.inversion.linearization import rest_configurations, servo_zero_dynamics_matrix
 from relocate.inversion.minimal import MinimalCoordinates, parallel_minimal
-from relocate.inversion.servo import parallel_servo
+from relocate.inversion.servo_setup import parallel_servo
 from relocate.model.constraints import ConstrainedSystem, SingularConstraintError
 from relocate.parallel import long_arm_fk, long_arm_ik, parallel_trajectories
 from relocate.simulation.loops import Feedforward, simulate_parallel

@@ -17,10 +17,11 @@ import numpy as np
 import pytest
 
 from relocate.cases import scaled_path
+from relocate.inversion.bvp import AmplitudeScaled, boundary_matrices
 from relocate.inversion.classical import classical_inversion
 from relocate.inversion.linearization import zero_dynamics_matrix
 from relocate.inversion.normal_form import decoupling_matrix, inverse_model
-from relocate.inversion.stable import AmplitudeScaled, boundary_matrices, stable_inversion
+from relocate.inversion.stable import stable_inversion
 from relocate.outputs import geometric_gamma
 from relocate.simulation.tree import simulate
 from relocate.systems import resolve

@@ -17,7 +17,7 @@ from ..model.constraints import EVALUATION_ERRORS
 from .normal_form import SingularDecouplingError, check_gamma, inverse_model
 
 __all__ = ["InversionResult", "TrajectoryResultStatus", "classical_inversion", "internal_rhs",
-           "DIVERGENCE_BOUND", "evaluate_inverse_model"]
+           "DIVERGENCE_BOUND", "evaluate_inverse_model", "unsolved"]
 
 #: |q_e| (mass-normalised elastic coordinates) beyond which the internal dynamics count
 #: as diverged; 1.0 corresponds to tip deflections of metres for the presets, orders of
@@ -146,7 +146,7 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
     try:
         inverse_model(system, G, y0, yd0, ydd0, np.zeros((1, n_e)), np.zeros((1, n_e)))
     except SingularDecouplingError as exc:
-        return _failed(system, G, trajectory, t_eval, "singular_decoupling", str(exc))
+        return unsolved(system, G, trajectory, t_eval, "classical", "singular_decoupling", str(exc))
     f_model = internal_rhs(system, G, trajectory)
 
     def f(t, x):
@@ -165,32 +165,37 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
             sol = solve_ivp(f, (0.0, T), x0, method=method, t_eval=t_eval, rtol=rtol,
                             atol=atol, events=blowup, vectorized=True, first_step=first_step)
         except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
-            return _failed(system, G, trajectory, t_eval, "failed", f"integration failed: {exc}")
+            return unsolved(system, G, trajectory, t_eval, "classical", "failed",
+                            f"integration failed: {exc}")
     info = {"rtol": rtol, "atol": atol, "integrator": method, "nfev": int(sol.nfev)}
     if sol.status == 1 or (sol.t.size and sol.t[-1] < T * (1 - 1e-12)):
         tb = float(sol.t_events[0][0]) if sol.t_events[0].size else float(sol.t[-1])
-        res = _failed(system, G, trajectory, t_eval, "diverged",
+        res = unsolved(system, G, trajectory, t_eval, "classical", "diverged",
                       f"internal dynamics unbounded: |q_e| reached {bound} at t = {tb:.4g} s"
                       if sol.status == 1 else f"integrator stopped at t = {tb:.4g} s: "
                       f"{sol.message}")
         res.t_blowup, res.info = tb, info
         return res
     if sol.status < 0:
-        return _failed(system, G, trajectory, t_eval, "failed", sol.message)
+        return unsolved(system, G, trajectory, t_eval, "classical", "failed", sol.message)
     qe, qed = sol.y[:n_e].T, sol.y[n_e:].T
     try:
         return evaluate_inverse_model(system, G, trajectory, sol.t, qe, qed, "classical",
                                       info=info)
     except EVALUATION_ERRORS as exc:
-        return _failed(system, G, trajectory, t_eval, "failed",
+        return unsolved(system, G, trajectory, t_eval, "classical", "failed",
                        f"the inverse model cannot be evaluated along the solution: {exc}")
 
 
-def _failed(system, G, trajectory, t, status, message) -> InversionResult:
+def unsolved(system, G, trajectory, t, method, status, message,
+             info: dict | None = None) -> InversionResult:
+    """An InversionResult without a solution (NaN states and inputs) on the grid ``t``,
+    with the desired output, its ``status`` and ``message``: what both inversions return
+    instead of raising when the inverse model has no solution."""
     nT = len(t)
     nan = np.full
     y, yd, ydd = trajectory(t)
     return InversionResult(
         np.asarray(t), nan((nT, system.f), np.nan), nan((nT, system.f), np.nan),
-        nan((nT, system.n_r), np.nan), y, yd, ydd, G, "classical", status=status,
-        message=message)
+        nan((nT, system.n_r), np.nan), y, yd, ydd, G, method, status=status,
+        message=message, **({} if info is None else {"info": info}))

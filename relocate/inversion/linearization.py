@@ -20,8 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..outputs.weighted import WeightedOutput
 from .normal_form import _input_matrix, check_gamma
-from .servo import ServoConstraintInversion, WeightedOutput, projections
+from .servo import ServoConstraintInversion, projections
 
 __all__ = ["zero_dynamics_matrix", "servo_zero_dynamics_matrix", "rest_configurations",
            "MARGINAL_TOL"]

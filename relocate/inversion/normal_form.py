@@ -29,6 +29,8 @@ __all__ = [
     "decoupling_matrix",
     "inverse_model",
     "coordinates_from_output",
+    "decoupling_rcond",
+    "crosses_singular_decoupling",
     "DECOUPLING_RCOND",
 ]
 
@@ -145,3 +147,22 @@ def inverse_model(system, Gamma, y, yd, ydd, qe, qed, *, check: str = "raise"):
                 except np.linalg.LinAlgError:
                     pass
     return sol[:, :n_e], sol[:, n_e:], q, qd
+
+
+def decoupling_rcond(system, Gamma, trajectory, t, qe) -> np.ndarray:
+    """sigma_min / sigma_max of the decoupling matrix H M^-1 B (Eq. (4)) along a solution
+    (T,); 0 where it is singular."""
+    y, yd, _ = trajectory(t)
+    q, _ = coordinates_from_output(Gamma, y, yd, qe, np.zeros_like(qe))
+    s = np.linalg.svd(decoupling_matrix(system, Gamma, q), compute_uv=False)
+    return s[:, -1] / s[:, 0]
+
+
+def crosses_singular_decoupling(system, G, trajectory, t, qe) -> bool:
+    """Whether det(H M^-1 B) changes sign along the states (t, q_e) relative to rest."""
+    y, yd, _ = trajectory(t)
+    q, _ = coordinates_from_output(G, y, yd, qe, np.zeros_like(qe))
+    d = np.linalg.det(decoupling_matrix(system, G, q))
+    q0, _ = coordinates_from_output(G, y[:1], yd[:1], 0 * qe[:1], 0 * qe[:1])
+    d0 = np.linalg.det(decoupling_matrix(system, G, q0))[0]
+    return bool(np.any(d * d0 <= 0.0))

@@ -49,12 +49,10 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..model.body import E2
 from ..model.constraints import (
     ASSEMBLY_TOL,
     COND_MAX,
@@ -64,20 +62,22 @@ from ..model.constraints import (
     newton,
     points_and_frames,
 )
-from ..model.system import FlexibleMultibodySystem, MarkedPoint
-from .classical import TrajectoryResultStatus
+from ..outputs.weighted import WeightedOutput
+from .projections import (
+    Projections,
+    ServoKinematics,
+    ServoResult,
+    ServoState,
+    projections,
+)
 
 __all__ = [
-    "closed_form_start",
-    "WeightedOutput",
-    "OutputKinematics",
     "ServoKinematics",
     "Projections",
     "ServoState",
     "ServoResult",
     "ServoConstraintInversion",
     "projections",
-    "parallel_servo",
     "SERVO_DIVERGENCE_BOUND",
     "SERVO_RTOL",
     "SERVO_ATOL",
@@ -90,226 +90,6 @@ SERVO_DIVERGENCE_BOUND = 1.0
 #: (P1: max e_abs agrees to 1e-8 relative with rtol = 1e-6 and 1e-8)
 SERVO_RTOL = 1e-7
 SERVO_ATOL = 1e-9
-
-
-# ----------------------------------------------------------------------- the output
-@dataclass
-class OutputKinematics:
-    """Output ``y`` (B, m), Jacobian ``H`` (B, m, f), velocity ``v`` = H qd and local
-    acceleration ``a`` (B, m), so that y_dd = H qdd + a (Eq. (3))."""
-
-    y: np.ndarray
-    H: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
-
-
-@dataclass(frozen=True)
-class WeightedOutput:
-    """The weighted end-effector output of Eq. (57) on body ``body``:
-
-        y = R + A(theta) ([x, 0] + [0, sum_i c_i q_ei]),
-
-    with R, theta the body's frame (the model's tangent frame), ``x`` the station of the
-    point (m) and the coefficients c over the body's elastic coordinates ``e_slice``.
-
-    The coefficients come from the weights w in one of two frames of reference:
-
-    ``tangent``
-        c_i = w_i Phi_i, Phi_i the transverse value of the i-th shape function at the
-        point in the model's tangent frame: Eq. (57) literally. w = 0 is the rigid output
-        of the tangent frame (the direction of the arm at its joint), w = 1 the exact
-        point.
-    ``secant``
-        the paper's frame for the long arm (Sec. 7): the secant through the joint (x = 0)
-        and the station ``x_s`` (the loop joint). To first order in q_e the secant turns
-        by v_s q_e / x_s (v_s the transverse shape values at x_s) and the shape values
-        relative to it are Phi^s = Phi - (x / x_s) v_s, so Eq. (57) in the secant frame is
-        c = (x / x_s) v_s + w Phi^s. w = 0 is the paper's rigid output (the arm's chord
-        through the loop joint, to first order in q_e), w = 1 again exactly the point.
-
-    ``weights`` is (n,), or (B, n) with one weight vector per row of a batch of states
-    (for evaluating a swarm of outputs at once).
-    """
-
-    body: int
-    x: float
-    phi: np.ndarray
-    weights: np.ndarray
-    e_slice: slice
-    frame: str = "tangent"
-    x_s: float | None = None
-    v_s: np.ndarray | None = None
-
-    @classmethod
-    def at_point(cls, system, weights=0.0, name: str = "end_effector", frame: str = "tangent",
-                 x_s: float | None = None) -> WeightedOutput:
-        """The output of Eq. (57) for the marked point ``name`` of ``system`` with weights
-        (a scalar or one per elastic coordinate of the point's body) in ``frame``
-        (``tangent`` or ``secant`` through the station ``x_s`` of the same body)."""
-        tree = getattr(system, "tree", system)
-        mp = tree.points[name]
-        body = tree.bodies[mp.body]
-        S0, _ = body.shape_at(0.0)
-        if S0.size and np.abs(S0).max() > 1e-12:
-            raise ValueError("Eq. (57) needs the frame origin at x = 0 of the body (a frame "
-                             "clamped there); this body's shape functions move x = 0")
-        S, _ = body.shape_at(mp.x, mp.y)
-        n = body.n_modes
-        w = np.asarray(weights, float)
-        w = np.broadcast_to(w, w.shape[:-1] + (n,) if w.ndim else (n,)).copy()
-        v_s = None
-        if frame == "secant":
-            if x_s is None or not 0.0 < x_s <= body.length:
-                raise ValueError(f"secant frame: give the station x_s in (0, {body.length}]")
-            v_s = body.shape_at(x_s)[0][1].copy()
-        elif frame != "tangent":
-            raise ValueError(f"frame {frame!r}: use 'tangent' or 'secant'")
-        return cls(mp.body, float(mp.x), S[1].copy(), w, tree.e_slices[mp.body], frame,
-                   None if x_s is None else float(x_s), v_s)
-
-    def with_weights(self, weights) -> WeightedOutput:
-        """The same output with other weights ((n,), a scalar, or (B, n))."""
-        w = np.asarray(weights, float)
-        w = np.broadcast_to(w, w.shape[:-1] + self.phi.shape if w.ndim else
-                            self.phi.shape).copy()
-        return WeightedOutput(self.body, self.x, self.phi, w, self.e_slice, self.frame,
-                              self.x_s, self.v_s)
-
-    def coefficients(self, weights=None) -> np.ndarray:
-        """c (..., n) of the weights (default: this output's), batched over leading axes."""
-        w = self.weights if weights is None else np.asarray(weights, float)
-        if self.frame == "tangent":
-            return w * self.phi
-        base = (self.x / self.x_s) * self.v_s
-        return base + w * (self.phi - base)
-
-    @property
-    def m(self) -> int:
-        return 2
-
-    @property
-    def origin(self) -> MarkedPoint:
-        """The frame origin of the body (x = 0, where the tangent frame is clamped)."""
-        return MarkedPoint(self.body, 0.0)
-
-    def evaluate(self, tree: FlexibleMultibodySystem, q, qd, _pre=None) -> OutputKinematics:
-        """y, H, H qd and the local acceleration a (batched (B, f) states)."""
-        q, qd = np.atleast_2d(q), np.atleast_2d(qd)
-        if _pre is None:
-            (o,), frames = points_and_frames(tree, q, qd, [self.origin])
-        else:
-            o, frames = _pre
-        fr = frames[self.body]
-        th, w, Jth = fr.th, fr.w, fr.Jth
-        c = self.coefficients()
-        d = np.sum(q[:, self.e_slice] * c, axis=-1)
-        dd = np.sum(qd[:, self.e_slice] * c, axis=-1)
-        A = np.stack([np.stack([np.cos(th), -np.sin(th)], -1),
-                      np.stack([np.sin(th), np.cos(th)], -1)], -2)
-        v = np.stack([np.full_like(d, self.x), d], axis=-1)
-        Av = np.einsum("bij,bj->bi", A, v)
-        AEv = Av @ E2.T
-        y = o.r + Av
-        H = o.H + AEv[:, :, None] * Jth[:, None, :]
-        H[:, :, self.e_slice] += A[:, :, 1][:, :, None] * np.atleast_2d(c)[:, None, :]
-        # theta is linear in q for planar trees, so its local acceleration vanishes
-        a = o.a - (w**2)[:, None] * Av + 2.0 * (w * dd)[:, None] * (A[:, :, 1] @ E2.T)
-        return OutputKinematics(y, H, np.einsum("bif,bf->bi", H, qd), a)
-
-
-# ------------------------------------------------------------------- projections
-@dataclass
-class Projections:
-    """The two complete QR decompositions of Eq. (41), batched.
-
-    ``Q_r1`` (B, f, n), ``R_r1`` (B, n, n), ``J_r`` (B, f, f - n) of Xi^T, and ``Q_l1``,
-    ``R_l1``, ``J_l`` of Theta, with n = m + n_c.
-    """
-
-    Q_r1: np.ndarray
-    R_r1: np.ndarray
-    J_r: np.ndarray
-    Q_l1: np.ndarray
-    R_l1: np.ndarray
-    J_l: np.ndarray
-
-
-def projections(Xi, Theta) -> Projections:
-    """Eq. (41): Xi^T = Q_r R_r = Q_r1 R_r1 and Theta = Q_l R_l = Q_l1 R_l1 (numpy QR,
-    mode "complete"); J_r spans the null space of Xi, J_l the left null space of Theta."""
-    Xi, Theta = np.atleast_3d(Xi), np.atleast_3d(Theta)
-    n = Xi.shape[1]
-    Qr, Rr = np.linalg.qr(Xi.transpose(0, 2, 1), mode="complete")
-    Ql, Rl = np.linalg.qr(Theta, mode="complete")
-    return Projections(Qr[:, :, :n], Rr[:, :n, :], Qr[:, :, n:], Ql[:, :, :n], Rl[:, :n, :],
-                       Ql[:, :, n:])
-
-
-# -------------------------------------------------------------------- the problem
-@dataclass
-class ServoKinematics:
-    """xi (B, n) of Eq. (36b), Xi (B, n, f) of Eq. (37), xi' (B, n) (explicit time
-    derivative), xi'' (B, n) of Eq. (38), and xi_dot = Xi qd + xi' (B, n)."""
-
-    xi: np.ndarray
-    Xi: np.ndarray
-    xi_t: np.ndarray
-    xi_dd: np.ndarray
-    xi_dot: np.ndarray
-
-
-@dataclass
-class ServoState:
-    """Everything of Eq. (50)-(56) at a batch of consistent states: ``q``, ``qd``, ``qdd``
-    (B, f), ``u`` (B, m) the input u_d, ``lam`` (B, n_c) the loop reactions, the
-    kinematics ``kin`` and the projections ``proj``."""
-
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    u: np.ndarray
-    lam: np.ndarray
-    kin: ServoKinematics
-    proj: Projections
-
-
-@dataclass
-class ServoResult(TrajectoryResultStatus):
-    """The servo-constraint inverse model along a trajectory.
-
-    ``t`` (T,); ``q``, ``qd``, ``qdd`` (T, f); ``u`` (T, m) the feedforward u_d; ``lam``
-    (T, n_c); ``y_d`` (T, m) the desired output; ``r_ee`` (T, 2) the end-effector of the
-    full deformed kinematics and ``e_abs`` (T,) = |r_d - r_ee| (Eq. (20)) with the desired
-    end-effector ``r_d``; ``residual_position`` (T,) max |xi| (servo- and loop constraints,
-    m) and ``residual_velocity`` (T,) max |xi_dot| (m/s); ``loop_residual`` (T,) max |c|;
-    ``status`` ``ok``, ``diverged`` or ``failed`` (with ``message``); ``sol`` the dense
-    output of the internal dynamics (x = [q_e, qd_e]); ``info`` solver data.
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    u: np.ndarray
-    lam: np.ndarray
-    y_d: np.ndarray
-    r_d: np.ndarray
-    r_ee: np.ndarray
-    e_abs: np.ndarray
-    residual_position: np.ndarray
-    residual_velocity: np.ndarray
-    loop_residual: np.ndarray
-    weights: np.ndarray
-    status: str = "ok"
-    message: str = ""
-    sol: object = field(default=None, repr=False)
-    info: dict = field(default_factory=dict)
-
-    @property
-    def max_constraint_residual(self) -> float:
-        """Largest |xi| over the trajectory (servo- and loop constraints, m)."""
-        return float(np.max(self.residual_position))
 
 
 class ServoConstraintInversion:
@@ -594,64 +374,3 @@ class ServoConstraintInversion:
             t, st.q, st.qd, st.qdd, st.u, st.lam, self.trajectory(t)[0], r_d, r_ee,
             np.linalg.norm(r_d - r_ee, axis=1), np.abs(kin.xi).max(axis=1),
             np.abs(kin.xi_dot).max(axis=1), loop, self.weights.copy())
-
-
-# --------------------------------------------------------------- the parallel preset
-def closed_form_start(system: ConstrainedSystem, trajectory):
-    """Starting points for the Newton iterations of the parallel manipulator's driven
-    coordinates: the output equation of Eq. (57) solved for s1 and alpha in closed form
-    (the weighted deflection enters as an angle offset), then the closure of the deformed
-    arms for s2 and beta (branch 90-180 deg).
-
-    Returns ``make(out)``: for a WeightedOutput ``out``, the callable
-    ``guess(q (B, f), r_d (B, 2)) -> [s1, s2, alpha, beta] (B, 4)``. The loop's shape data
-    are computed once here, so a swarm can make one guess per weight vector cheaply.
-    """
-    from ..parallel import deformed_closure
-
-    lp = system.loops[0]
-    tree = system.tree
-    long_b, short_b = lp.b.body, lp.a.body
-    S_long, _ = tree.bodies[long_b].shape_at(lp.b.x)
-    S_short, _ = tree.bodies[short_b].shape_at(lp.a.x)
-    sl_long, sl_short = tree.e_slices[long_b], tree.e_slices[short_b]
-    branch = getattr(trajectory, "branch", "right")
-
-    def make(out):
-        c = out.coefficients()
-
-        def guess(q, r):
-            d = np.sum(q[:, out.e_slice] * c, axis=-1)
-            rho = np.hypot(out.x, d)
-            ang = np.arcsin(np.clip(r[:, 1] / rho, -1.0, 1.0))  # alpha + atan(d / x)
-            if branch == "left":
-                ang = np.pi - ang
-            alpha = ang - np.arctan2(d, out.x)
-            s1 = r[:, 0] - rho * np.cos(ang)
-            s2, beta = deformed_closure(s1, alpha, S_long, q[:, sl_long], S_short,
-                                        q[:, sl_short], lp.b.x, lp.a.x)
-            return np.stack([s1, s2, alpha, beta], axis=1)
-
-        return guess
-
-    return make
-
-
-def parallel_servo(system: ConstrainedSystem, trajectory, weights=0.0, frame: str = "secant",
-                   **kwargs) -> ServoConstraintInversion:
-    """The servo-constraint inverse model of the parallel manipulator with the output of
-    Eq. (57): weights w over the long arm's shape functions (0 = rigid, 1 = end-effector)
-    in the paper's ``secant`` frame through the loop joint (default) or the model's
-    ``tangent`` frame (see WeightedOutput).
-
-    With the tangent frame, w = 0 is non-minimum phase for this machine: holding the
-    arm's direction *at its passive joint* through the loop force, which acts across the
-    elastic link 1, is a non-collocated problem. The paper's rigid output is the secant
-    one, whose zero dynamics are stable (case P1).
-
-    The Newton iterations start from closed_form_start.
-    """
-    out = WeightedOutput.at_point(system, weights, frame=frame, x_s=system.loops[0].b.x)
-    guess = closed_form_start(system, trajectory)(out)
-    kwargs.setdefault("guess", guess)
-    return ServoConstraintInversion(system, out, trajectory, driven=[0, 1, 2, 3], **kwargs)

@@ -47,12 +47,8 @@ import json
 import numpy as np
 
 from ..integrate import integrate_batch
-from ..inversion.servo import (
-    SERVO_DIVERGENCE_BOUND,
-    ServoConstraintInversion,
-    closed_form_start,
-    parallel_servo,
-)
+from ..inversion.servo import SERVO_DIVERGENCE_BOUND, ServoConstraintInversion
+from ..inversion.servo_setup import closed_form_start, parallel_servo
 from ..model.constraints import EVALUATION_ERRORS
 from ..zero_dynamics import servo_batch_margins
 from .criterion import DEFAULT_COST, GRID_DT, Criterion

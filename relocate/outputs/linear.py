@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import FlexibleMultibodySystem
+from ..model import FlexibleMultibodySystem
 
 __all__ = ["LinearOutput", "geometric_gamma", "serial_chain", "gamma_mask", "read_output_file"]
 
