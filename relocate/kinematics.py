@@ -1,0 +1,568 @@
+"""Rigid inverse kinematics from the spec: Newton on the output equations and the loop
+closures of any spec-built manipulator, and the desired output trajectory it gives.
+
+The rigid model is the flexible one with ``q_e = 0``. Its end-effector point
+``r_ee(q_r)`` (Eq. (10) for the serial arm, Eq. (57) with w = 0 for the parallel
+machine) and its loop closures ``c(q_r) = 0`` (Eq. (24)) are taken from the model's own
+point and constraint kinematics (relocate.model), so that no closed form and no preset
+geometry enter the algorithm. For n_r joint coordinates, 2 output equations and n_c
+closure equations the system
+
+    F(q_r) = [r_ee(q_r, 0) - r_d ; c(q_r, 0)] = 0,     J = dF/dq_r = [H_r ; C_r]
+
+is square when n_r = 2 + n_c: the serial two-link arm (n_r = 2, n_c = 0) and the
+parallel two-car machine (n_r = 4, n_c = 2). Its rates follow from the velocity and
+acceleration levels, ``J qd_r = [rd ; 0]`` and ``J qdd_r = [rdd - a ; -c'']`` (Eq. (27),
+with the local accelerations a of the end-effector and c'' of the closures).
+
+The closed forms (relocate.trajectory.two_link_ik for Eq. (10); long_arm_ik and
+rigid_closure for the parallel machine) are used only as the starting guess of the start
+configuration where the topology has one, and as test oracles.
+
+``KinematicTrajectory`` solves this once on a uniform time grid of the motion and
+interpolates (q, qd, qdd) between the nodes by quintic Hermite polynomials: cheap enough
+to be called inside ODE right-hand sides.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .model import FlexibleMultibodySystem, MarkedPoint
+from .model.constraints import COND_MAX, ConstrainedSystem, points_and_frames
+from .trajectory import PathTrajectory, StraightLine, WorkspaceError, rest_to_rest
+
+__all__ = [
+    "RigidKinematics",
+    "KinematicTrajectory",
+    "start_configuration",
+    "chain_coordinates",
+    "NEWTON_TOL",
+    "GRID_DT",
+]
+
+#: Newton tolerance of the rigid inverse kinematics: largest |F| (m) accepted.
+NEWTON_TOL = 1e-13
+#: node spacing (s) of KinematicTrajectory's grid (at most; the motion [t0, tf] is split
+#: into equal intervals no longer than this).
+GRID_DT = 5e-4
+#: largest change (rad or m) of a configuration between two nodes of a continuation
+#: beyond its Taylor prediction: more is a jump to another branch, not a step along one.
+MAX_JUMP = 0.1
+
+
+def _tree(system) -> FlexibleMultibodySystem:
+    return system.tree if isinstance(system, ConstrainedSystem) else system
+
+
+def chain_coordinates(system) -> tuple[int, ...]:
+    """The joint coordinates from the ground to the end-effector body, ground first.
+
+    For the serial two-link arm these are all of q_r = [alpha, beta] (the auxiliary
+    angles of Eq. (10) at q_e = 0); for the parallel machine they are [s1, alpha], the
+    coordinates of the linearly combined output y1 = s1, y2 = alpha + Gamma q_e of
+    Eq. (34) (indices (0, 2) in the preset's body order).
+    """
+    tree = _tree(system)
+    out = []
+    b = tree.points["end_effector"].body
+    while b >= 0:
+        out.append(b)
+        b = tree.joints[b].parent
+    return tuple(reversed(out))
+
+
+class RigidKinematics:
+    """Rigid (q_e = 0) end-effector and loop-closure equations of a spec-built system.
+
+    Parameters
+    ----------
+    system : FlexibleMultibodySystem (a tree) or ConstrainedSystem (a tree with loops),
+        e.g. ``spec.build()``, with ``n_r == 2 + n_c``
+
+    Notes
+    -----
+    The residual of a batch of points r_d (B, 2) at joint coordinates q_r (B, n_r) is
+
+        F(q_r) = [r_ee(q_r, 0) - r_d ; c(q_r, 0)]      (B, 2 + n_c),
+
+    with r_ee the end-effector point of the model (Eq. (10) for the serial arm, Eq. (57)
+    with w = 0 for the parallel machine) and c the loop closures of Eq. (24); its
+    Jacobian is the rigid columns of the model's point Jacobian H and constraint
+    Jacobian C. Positions are in m, so the residual and the tolerances are in m.
+    """
+
+    def __init__(self, system):
+        self.system = system
+        self.tree = _tree(system)
+        self.loops = isinstance(system, ConstrainedSystem)
+        self.n_c = system.n_c if self.loops else 0
+        self.n_r, self.f = self.tree.n_r, self.tree.f
+        if self.n_r != 2 + self.n_c:
+            raise ValueError(
+                f"rigid inverse kinematics needs as many joint coordinates as equations: "
+                f"{system.name!r} has n_r = {self.n_r} joint coordinates for 2 end-effector "
+                f"equations and {self.n_c} loop-closure equations")
+        ee = self.tree.points["end_effector"]
+        self._points: list[MarkedPoint] = [ee] + (system.loop_points if self.loops else [])
+
+    # ------------------------------------------------------------------ evaluation
+    def _full(self, q_r, qd_r=None):
+        q_r = np.atleast_2d(np.asarray(q_r, float))
+        q = np.zeros((q_r.shape[0], self.f))
+        q[:, : self.n_r] = q_r
+        qd = np.zeros_like(q)
+        if qd_r is not None:
+            qd[:, : self.n_r] = qd_r
+        return q, qd
+
+    def evaluate(self, q_r, qd_r=None):
+        """The rigid kinematics at joint coordinates q_r (B, n_r) and rates qd_r.
+
+        Returns
+        -------
+        r : (B, 2) end-effector point r_ee(q_r, 0) (m)
+        c : (B, n_c) loop closures c(q_r, 0) of Eq. (24) (m)
+        J : (B, 2 + n_c, n_r) the Jacobian [H_r ; C_r]
+        a : (B, 2 + n_c) local accelerations [a_ee ; c''] (Eq. (27)) at (q_r, qd_r),
+            so that [rdd_ee ; cdd] = J qdd_r + a
+        """
+        q, qd = self._full(q_r, qd_r)
+        pks, _ = points_and_frames(self.tree, q, qd, self._points)
+        ee, nr = pks[0], self.n_r
+        if self.loops:
+            ck = self.system.constraints_from(pks[1:])
+            c, J = ck.c, np.concatenate([ee.H[:, :, :nr], ck.C[:, :, :nr]], axis=1)
+            a = np.concatenate([ee.a, ck.local], axis=1)
+        else:
+            c, J, a = np.zeros((q.shape[0], 0)), ee.H[:, :, :nr], ee.a
+        return ee.r, c, J, a
+
+    def residual(self, q_r, r):
+        """F(q_r) = [r_ee(q_r, 0) - r ; c(q_r, 0)] (B, 2 + n_c) and its Jacobian J."""
+        ree, c, J, _ = self.evaluate(q_r)
+        return np.concatenate([ree - np.atleast_2d(r), c], axis=1), J
+
+    # ---------------------------------------------------------------------- Newton
+    def _newton(self, r, guess, t, tol, max_iter):
+        """Batched Newton; returns q_r (B, n_r) and J at the solution (B, n, n_r)."""
+        r = np.atleast_2d(np.asarray(r, float))
+        B = r.shape[0]
+        q = np.array(np.broadcast_to(np.asarray(guess, float), (B, self.n_r)))
+        t = np.full(B, np.nan) if t is None else np.broadcast_to(np.asarray(t, float), (B,))
+        Jout = np.empty((B, self.n_r, self.n_r))
+        act = np.arange(B)
+        for it in range(max_iter + 1):
+            F, J = self.residual(q[act], r[act])
+            res = np.abs(F).max(axis=1)
+            with np.errstate(all="ignore"):
+                cond = np.linalg.cond(J)
+            bad = ~(cond <= COND_MAX) | ~np.isfinite(res)
+            if np.any(bad):
+                k = int(np.argmax(bad))
+                i = act[k]
+                self._raise(t, r, i, q[i], "the Jacobian of the end-effector and loop-closure "
+                            f"equations is singular there (condition number {cond[k]:.3g} > "
+                            f"{COND_MAX:.0e}): a singular pose or the edge of the workspace")
+            done = res <= tol
+            if it == max_iter and not np.all(done):
+                k = int(np.argmax(~done))
+                i = act[k]
+                self._raise(t, r, i, q[i], f"Newton on the end-effector and loop-closure "
+                            f"equations did not converge in {max_iter} iterations (residual "
+                            f"{res[k]:.3g} m > {tol:.1g} m): out of reach, or no solution near "
+                            "the guess")
+            # every row takes the step, the converged ones a last one that brings them from
+            # |F| <= tol to the rounding floor (quadratic convergence): the Hermite
+            # interpolation of KinematicTrajectory differentiates the nodes' values twice
+            q[act] -= np.linalg.solve(J, F[..., None])[..., 0]
+            Jout[act[done]] = J[done]
+            if np.all(done):
+                return q, Jout
+            act = act[~done]
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def _raise(self, t, r, i, q_r, reason):
+        where = f" (point {i} of the batch)" if np.isnan(t[i]) else ""
+        conf = ", ".join(f"{v:.6g}" for v in q_r)
+        raise WorkspaceError(t[i], r[i], f"{reason}; last iterate q_r = [{conf}]{where}")
+
+    def solve(self, r, guess, tol: float = NEWTON_TOL, max_iter: int = 30, t=None):
+        """Joint coordinates q_r with the rigid end-effector at r and the loops closed.
+
+        Batched Newton iterations on F(q_r) = [r_ee(q_r, 0) - r ; c(q_r, 0)] = 0
+        (Eq. (10) or (57) with w = 0, and Eq. (24)), each row converging to its own point.
+
+        Parameters
+        ----------
+        r : (B, 2) or (2,) desired end-effector points (m)
+        guess : (B, n_r) or (n_r,) starting joint coordinates (the branch is the one
+            Newton reaches from it)
+        tol : largest |F| (m) accepted
+        max_iter : Newton iterations before giving up
+        t : optional times (B,) of the points, named in errors
+
+        Returns
+        -------
+        q_r : (B, n_r), or (n_r,) for a single point r (2,)
+
+        Raises
+        ------
+        WorkspaceError (a ValueError) naming the time (or the row) and the point where
+        Newton does not converge or the Jacobian is singular (condition number > 1e10).
+        """
+        single = np.ndim(r) == 1
+        q, _ = self._newton(r, guess, t, tol, max_iter)
+        return q[0] if single else q
+
+    def _rates(self, q_r, rd, rdd, J):
+        rhs = np.zeros((q_r.shape[0], self.n_r))
+        rhs[:, :2] = rd
+        qd = np.linalg.solve(J, rhs[..., None])[..., 0]
+        _, _, _, a = self.evaluate(q_r, qd)
+        rhs[:, :2] = rdd
+        qdd = np.linalg.solve(J, (rhs - a)[..., None])[..., 0]
+        return qd, qdd
+
+    def rates(self, q_r, rd, rdd):
+        """qd_r and qdd_r of a rigid configuration moving with the end-effector.
+
+        Velocity level: J qd_r = [rd ; 0]; acceleration level (Eq. (27) for the loops):
+        J qdd_r = [rdd - a ; -c''] with the local accelerations a and c'' at (q_r, qd_r).
+
+        Parameters
+        ----------
+        q_r : (B, n_r) consistent configurations (``solve``)
+        rd, rdd : (B, 2) end-effector velocity (m/s) and acceleration (m/s^2)
+
+        Returns
+        -------
+        qd_r, qdd_r : (B, n_r) each
+        """
+        q_r = np.atleast_2d(np.asarray(q_r, float))
+        _, _, J, _ = self.evaluate(q_r)
+        return self._rates(q_r, np.atleast_2d(rd), np.atleast_2d(rdd), J)
+
+    def along(self, t, r, rd, rdd, q_start, tol: float = NEWTON_TOL, max_iter: int = 30,
+              block: int = 64):
+        """The rigid inverse kinematics along a path by continuation.
+
+        The first point is solved from ``q_start``; then blocks of up to ``block``
+        consecutive times are solved together, each row from the Taylor prediction
+        q + qd dt + qdd dt^2 / 2 of the previous block's last solution (the previous
+        time's solution when a block has one time). A block that fails, or whose
+        solution leaves the prediction by more than 0.1 (rad or m: a jump to another
+        branch), is split; a single time that fails raises.
+
+        Parameters
+        ----------
+        t : (T,) increasing times (s)
+        r, rd, rdd : (T, 2) end-effector position, velocity, acceleration
+        q_start : (n_r,) (or (f,), of which q_r is used) guess of the configuration at
+            t[0]: it selects the branch
+        tol, max_iter : Newton tolerance (m) and iterations
+        block : times solved together
+
+        Returns
+        -------
+        q_r, qd_r, qdd_r : (T, n_r) each
+
+        Raises
+        ------
+        WorkspaceError naming the first time and point out of reach (or at a singular
+        pose, or where the solution jumps branch).
+        """
+        t = np.atleast_1d(np.asarray(t, float))
+        r, rd, rdd = (np.atleast_2d(np.asarray(x, float)) for x in (r, rd, rdd))
+        T = t.size
+        q0 = np.asarray(q_start, float)[: self.n_r]
+        Q, Qd, Qdd = (np.empty((T, self.n_r)) for _ in range(3))
+        q, J = self._newton(r[:1], q0, t[:1], tol, max_iter)
+        qd, qdd = self._rates(q, rd[:1], rdd[:1], J)
+        Q[0], Qd[0], Qdd[0] = q[0], qd[0], qdd[0]
+        i, size = 1, block
+        while i < T:
+            j = min(i + size, T)
+            h = (t[i:j] - t[i - 1])[:, None]
+            guess = Q[i - 1] + Qd[i - 1] * h + 0.5 * Qdd[i - 1] * h**2
+            try:
+                q, J = self._newton(r[i:j], guess, t[i:j], tol, max_iter)
+                jump = np.abs(q - guess).max(axis=1)
+                if np.any(jump > MAX_JUMP):
+                    k = int(np.argmax(jump > MAX_JUMP))
+                    self._raise(t[i:j], r[i:j], k, q[k], f"the solution jumped by "
+                                f"{jump[k]:.3g} from the continuation's prediction (a change "
+                                "of branch near a singular pose)")
+            except WorkspaceError:
+                if size == 1:
+                    raise
+                size = max(1, size // 8)
+                continue
+            Q[i:j] = q
+            Qd[i:j], Qdd[i:j] = self._rates(q, rd[i:j], rdd[i:j], J)
+            i, size = j, block
+        return Q, Qd, Qdd
+
+
+# ---------------------------------------------------------------- closed-form guesses
+def _two_link_guess(tree, point):
+    """q_r from Eq. (10) (two_link_ik) for two revolute arms in series, or None."""
+    from .trajectory import two_link_ik
+
+    j0, j1 = tree.joints
+    ee = tree.points["end_effector"]
+    if (j0.kind, j1.kind) != ("revolute", "revolute") or j1.parent != 0 or ee.body != 1:
+        return None
+    l1 = j1.at[0]
+    l2, delta = math.hypot(ee.x, ee.y), math.atan2(ee.y, ee.x)
+    p = np.subtract(point, j0.at)[None]
+    z = np.zeros_like(p)
+    y, _, _ = two_link_ik(np.zeros(1), p, z, z, l1, l2)
+    # Eq. (10): arm 1 points along e(y1) = [sin y1, -cos y1], i.e. at the angle y1 - pi/2
+    return np.array([y[0, 0] - math.pi / 2 - j0.angle, y[0, 1] - j1.angle - delta])
+
+
+def _two_car_guess(system, point):
+    """q_r from long_arm_ik and rigid_closure for two cars on one rail with an arm each,
+    the end-effector on one arm and one loop to the other, or None."""
+    from .parallel import long_arm_ik
+    from .systems.parallel import rigid_closure
+
+    tree = system.tree
+    ee = tree.points["end_effector"]
+    js = tree.joints
+    arm_a = ee.body
+    (lp,) = system.loops
+    if lp.a.body == arm_a:
+        pa, pb = lp.a, lp.b
+    elif lp.b.body == arm_a:
+        pa, pb = lp.b, lp.a
+    else:
+        return None
+    arm_b = pb.body
+    car_a, car_b = js[arm_a].parent, js[arm_b].parent
+    if min(car_a, car_b) < 0 or car_a == car_b:
+        return None
+    cars, arms = (js[car_a], js[car_b]), (js[arm_a], js[arm_b])
+    if (any(c.kind != "prismatic" or c.parent >= 0 or c.axis != 0.0 for c in cars)
+            or any(a.kind != "revolute" or a.at != (0.0, 0.0) for a in arms)
+            or cars[0].at[1] != cars[1].at[1] or pa.y != 0.0 or pb.y != 0.0):
+        return None
+    l_long, delta = math.hypot(ee.x, ee.y), math.atan2(ee.y, ee.x)
+    p = np.subtract(point, cars[0].at)[None]
+    z = np.zeros_like(p)
+    qr, _, _ = long_arm_ik(np.zeros(1), p, z, z, l_long=l_long)
+    s_a, alpha = qr[0, 0], qr[0, 1] - delta
+    try:
+        s_b, beta = rigid_closure(cars[0].at[0] + s_a - cars[1].at[0], alpha, pa.x, pb.x)
+    except ValueError as exc:
+        raise WorkspaceError(0.0, point, f"the loop cannot close: {exc}") from None
+    q = np.zeros(tree.n_r)
+    q[car_a], q[car_b] = s_a, float(s_b)
+    q[arm_a] = alpha - cars[0].angle - arms[0].angle
+    q[arm_b] = float(beta) - cars[1].angle - arms[1].angle
+    return q
+
+
+def _closed_form_guess(system, point):
+    """A starting guess of q_r at ``point`` from a closed form of the topology, or None."""
+    tree = _tree(system)
+    if not isinstance(system, ConstrainedSystem) and tree.n_r == 2:
+        return _two_link_guess(tree, point)
+    if isinstance(system, ConstrainedSystem) and tree.n_r == 4 and len(system.loops) == 1:
+        return _two_car_guess(system, point)
+    return None
+
+
+def start_configuration(spec_or_system, point, guess=None, t: float = 0.0) -> np.ndarray:
+    """The rigid configuration q (f,) (q_e = 0) with the end-effector at ``point`` and
+    the loops closed (Eq. (24)): Newton on RigidKinematics' equations.
+
+    Parameters
+    ----------
+    spec_or_system : a ManipulatorSpec (built here) or its built system
+    point : (2,) end-effector point (m), e.g. the start of the spec's trajectory
+    guess : (n_r,) starting joint coordinates (they select the branch); by default a
+        closed form where the topology has one: for two revolute arms in series Eq. (10)
+        (relocate.trajectory.two_link_ik, elbow branch 0 < y2 < pi) with l1 = joint 2's
+        station and l2 = the end-effector station; for two cars with an arm each and one
+        loop relocate.parallel.long_arm_ik (cos alpha > 0) and
+        relocate.systems.parallel.rigid_closure (beta on the 90-180 deg branch) with the
+        end-effector and loop stations of the model; else q_r = 0 (the spec's joint
+        angles)
+    t : the time named in errors
+
+    Returns
+    -------
+    q : (f,) with q_r solved and q_e = 0
+
+    Raises
+    ------
+    WorkspaceError where the point is out of reach or Newton does not converge.
+    """
+    system = spec_or_system.build() if hasattr(spec_or_system, "build") else spec_or_system
+    kin = RigidKinematics(system)
+    point = np.asarray(point, float)
+    if guess is None:
+        guess = _closed_form_guess(system, point)
+    if guess is None:
+        guess = np.zeros(kin.n_r)
+    q = np.zeros(kin.f)
+    q[: kin.n_r] = kin.solve(point, np.asarray(guess, float)[: kin.n_r], t=[t])
+    return q
+
+
+# ------------------------------------------------------------- output trajectory
+def _hermite_coefficients(h, q, qd, qdd):
+    """Quintic Hermite polynomials of the intervals (length h) between nodes with the
+    values, rates and accelerations q, qd, qdd (n + 1, m), in the normalised time
+    s in [0, 1]: (n, 15, m), the coefficients of s^0..s^5 of y, of s^0..s^4 of yd and of
+    s^0..s^3 of ydd (the chain rule's 1/h and 1/h^2 included)."""
+    P0, P1 = q[:-1], q[1:]
+    V0, V1 = h * qd[:-1], h * qd[1:]
+    A0, A1 = h**2 * qdd[:-1], h**2 * qdd[1:]
+    D = P1 - P0
+    c3 = 10 * D - 6 * V0 - 4 * V1 - 1.5 * A0 + 0.5 * A1
+    c4 = -15 * D + 8 * V0 + 7 * V1 + 1.5 * A0 - A1
+    c5 = 6 * D - 3 * V0 - 3 * V1 - 0.5 * A0 + 0.5 * A1
+    c = np.stack([P0, V0, 0.5 * A0, c3, c4, c5], axis=1)
+    k = np.arange(6.0)[None, :, None]
+    cd = (k * c)[:, 1:]
+    cdd = (k[:, :5] * cd)[:, 1:]
+    return np.concatenate([c, cd / h, cdd / h**2], axis=1)
+
+
+#: powers of s of the 15 coefficients of _hermite_coefficients, and which of y, yd, ydd
+#: each belongs to
+_POWERS = np.concatenate([np.arange(6.0), np.arange(5.0), np.arange(4.0)])
+_ROWS = np.zeros((3, 15))
+_ROWS[0, :6] = _ROWS[1, 6:11] = _ROWS[2, 11:] = 1.0
+
+
+def _path_at(path, t):
+    """r, rd, rdd (T, 2) of the path at the nodes t.
+
+    A StraightLine is evaluated with the rest-to-rest polynomial's symmetry
+    s(tau) = 1 - s(1 - tau) for tau > 1/2: its Horner sum loses up to 7e-14 in s (and
+    4e-13 in ds/dtau, 3e-12 in d^2s/dtau^2) near tau = 1, where the terms (126 - 420 +
+    540 - 315 + 70) cancel. The Hermite interpolation turns such noise in the nodes'
+    values into errors of about 60 noise / h^2 in the acceleration, so the nodes are
+    computed to the rounding floor (8e-16 in s). Other paths are called as they are.
+    """
+    if type(path) is not StraightLine:
+        return path(t)
+    T = path.tf - path.t0
+    tau = (t - path.t0) / T
+    late = tau > 0.5
+    s, sd, sdd = rest_to_rest(np.where(late, 1.0 - tau, tau))
+    s = np.where(late, 1.0 - s, s)
+    sdd = np.where(late, -sdd, sdd)
+    d = np.subtract(path.end, path.start)
+    return (np.asarray(path.start, float) + s[:, None] * d, (sd / T)[:, None] * d,
+            (sdd / T**2)[:, None] * d)
+
+
+@dataclass(frozen=True)
+class KinematicTrajectory(PathTrajectory):
+    """The desired output trajectory y_d(t) of a spec-built machine by the rigid inverse
+    kinematics (RigidKinematics) along its end-effector path.
+
+    Interface of relocate.trajectory.OutputTrajectory: ``__call__(t) -> (y, yd, ydd)``
+    each (T, m), ``end_effector(t)``, ``rest(where)``, ``t0``, ``tf``.
+
+    Parameters
+    ----------
+    system : the built model (FlexibleMultibodySystem or ConstrainedSystem)
+    path : the end-effector path (StraightLine), at rest outside [t0, tf]
+    horizon : end of the analysis horizon [0, horizon] (s)
+    coordinates : indices into q_r of the outputs y = q_r[coordinates]; default
+        ``chain_coordinates(system)``, the joints from the ground to the end-effector:
+        y = [alpha, beta] (the auxiliary angles of Eq. (10), y = q_r + Gamma q_e at
+        q_e = 0) for the serial arm, y = [s1, alpha] (Eq. (34)) for the parallel machine
+    guess : (n_r,) guess of the configuration at the path's start (selects the branch);
+        default the closed forms of ``start_configuration``
+    dt : largest node spacing (s); [t0, tf] is split into equal intervals
+
+    Notes
+    -----
+    Newton (``RigidKinematics.along``) runs once, at construction, on the nodes; between
+    them q_r, qd_r and qdd_r are the quintic Hermite interpolant of the nodes' values,
+    rates and accelerations. Its error is of order h^6 max|q^(6)| / 46080 in y (h^4 and
+    h^2 orders lower in yd and ydd): with the default h = 0.5 ms on the presets' paths,
+    measured against the closed forms (tests/test_kinematics.py), < 1e-13 rad in y and
+    relative to the peaks < 1e-11 in yd and ydd. ``dataclasses.replace`` (e.g. another
+    path) solves again.
+    """
+
+    system: object = field(repr=False, compare=False)
+    path: StraightLine
+    horizon: float = 1.6
+    coordinates: tuple[int, ...] | None = None
+    guess: tuple[float, ...] | None = None
+    dt: float = GRID_DT
+    nodes: tuple = field(init=False, repr=False, compare=False)
+    _coef: np.ndarray = field(init=False, repr=False, compare=False)
+    _ycoef: np.ndarray = field(init=False, repr=False, compare=False)
+    _h: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        kin = RigidKinematics(self.system)
+        coords = (chain_coordinates(self.system) if self.coordinates is None
+                  else tuple(int(i) for i in self.coordinates))
+        if not all(0 <= i < kin.n_r for i in coords):
+            raise ValueError(f"coordinates {coords} outside the {kin.n_r} joint coordinates")
+        object.__setattr__(self, "coordinates", coords)
+        if self.guess is not None:
+            object.__setattr__(self, "guess", tuple(float(x) for x in self.guess))
+        p = self.path
+        q_start = start_configuration(self.system, p.start, self.guess, t=p.t0)
+        n = max(1, math.ceil((p.tf - p.t0) / self.dt - 1e-9))
+        t = np.linspace(p.t0, p.tf, n + 1)
+        q, qd, qdd = kin.along(t, *_path_at(p, t), q_start)
+        h = (p.tf - p.t0) / n
+        object.__setattr__(self, "nodes", (t, q, qd, qdd))
+        object.__setattr__(self, "_h", h)
+        coef = _hermite_coefficients(h, q, qd, qdd)
+        object.__setattr__(self, "_coef", coef)
+        object.__setattr__(self, "_ycoef", np.ascontiguousarray(coef[:, :, coords]))
+
+    @classmethod
+    def from_spec(cls, spec, system=None, coordinates=None, guess=None,
+                  dt: float = GRID_DT) -> KinematicTrajectory:
+        """The trajectory of a spec's straight test path (``spec.trajectory``)."""
+        if spec.trajectory is None:
+            raise ValueError(f"the spec {spec.name!r} has no trajectory")
+        tr = spec.trajectory
+        path = StraightLine(tuple(tr.start), tuple(tr.end), tr.t0, tr.tf)
+        system = spec.build() if system is None else system
+        return cls(system, path, tr.horizon, coordinates, guess, dt)
+
+    def _interpolate(self, t, coef):
+        """(y, yd, ydd) (T, m) of the piecewise polynomials ``coef`` (n, 15, m) at t."""
+        t = np.atleast_1d(np.asarray(t, float))
+        n = coef.shape[0]
+        u = np.clip((t - self.path.t0) * (1.0 / self._h), 0.0, n)
+        i = np.minimum(u.astype(np.intp), n - 1)
+        P = np.power((u - i)[:, None], _POWERS)
+        # at rest outside [t0, tf]: no rates (the polynomials are held at the ends)
+        P[:, 6:] *= ((t > self.path.t0) & (t < self.path.tf))[:, None]
+        out = (P[:, None, :] * _ROWS) @ coef[i]
+        return out[:, 0], out[:, 1], out[:, 2]
+
+    def __call__(self, t):
+        """y_d, yd_d, ydd_d (T, m) at times t (constant outside [t0, tf])."""
+        return self._interpolate(t, self._ycoef)
+
+    def rigid(self, t):
+        """All joint coordinates q_r, qd_r, qdd_r (T, n_r) of the rigid motion at t."""
+        return self._interpolate(t, self._coef)
+
+    def configuration(self, t) -> np.ndarray:
+        """The rigid configurations q (T, f) at t (q_e = 0): consistent (c = 0)."""
+        q_r = self.rigid(t)[0]
+        q = np.zeros((q_r.shape[0], _tree(self.system).f))
+        q[:, : q_r.shape[1]] = q_r
+        return q
