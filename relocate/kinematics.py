@@ -47,8 +47,12 @@ __all__ = [
 #: Newton tolerance of the rigid inverse kinematics: largest |F| (m) accepted.
 NEWTON_TOL = 1e-13
 #: node spacing (s) of KinematicTrajectory's grid (at most; the motion [t0, tf] is split
-#: into equal intervals no longer than this).
-GRID_DT = 5e-4
+#: into equal intervals no longer than this). Not finer: the interpolation's truncation
+#: error falls as h^6 (y) and h^4 (ydd), but the nodes' rounding (1e-16 rad or m, times
+#: the conditioning of the IK) enters ydd as about 60 noise / h^2, so that on the presets'
+#: 1 s motions ydd is best near h = 2 ms and 4 times worse at 0.5 ms than at 1 ms
+#: (measured in tests/test_kinematics.py).
+GRID_DT = 1e-3
 #: largest change (rad or m) of a configuration between two nodes of a continuation
 #: beyond its Taylor prediction: more is a jump to another branch, not a step along one.
 MAX_JUMP = 0.1
@@ -148,12 +152,11 @@ class RigidKinematics:
 
     # ---------------------------------------------------------------------- Newton
     def _newton(self, r, guess, t, tol, max_iter):
-        """Batched Newton; returns q_r (B, n_r) and J at the solution (B, n, n_r)."""
+        """Batched Newton; returns q_r (B, n_r)."""
         r = np.atleast_2d(np.asarray(r, float))
         B = r.shape[0]
         q = np.array(np.broadcast_to(np.asarray(guess, float), (B, self.n_r)))
         t = np.full(B, np.nan) if t is None else np.broadcast_to(np.asarray(t, float), (B,))
-        Jout = np.empty((B, self.n_r, self.n_r))
         act = np.arange(B)
         for it in range(max_iter + 1):
             F, J = self.residual(q[act], r[act])
@@ -179,9 +182,8 @@ class RigidKinematics:
             # |F| <= tol to the rounding floor (quadratic convergence): the Hermite
             # interpolation of KinematicTrajectory differentiates the nodes' values twice
             q[act] -= np.linalg.solve(J, F[..., None])[..., 0]
-            Jout[act[done]] = J[done]
             if np.all(done):
-                return q, Jout
+                return q
             act = act[~done]
         raise AssertionError("unreachable")  # pragma: no cover
 
@@ -215,17 +217,8 @@ class RigidKinematics:
         Newton does not converge or the Jacobian is singular (condition number > 1e10).
         """
         single = np.ndim(r) == 1
-        q, _ = self._newton(r, guess, t, tol, max_iter)
+        q = self._newton(r, guess, t, tol, max_iter)
         return q[0] if single else q
-
-    def _rates(self, q_r, rd, rdd, J):
-        rhs = np.zeros((q_r.shape[0], self.n_r))
-        rhs[:, :2] = rd
-        qd = np.linalg.solve(J, rhs[..., None])[..., 0]
-        _, _, _, a = self.evaluate(q_r, qd)
-        rhs[:, :2] = rdd
-        qdd = np.linalg.solve(J, (rhs - a)[..., None])[..., 0]
-        return qd, qdd
 
     def rates(self, q_r, rd, rdd):
         """qd_r and qdd_r of a rigid configuration moving with the end-effector.
@@ -243,8 +236,14 @@ class RigidKinematics:
         qd_r, qdd_r : (B, n_r) each
         """
         q_r = np.atleast_2d(np.asarray(q_r, float))
-        _, _, J, _ = self.evaluate(q_r)
-        return self._rates(q_r, np.atleast_2d(rd), np.atleast_2d(rdd), J)
+        _, _, J, _ = self.evaluate(q_r)  # at the solution (Newton's last J is one step off)
+        rhs = np.zeros((q_r.shape[0], self.n_r))
+        rhs[:, :2] = rd
+        qd = np.linalg.solve(J, rhs[..., None])[..., 0]
+        _, _, _, a = self.evaluate(q_r, qd)
+        rhs[:, :2] = rdd
+        qdd = np.linalg.solve(J, (rhs - a)[..., None])[..., 0]
+        return qd, qdd
 
     def along(self, t, r, rd, rdd, q_start, tol: float = NEWTON_TOL, max_iter: int = 30,
               block: int = 64):
@@ -280,8 +279,8 @@ class RigidKinematics:
         T = t.size
         q0 = np.asarray(q_start, float)[: self.n_r]
         Q, Qd, Qdd = (np.empty((T, self.n_r)) for _ in range(3))
-        q, J = self._newton(r[:1], q0, t[:1], tol, max_iter)
-        qd, qdd = self._rates(q, rd[:1], rdd[:1], J)
+        q = self._newton(r[:1], q0, t[:1], tol, max_iter)
+        qd, qdd = self.rates(q, rd[:1], rdd[:1])
         Q[0], Qd[0], Qdd[0] = q[0], qd[0], qdd[0]
         i, size = 1, block
         while i < T:
@@ -289,7 +288,7 @@ class RigidKinematics:
             h = (t[i:j] - t[i - 1])[:, None]
             guess = Q[i - 1] + Qd[i - 1] * h + 0.5 * Qdd[i - 1] * h**2
             try:
-                q, J = self._newton(r[i:j], guess, t[i:j], tol, max_iter)
+                q = self._newton(r[i:j], guess, t[i:j], tol, max_iter)
                 jump = np.abs(q - guess).max(axis=1)
                 if np.any(jump > MAX_JUMP):
                     k = int(np.argmax(jump > MAX_JUMP))
@@ -302,7 +301,7 @@ class RigidKinematics:
                 size = max(1, size // 8)
                 continue
             Q[i:j] = q
-            Qd[i:j], Qdd[i:j] = self._rates(q, rd[i:j], rdd[i:j], J)
+            Qd[i:j], Qdd[i:j] = self.rates(q, rd[i:j], rdd[i:j])
             i, size = j, block
         return Q, Qd, Qdd
 
@@ -490,11 +489,15 @@ class KinematicTrajectory(PathTrajectory):
     -----
     Newton (``RigidKinematics.along``) runs once, at construction, on the nodes; between
     them q_r, qd_r and qdd_r are the quintic Hermite interpolant of the nodes' values,
-    rates and accelerations. Its error is of order h^6 max|q^(6)| / 46080 in y (h^4 and
-    h^2 orders lower in yd and ydd): with the default h = 0.5 ms on the presets' paths,
-    measured against the closed forms (tests/test_kinematics.py), < 1e-13 rad in y and
-    relative to the peaks < 1e-11 in yd and ydd. ``dataclasses.replace`` (e.g. another
-    path) solves again.
+    rates and accelerations (constant outside [t0, tf], where the path is at rest). Its
+    truncation error is of order h^6 max|q^(6)| / 46080 in y (h^4 in ydd); the nodes'
+    rounding enters ydd as about 60 noise / h^2 (see GRID_DT). With the default
+    h = 1 ms, measured against the closed forms at random times on the presets and both
+    examples (tests/test_kinematics.py): y < 7e-14 rad or m (the closed forms' own
+    rounding of the path), yd < 2e-11 and ydd < 5e-9 relative to their peaks. A call
+    costs about 20 us for one time and 55 us for 100 (numpy; gather of the intervals'
+    coefficients and one batched product). ``dataclasses.replace`` (e.g. another path)
+    solves again.
     """
 
     system: object = field(repr=False, compare=False)
