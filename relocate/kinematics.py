@@ -33,7 +33,7 @@ import numpy as np
 
 from .model import FlexibleMultibodySystem, MarkedPoint
 from .model.constraints import COND_MAX, ConstrainedSystem, points_and_frames
-from .trajectory import PathTrajectory, StraightLine, WorkspaceError, rest_to_rest
+from .trajectory import PathTrajectory, StraightLine, WorkspaceError, rest_to_rest, two_link_ik
 
 __all__ = [
     "RigidKinematics",
@@ -254,7 +254,8 @@ class RigidKinematics:
         q + qd dt + qdd dt^2 / 2 of the previous block's last solution (the previous
         time's solution when a block has one time). A block that fails, or whose
         solution leaves the prediction by more than 0.1 (rad or m: a jump to another
-        branch), is split; a single time that fails raises.
+        branch), is retried with an eighth of its length (which then doubles again on
+        success); a single time that fails raises.
 
         Parameters
         ----------
@@ -302,15 +303,13 @@ class RigidKinematics:
                 continue
             Q[i:j] = q
             Qd[i:j], Qdd[i:j] = self.rates(q, rd[i:j], rdd[i:j])
-            i, size = j, block
+            i, size = j, min(block, 2 * size)
         return Q, Qd, Qdd
 
 
 # ---------------------------------------------------------------- closed-form guesses
-def _two_link_guess(tree, point):
+def _two_link_guess(tree, point, t):
     """q_r from Eq. (10) (two_link_ik) for two revolute arms in series, or None."""
-    from .trajectory import two_link_ik
-
     j0, j1 = tree.joints
     ee = tree.points["end_effector"]
     if (j0.kind, j1.kind) != ("revolute", "revolute") or j1.parent != 0 or ee.body != 1:
@@ -319,12 +318,12 @@ def _two_link_guess(tree, point):
     l2, delta = math.hypot(ee.x, ee.y), math.atan2(ee.y, ee.x)
     p = np.subtract(point, j0.at)[None]
     z = np.zeros_like(p)
-    y, _, _ = two_link_ik(np.zeros(1), p, z, z, l1, l2)
+    y, _, _ = two_link_ik(np.full(1, t), p, z, z, l1, l2)
     # Eq. (10): arm 1 points along e(y1) = [sin y1, -cos y1], i.e. at the angle y1 - pi/2
     return np.array([y[0, 0] - math.pi / 2 - j0.angle, y[0, 1] - j1.angle - delta])
 
 
-def _two_car_guess(system, point):
+def _two_car_guess(system, point, t):
     """q_r from long_arm_ik and rigid_closure for two cars on one rail with an arm each,
     the end-effector on one arm and one loop to the other, or None."""
     from .parallel import long_arm_ik
@@ -353,12 +352,12 @@ def _two_car_guess(system, point):
     l_long, delta = math.hypot(ee.x, ee.y), math.atan2(ee.y, ee.x)
     p = np.subtract(point, cars[0].at)[None]
     z = np.zeros_like(p)
-    qr, _, _ = long_arm_ik(np.zeros(1), p, z, z, l_long=l_long)
+    qr, _, _ = long_arm_ik(np.full(1, t), p, z, z, l_long=l_long)
     s_a, alpha = qr[0, 0], qr[0, 1] - delta
     try:
         s_b, beta = rigid_closure(cars[0].at[0] + s_a - cars[1].at[0], alpha, pa.x, pb.x)
     except ValueError as exc:
-        raise WorkspaceError(0.0, point, f"the loop cannot close: {exc}") from None
+        raise WorkspaceError(t, point, f"the loop cannot close: {exc}") from None
     q = np.zeros(tree.n_r)
     q[car_a], q[car_b] = s_a, float(s_b)
     q[arm_a] = alpha - cars[0].angle - arms[0].angle
@@ -366,13 +365,13 @@ def _two_car_guess(system, point):
     return q
 
 
-def _closed_form_guess(system, point):
+def _closed_form_guess(system, point, t=0.0):
     """A starting guess of q_r at ``point`` from a closed form of the topology, or None."""
     tree = _tree(system)
     if not isinstance(system, ConstrainedSystem) and tree.n_r == 2:
-        return _two_link_guess(tree, point)
+        return _two_link_guess(tree, point, t)
     if isinstance(system, ConstrainedSystem) and tree.n_r == 4 and len(system.loops) == 1:
-        return _two_car_guess(system, point)
+        return _two_car_guess(system, point, t)
     return None
 
 
@@ -406,7 +405,7 @@ def start_configuration(spec_or_system, point, guess=None, t: float = 0.0) -> np
     kin = RigidKinematics(system)
     point = np.asarray(point, float)
     if guess is None:
-        guess = _closed_form_guess(system, point)
+        guess = _closed_form_guess(system, point, t)
     if guess is None:
         guess = np.zeros(kin.n_r)
     q = np.zeros(kin.f)
@@ -559,13 +558,14 @@ class KinematicTrajectory(PathTrajectory):
         """y_d, yd_d, ydd_d (T, m) at times t (constant outside [t0, tf])."""
         return self._interpolate(t, self._ycoef)
 
-    def rigid(self, t):
-        """All joint coordinates q_r, qd_r, qdd_r (T, n_r) of the rigid motion at t."""
+    def joints(self, t):
+        """All joint coordinates q_r, qd_r, qdd_r (T, n_r) of the rigid motion at t (for
+        the parallel machine [s1, s2, alpha, beta]; ``__call__`` gives the outputs)."""
         return self._interpolate(t, self._coef)
 
     def configuration(self, t) -> np.ndarray:
         """The rigid configurations q (T, f) at t (q_e = 0): consistent (c = 0)."""
-        q_r = self.rigid(t)[0]
+        q_r = self.joints(t)[0]
         q = np.zeros((q_r.shape[0], _tree(self.system).f))
         q[:, : q_r.shape[1]] = q_r
         return q

@@ -297,7 +297,7 @@ def test_trajectory_equals_the_closed_forms_at_random_times(machine):
     # amplified by about 60 / h^2; the truncation is below it at h = 1 ms)
     assert np.all(np.abs(ydd - Ydd).max(axis=0) < 1e-8 * _peak(Ydd))
     # every joint coordinate, s2 and beta included (measured as y)
-    q = tr.rigid(t)[0]
+    q = tr.joints(t)[0]
     assert np.abs(q - Q).max() < 1e-12
 
 
