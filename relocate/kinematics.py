@@ -1,27 +1,16 @@
-"""Rigid inverse kinematics from the spec: Newton on the output equations and the loop
-closures of any spec-built manipulator, and the desired output trajectory it gives.
+"""Rigid inverse kinematics from the spec (issue 12, item 2) and the output trajectory.
 
-The rigid model is the flexible one with ``q_e = 0``. Its end-effector point
-``r_ee(q_r)`` (Eq. (10) for the serial arm, Eq. (57) with w = 0 for the parallel
-machine) and its loop closures ``c(q_r) = 0`` (Eq. (24)) are taken from the model's own
-point and constraint kinematics (relocate.model), so that no closed form and no preset
-geometry enter the algorithm. For n_r joint coordinates, 2 output equations and n_c
-closure equations the system
+The rigid model is the flexible one at q_e = 0. Its end-effector point (Eq. (10) for the
+serial arm, Eq. (57) with w = 0 for the parallel machine) and loop closures (Eq. (24))
+come from the model's own point and constraint kinematics, so no closed form and no
+preset length enters:
 
-    F(q_r) = [r_ee(q_r, 0) - r_d ; c(q_r, 0)] = 0,     J = dF/dq_r = [H_r ; C_r]
+    F(q_r) = [r_ee(q_r, 0) - r_d ; c(q_r, 0)] = 0,    J = dF/dq_r = [H_r ; C_r],
 
-is square when n_r = 2 + n_c: the serial two-link arm (n_r = 2, n_c = 0) and the
-parallel two-car machine (n_r = 4, n_c = 2). Its rates follow from the velocity and
-acceleration levels, ``J qd_r = [rd ; 0]`` and ``J qdd_r = [rdd - a ; -c'']`` (Eq. (27),
-with the local accelerations a of the end-effector and c'' of the closures).
-
-The closed forms (relocate.trajectory.two_link_ik for Eq. (10); long_arm_ik and
-rigid_closure for the parallel machine) are used only as the starting guess of the start
-configuration where the topology has one, and as test oracles.
-
-``KinematicTrajectory`` solves this once on a uniform time grid of the motion and
-interpolates (q, qd, qdd) between the nodes by quintic Hermite polynomials: cheap enough
-to be called inside ODE right-hand sides.
+square for n_r = 2 + n_c (serial: 2 + 0; parallel two-car machine: 4 = 2 + 2). The rates
+follow from J qd_r = [rd ; 0] and J qdd_r = [rdd - a ; -c''] (Eq. (27)). The closed forms
+(two_link_ik; long_arm_ik + rigid_closure) are only starting guesses and test oracles.
+``KinematicTrajectory`` solves once on a time grid and interpolates (quintic Hermite).
 """
 
 from __future__ import annotations
@@ -46,15 +35,12 @@ __all__ = [
 
 #: Newton tolerance of the rigid inverse kinematics: largest |F| (m) accepted.
 NEWTON_TOL = 1e-13
-#: node spacing (s) of KinematicTrajectory's grid (at most; the motion [t0, tf] is split
-#: into equal intervals no longer than this). Not finer: the interpolation's truncation
-#: error falls as h^6 (y) and h^4 (ydd), but the nodes' rounding (1e-16 rad or m, times
-#: the conditioning of the IK) enters ydd as about 60 noise / h^2, so that on the presets'
-#: 1 s motions ydd is best near h = 2 ms and 4 times worse at 0.5 ms than at 1 ms
-#: (measured in tests/test_kinematics.py).
+#: largest node spacing (s) of KinematicTrajectory. Not finer: the truncation error falls
+#: as h^6 (y), h^4 (ydd), but the nodes' rounding enters ydd as ~60 noise / h^2; on 1 s
+#: motions ydd is best near 2 ms and 4 times worse at 0.5 ms than at 1 ms (measured).
 GRID_DT = 1e-3
-#: largest change (rad or m) of a configuration between two nodes of a continuation
-#: beyond its Taylor prediction: more is a jump to another branch, not a step along one.
+#: largest distance (rad or m) of a continuation's solution from its Taylor prediction:
+#: more is a jump to another branch.
 MAX_JUMP = 0.1
 
 
@@ -63,13 +49,9 @@ def _tree(system) -> FlexibleMultibodySystem:
 
 
 def chain_coordinates(system) -> tuple[int, ...]:
-    """The joint coordinates from the ground to the end-effector body, ground first.
-
-    For the serial two-link arm these are all of q_r = [alpha, beta] (the auxiliary
-    angles of Eq. (10) at q_e = 0); for the parallel machine they are [s1, alpha], the
-    coordinates of the linearly combined output y1 = s1, y2 = alpha + Gamma q_e of
-    Eq. (34) (indices (0, 2) in the preset's body order).
-    """
+    """The joint coordinates from the ground to the end-effector body, ground first:
+    [alpha, beta] (Eq. (10)'s y at q_e = 0) for the serial arm, [s1, alpha] (indices
+    (0, 2)) for the parallel machine, the coordinates of the output of Eq. (34)."""
     tree = _tree(system)
     out = []
     b = tree.points["end_effector"].body
@@ -80,23 +62,17 @@ def chain_coordinates(system) -> tuple[int, ...]:
 
 
 class RigidKinematics:
-    """Rigid (q_e = 0) end-effector and loop-closure equations of a spec-built system.
+    """The rigid (q_e = 0) end-effector and loop-closure equations of a built system.
 
     Parameters
     ----------
-    system : FlexibleMultibodySystem (a tree) or ConstrainedSystem (a tree with loops),
-        e.g. ``spec.build()``, with ``n_r == 2 + n_c``
+    system : FlexibleMultibodySystem or ConstrainedSystem (``spec.build()``) with
+        ``n_r == 2 + n_c``
 
     Notes
     -----
-    The residual of a batch of points r_d (B, 2) at joint coordinates q_r (B, n_r) is
-
-        F(q_r) = [r_ee(q_r, 0) - r_d ; c(q_r, 0)]      (B, 2 + n_c),
-
-    with r_ee the end-effector point of the model (Eq. (10) for the serial arm, Eq. (57)
-    with w = 0 for the parallel machine) and c the loop closures of Eq. (24); its
-    Jacobian is the rigid columns of the model's point Jacobian H and constraint
-    Jacobian C. Positions are in m, so the residual and the tolerances are in m.
+    F(q_r) = [r_ee(q_r, 0) - r_d ; c(q_r, 0)] (B, 2 + n_c), m (Eq. (10) or (57) with
+    w = 0, and Eq. (24)); J = the rigid columns of the model's H and C.
     """
 
     def __init__(self, system):
@@ -113,28 +89,21 @@ class RigidKinematics:
         ee = self.tree.points["end_effector"]
         self._points: list[MarkedPoint] = [ee] + (system.loop_points if self.loops else [])
 
-    # ------------------------------------------------------------------ evaluation
-    def _full(self, q_r, qd_r=None):
+    def evaluate(self, q_r, qd_r=None):
+        """The rigid kinematics at q_r (B, n_r) with rates qd_r (default 0).
+
+        Returns
+        -------
+        r : (B, 2) end-effector point (m); c : (B, n_c) loop closures (Eq. (24), m)
+        J : (B, 2 + n_c, n_r) [H_r ; C_r]
+        a : (B, 2 + n_c) local accelerations [a_ee ; c''], [rdd ; cdd] = J qdd_r + a
+        """
         q_r = np.atleast_2d(np.asarray(q_r, float))
         q = np.zeros((q_r.shape[0], self.f))
         q[:, : self.n_r] = q_r
         qd = np.zeros_like(q)
         if qd_r is not None:
             qd[:, : self.n_r] = qd_r
-        return q, qd
-
-    def evaluate(self, q_r, qd_r=None):
-        """The rigid kinematics at joint coordinates q_r (B, n_r) and rates qd_r.
-
-        Returns
-        -------
-        r : (B, 2) end-effector point r_ee(q_r, 0) (m)
-        c : (B, n_c) loop closures c(q_r, 0) of Eq. (24) (m)
-        J : (B, 2 + n_c, n_r) the Jacobian [H_r ; C_r]
-        a : (B, 2 + n_c) local accelerations [a_ee ; c''] (Eq. (27)) at (q_r, qd_r),
-            so that [rdd_ee ; cdd] = J qdd_r + a
-        """
-        q, qd = self._full(q_r, qd_r)
         pks, _ = points_and_frames(self.tree, q, qd, self._points)
         ee, nr = pks[0], self.n_r
         if self.loops:
@@ -146,13 +115,31 @@ class RigidKinematics:
         return ee.r, c, J, a
 
     def residual(self, q_r, r):
-        """F(q_r) = [r_ee(q_r, 0) - r ; c(q_r, 0)] (B, 2 + n_c) and its Jacobian J."""
+        """F(q_r) (B, 2 + n_c) and J."""
         ree, c, J, _ = self.evaluate(q_r)
         return np.concatenate([ree - np.atleast_2d(r), c], axis=1), J
 
-    # ---------------------------------------------------------------------- Newton
-    def _newton(self, r, guess, t, tol, max_iter):
-        """Batched Newton; returns q_r (B, n_r)."""
+    def solve(self, r, guess, tol: float = NEWTON_TOL, max_iter: int = 30, t=None):
+        """q_r with the rigid end-effector at r and the loops closed: batched Newton on
+        F(q_r) = 0 (Eq. (10) or (57) with w = 0, and Eq. (24)), each row its own point.
+
+        Parameters
+        ----------
+        r : (B, 2) or (2,) end-effector points (m)
+        guess : (B, n_r) or (n_r,) starting q_r (it selects the branch)
+        tol : largest |F| (m) accepted; max_iter : iterations before giving up
+        t : optional times (B,) named in errors
+
+        Returns
+        -------
+        q_r : (B, n_r), or (n_r,) for r of shape (2,)
+
+        Raises
+        ------
+        WorkspaceError (a ValueError) naming the time (or the row) and the point where
+        Newton does not converge or J is singular (condition number > 1e10).
+        """
+        single = np.ndim(r) == 1
         r = np.atleast_2d(np.asarray(r, float))
         B = r.shape[0]
         q = np.array(np.broadcast_to(np.asarray(guess, float), (B, self.n_r)))
@@ -166,24 +153,22 @@ class RigidKinematics:
             bad = ~(cond <= COND_MAX) | ~np.isfinite(res)
             if np.any(bad):
                 k = int(np.argmax(bad))
-                i = act[k]
-                self._raise(t, r, i, q[i], "the Jacobian of the end-effector and loop-closure "
-                            f"equations is singular there (condition number {cond[k]:.3g} > "
-                            f"{COND_MAX:.0e}): a singular pose or the edge of the workspace")
+                self._raise(t, r, act[k], q[act[k]], "the Jacobian of the end-effector and "
+                            f"loop equations is singular there (condition number "
+                            f"{cond[k]:.3g} > {COND_MAX:.0e}): a singular pose or the edge of "
+                            "the workspace")
             done = res <= tol
             if it == max_iter and not np.all(done):
                 k = int(np.argmax(~done))
-                i = act[k]
-                self._raise(t, r, i, q[i], f"Newton on the end-effector and loop-closure "
+                self._raise(t, r, act[k], q[act[k]], f"Newton on the end-effector and loop "
                             f"equations did not converge in {max_iter} iterations (residual "
-                            f"{res[k]:.3g} m > {tol:.1g} m): out of reach, or no solution near "
-                            "the guess")
-            # every row takes the step, the converged ones a last one that brings them from
-            # |F| <= tol to the rounding floor (quadratic convergence): the Hermite
-            # interpolation of KinematicTrajectory differentiates the nodes' values twice
+                            f"{res[k]:.3g} m > {tol:.1g} m): out of reach, or no root near the "
+                            "guess")
+            # converged rows take one more step, from |F| <= tol to the rounding floor: the
+            # Hermite interpolation of KinematicTrajectory differentiates the nodes twice
             q[act] -= np.linalg.solve(J, F[..., None])[..., 0]
             if np.all(done):
-                return q
+                return q[0] if single else q
             act = act[~done]
         raise AssertionError("unreachable")  # pragma: no cover
 
@@ -192,49 +177,10 @@ class RigidKinematics:
         conf = ", ".join(f"{v:.6g}" for v in q_r)
         raise WorkspaceError(t[i], r[i], f"{reason}; last iterate q_r = [{conf}]{where}")
 
-    def solve(self, r, guess, tol: float = NEWTON_TOL, max_iter: int = 30, t=None):
-        """Joint coordinates q_r with the rigid end-effector at r and the loops closed.
-
-        Batched Newton iterations on F(q_r) = [r_ee(q_r, 0) - r ; c(q_r, 0)] = 0
-        (Eq. (10) or (57) with w = 0, and Eq. (24)), each row converging to its own point.
-
-        Parameters
-        ----------
-        r : (B, 2) or (2,) desired end-effector points (m)
-        guess : (B, n_r) or (n_r,) starting joint coordinates (the branch is the one
-            Newton reaches from it)
-        tol : largest |F| (m) accepted
-        max_iter : Newton iterations before giving up
-        t : optional times (B,) of the points, named in errors
-
-        Returns
-        -------
-        q_r : (B, n_r), or (n_r,) for a single point r (2,)
-
-        Raises
-        ------
-        WorkspaceError (a ValueError) naming the time (or the row) and the point where
-        Newton does not converge or the Jacobian is singular (condition number > 1e10).
-        """
-        single = np.ndim(r) == 1
-        q = self._newton(r, guess, t, tol, max_iter)
-        return q[0] if single else q
-
     def rates(self, q_r, rd, rdd):
-        """qd_r and qdd_r of a rigid configuration moving with the end-effector.
-
-        Velocity level: J qd_r = [rd ; 0]; acceleration level (Eq. (27) for the loops):
-        J qdd_r = [rdd - a ; -c''] with the local accelerations a and c'' at (q_r, qd_r).
-
-        Parameters
-        ----------
-        q_r : (B, n_r) consistent configurations (``solve``)
-        rd, rdd : (B, 2) end-effector velocity (m/s) and acceleration (m/s^2)
-
-        Returns
-        -------
-        qd_r, qdd_r : (B, n_r) each
-        """
+        """qd_r, qdd_r (B, n_r) at consistent q_r (B, n_r) for the end-effector velocity
+        rd and acceleration rdd (B, 2): J qd_r = [rd ; 0] and, with the local
+        accelerations at (q_r, qd_r), J qdd_r = [rdd - a ; -c''] (Eq. (27))."""
         q_r = np.atleast_2d(np.asarray(q_r, float))
         _, _, J, _ = self.evaluate(q_r)  # at the solution (Newton's last J is one step off)
         rhs = np.zeros((q_r.shape[0], self.n_r))
@@ -249,22 +195,17 @@ class RigidKinematics:
               block: int = 64):
         """The rigid inverse kinematics along a path by continuation.
 
-        The first point is solved from ``q_start``; then blocks of up to ``block``
-        consecutive times are solved together, each row from the Taylor prediction
-        q + qd dt + qdd dt^2 / 2 of the previous block's last solution (the previous
-        time's solution when a block has one time). A block that fails, or whose
-        solution leaves the prediction by more than 0.1 (rad or m: a jump to another
-        branch), is retried with an eighth of its length (which then doubles again on
-        success); a single time that fails raises.
+        t[0] is solved from ``q_start``; then blocks of up to ``block`` times together,
+        each row from the Taylor prediction q + qd dt + qdd dt^2 / 2 of the last solution
+        (with block = 1: the previous time's solution). A block that fails or jumps
+        (> MAX_JUMP from the prediction) is retried an eighth as long, growing back by
+        doubling; a single time that fails raises.
 
         Parameters
         ----------
-        t : (T,) increasing times (s)
-        r, rd, rdd : (T, 2) end-effector position, velocity, acceleration
-        q_start : (n_r,) (or (f,), of which q_r is used) guess of the configuration at
-            t[0]: it selects the branch
-        tol, max_iter : Newton tolerance (m) and iterations
-        block : times solved together
+        t : (T,) increasing times (s); r, rd, rdd : (T, 2) the path and its rates
+        q_start : (n_r,) or (f,) guess at t[0] (it selects the branch)
+        tol, max_iter : as ``solve``; block : times solved together
 
         Returns
         -------
@@ -272,15 +213,15 @@ class RigidKinematics:
 
         Raises
         ------
-        WorkspaceError naming the first time and point out of reach (or at a singular
-        pose, or where the solution jumps branch).
+        WorkspaceError naming the first time and point out of reach (or singular, or
+        where the solution jumps branch).
         """
         t = np.atleast_1d(np.asarray(t, float))
         r, rd, rdd = (np.atleast_2d(np.asarray(x, float)) for x in (r, rd, rdd))
         T = t.size
         q0 = np.asarray(q_start, float)[: self.n_r]
         Q, Qd, Qdd = (np.empty((T, self.n_r)) for _ in range(3))
-        q = self._newton(r[:1], q0, t[:1], tol, max_iter)
+        q = self.solve(r[:1], q0, tol, max_iter, t[:1])
         qd, qdd = self.rates(q, rd[:1], rdd[:1])
         Q[0], Qd[0], Qdd[0] = q[0], qd[0], qdd[0]
         i, size = 1, block
@@ -289,7 +230,7 @@ class RigidKinematics:
             h = (t[i:j] - t[i - 1])[:, None]
             guess = Q[i - 1] + Qd[i - 1] * h + 0.5 * Qdd[i - 1] * h**2
             try:
-                q = self._newton(r[i:j], guess, t[i:j], tol, max_iter)
+                q = self.solve(r[i:j], guess, tol, max_iter, t[i:j])
                 jump = np.abs(q - guess).max(axis=1)
                 if np.any(jump > MAX_JUMP):
                     k = int(np.argmax(jump > MAX_JUMP))
@@ -334,11 +275,8 @@ def _two_car_guess(system, point, t):
     js = tree.joints
     arm_a = ee.body
     (lp,) = system.loops
-    if lp.a.body == arm_a:
-        pa, pb = lp.a, lp.b
-    elif lp.b.body == arm_a:
-        pa, pb = lp.b, lp.a
-    else:
+    pa, pb = (lp.a, lp.b) if lp.a.body == arm_a else (lp.b, lp.a)
+    if pa.body != arm_a:
         return None
     arm_b = pb.body
     car_a, car_b = js[arm_a].parent, js[arm_b].parent
@@ -377,25 +315,18 @@ def _closed_form_guess(system, point, t=0.0):
 
 def start_configuration(spec_or_system, point, guess=None, t: float = 0.0) -> np.ndarray:
     """The rigid configuration q (f,) (q_e = 0) with the end-effector at ``point`` and
-    the loops closed (Eq. (24)): Newton on RigidKinematics' equations.
+    the loops closed (Eq. (24)), by RigidKinematics.solve.
 
     Parameters
     ----------
     spec_or_system : a ManipulatorSpec (built here) or its built system
-    point : (2,) end-effector point (m), e.g. the start of the spec's trajectory
-    guess : (n_r,) starting joint coordinates (they select the branch); by default a
-        closed form where the topology has one: for two revolute arms in series Eq. (10)
-        (relocate.trajectory.two_link_ik, elbow branch 0 < y2 < pi) with l1 = joint 2's
-        station and l2 = the end-effector station; for two cars with an arm each and one
-        loop relocate.parallel.long_arm_ik (cos alpha > 0) and
-        relocate.systems.parallel.rigid_closure (beta on the 90-180 deg branch) with the
-        end-effector and loop stations of the model; else q_r = 0 (the spec's joint
-        angles)
+    point : (2,) end-effector point (m)
+    guess : (n_r,) starting q_r (it selects the branch); default a closed form where the
+        topology has one, with the model's stations: two revolute arms in series, Eq. (10)
+        (two_link_ik, 0 < y2 < pi; l1 = joint 2's station, l2 = the end-effector's); two
+        cars with an arm each and one loop, long_arm_ik (cos alpha > 0) and rigid_closure
+        (beta in 90-180 deg); else q_r = 0 (the spec's joint angles)
     t : the time named in errors
-
-    Returns
-    -------
-    q : (f,) with q_r solved and q_e = 0
 
     Raises
     ------
@@ -415,10 +346,8 @@ def start_configuration(spec_or_system, point, guess=None, t: float = 0.0) -> np
 
 # ------------------------------------------------------------- output trajectory
 def _hermite_coefficients(h, q, qd, qdd):
-    """Quintic Hermite polynomials of the intervals (length h) between nodes with the
-    values, rates and accelerations q, qd, qdd (n + 1, m), in the normalised time
-    s in [0, 1]: (n, 15, m), the coefficients of s^0..s^5 of y, of s^0..s^4 of yd and of
-    s^0..s^3 of ydd (the chain rule's 1/h and 1/h^2 included)."""
+    """Quintic Hermite polynomials between nodes (spacing h) of q, qd, qdd (n + 1, m) in
+    s in [0, 1]: (n, 15, m), the coefficients of s^0..5 of y, s^0..4 of yd, s^0..3 of ydd."""
     P0, P1 = q[:-1], q[1:]
     V0, V1 = h * qd[:-1], h * qd[1:]
     A0, A1 = h**2 * qdd[:-1], h**2 * qdd[1:]
@@ -433,23 +362,16 @@ def _hermite_coefficients(h, q, qd, qdd):
     return np.concatenate([c, cd / h, cdd / h**2], axis=1)
 
 
-#: powers of s of the 15 coefficients of _hermite_coefficients, and which of y, yd, ydd
-#: each belongs to
+#: the powers of s of those 15 coefficients, and which of y, yd, ydd each belongs to
 _POWERS = np.concatenate([np.arange(6.0), np.arange(5.0), np.arange(4.0)])
 _ROWS = np.zeros((3, 15))
 _ROWS[0, :6] = _ROWS[1, 6:11] = _ROWS[2, 11:] = 1.0
 
 
 def _path_at(path, t):
-    """r, rd, rdd (T, 2) of the path at the nodes t.
-
-    A StraightLine is evaluated with the rest-to-rest polynomial's symmetry
-    s(tau) = 1 - s(1 - tau) for tau > 1/2: its Horner sum loses up to 7e-14 in s (and
-    4e-13 in ds/dtau, 3e-12 in d^2s/dtau^2) near tau = 1, where the terms (126 - 420 +
-    540 - 315 + 70) cancel. The Hermite interpolation turns such noise in the nodes'
-    values into errors of about 60 noise / h^2 in the acceleration, so the nodes are
-    computed to the rounding floor (8e-16 in s). Other paths are called as they are.
-    """
+    """r, rd, rdd (T, 2) of the path at the nodes t; a StraightLine by the symmetry
+    s(tau) = 1 - s(1 - tau) for tau > 1/2 (StraightLine's Horner sum loses 7e-14 in s near
+    tau = 1, which the Hermite interpolation would amplify by ~60 / h^2 in ydd)."""
     if type(path) is not StraightLine:
         return path(t)
     T = path.tf - path.t0
@@ -465,38 +387,27 @@ def _path_at(path, t):
 
 @dataclass(frozen=True)
 class KinematicTrajectory(PathTrajectory):
-    """The desired output trajectory y_d(t) of a spec-built machine by the rigid inverse
-    kinematics (RigidKinematics) along its end-effector path.
-
-    Interface of relocate.trajectory.OutputTrajectory: ``__call__(t) -> (y, yd, ydd)``
-    each (T, m), ``end_effector(t)``, ``rest(where)``, ``t0``, ``tf``.
+    """The desired output y_d(t) of a built machine by the rigid inverse kinematics
+    along its end-effector path (interface of relocate.trajectory.OutputTrajectory:
+    ``__call__(t) -> (y, yd, ydd)`` each (T, m), ``end_effector``, ``rest``, ``t0``, ``tf``).
 
     Parameters
     ----------
-    system : the built model (FlexibleMultibodySystem or ConstrainedSystem)
-    path : the end-effector path (StraightLine), at rest outside [t0, tf]
-    horizon : end of the analysis horizon [0, horizon] (s)
-    coordinates : indices into q_r of the outputs y = q_r[coordinates]; default
-        ``chain_coordinates(system)``, the joints from the ground to the end-effector:
-        y = [alpha, beta] (the auxiliary angles of Eq. (10), y = q_r + Gamma q_e at
-        q_e = 0) for the serial arm, y = [s1, alpha] (Eq. (34)) for the parallel machine
-    guess : (n_r,) guess of the configuration at the path's start (selects the branch);
-        default the closed forms of ``start_configuration``
-    dt : largest node spacing (s); [t0, tf] is split into equal intervals
+    system : the built model; path : StraightLine, at rest outside [t0, tf]
+    horizon : end of the analysis horizon (s)
+    coordinates : y = q_r[coordinates]; default ``chain_coordinates``: [alpha, beta]
+        (Eq. (10)'s y = q_r + Gamma q_e at q_e = 0) serial, [s1, alpha] (Eq. (34)) parallel
+    guess : (n_r,) guess at the path's start (the branch); default ``start_configuration``'s
+    dt : largest node spacing (s) on [t0, tf]
 
     Notes
     -----
-    Newton (``RigidKinematics.along``) runs once, at construction, on the nodes; between
-    them q_r, qd_r and qdd_r are the quintic Hermite interpolant of the nodes' values,
-    rates and accelerations (constant outside [t0, tf], where the path is at rest). Its
-    truncation error is of order h^6 max|q^(6)| / 46080 in y (h^4 in ydd); the nodes'
-    rounding enters ydd as about 60 noise / h^2 (see GRID_DT). With the default
-    h = 1 ms, measured against the closed forms at random times on the presets and both
-    examples (tests/test_kinematics.py): y < 7e-14 rad or m (the closed forms' own
-    rounding of the path), yd < 2e-11 and ydd < 5e-9 relative to their peaks. A call
-    costs about 20 us for one time and 55 us for 100 (numpy; gather of the intervals'
-    coefficients and one batched product). ``dataclasses.replace`` (e.g. another path)
-    solves again.
+    Newton (``RigidKinematics.along``) runs once on the nodes; between them (q, qd, qdd)
+    are the quintic Hermite interpolant, constant outside [t0, tf]. With dt = 1 ms,
+    against the closed forms on the presets and both examples (tests/test_kinematics.py):
+    y < 7e-14 (the closed forms' own path rounding), yd < 2e-11 and ydd < 5e-9 of their
+    peaks; a call costs ~20 us (1 time) and ~50 us (100). ``dataclasses.replace`` solves
+    again.
     """
 
     system: object = field(repr=False, compare=False)
