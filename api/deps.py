@@ -3,6 +3,7 @@ the runner, and the bearer-token check."""
 
 from __future__ import annotations
 
+import json
 import secrets
 from typing import Annotated
 
@@ -62,12 +63,17 @@ async def strict_json(request: Request, model: type[BaseModel]) -> BaseModel:
     FastAPI's own validation converts loosely (``"12"`` to 12, ``0`` to False); a JSON
     API should answer such values with 422, so bodies are validated again strictly
     (JSON numbers for numbers, ``true``/``false`` for booleans; lists for tuples)."""
+    body = await request.body()
     try:
-        return model.model_validate_json(await request.body(), strict=True)
+        return model.model_validate_json(body, strict=True)
     except ValidationError as exc:
+        try:  # the document, so that the error paths are those of the input
+            data = json.loads(body)
+        except ValueError:
+            data = None
         raise RequestValidationError(
-            [{**e, "loc": ("body", *e["loc"])} for e in exc.errors(include_url=False)]
-        ) from exc
+            [{**e, "loc": ("body", *e["loc"])} for e in exc.errors(include_url=False)],
+            body=data) from exc
 
 
 _SMALLEST_JOB = {"kind": "optimize", "system": "serial",

@@ -50,7 +50,7 @@ class NightlyJob(BaseModel):
     """One job of the nightly list: a unique ``name`` (a folder of the report) and the
     request (as for ``POST /jobs``)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
     request: JobRequest
@@ -60,7 +60,7 @@ class NightlyJob(BaseModel):
 class NightlyConfig(BaseModel):
     """The nightly config: the jobs and the relative tolerance on f."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     tolerance: float = Field(DEFAULT_TOLERANCE, ge=0)
     jobs: list[NightlyJob] = Field(min_length=1)

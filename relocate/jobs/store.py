@@ -25,7 +25,8 @@ from typing import Any
 
 from .models import FINISHED, JobInfo, JobProgress, JobStatus, jsonable
 
-__all__ = ["JobStore", "JobNotFound", "JobStateError", "MIGRATIONS", "SCHEMA_VERSION"]
+__all__ = ["JobStore", "JobNotFound", "JobStateError", "MIGRATIONS", "SCHEMA_VERSION",
+           "canonical_json"]
 
 #: (version, SQL script): migrations from version - 1 to version, applied in order
 MIGRATIONS: list[tuple[int, str]] = [
@@ -60,6 +61,19 @@ class JobNotFound(KeyError):
 
 class JobStateError(RuntimeError):
     """The job is not in a state that allows the operation (answered with 409)."""
+
+
+def canonical_json(data: Any) -> str:
+    """The canonical JSON text of JSON data: compact separators, keys in their given
+    order, floats as Python's shortest round-trip repr (so ``json.loads`` gives back the
+    same floats bit for bit). ValueError for NaN, +/-Inf or anything that is not JSON
+    data (a numpy array, a set...): nothing is converted silently."""
+    try:
+        return json.dumps(data, allow_nan=False, separators=(",", ":"), ensure_ascii=False)
+    except TypeError as exc:
+        raise ValueError(f"not JSON data: {exc}") from exc
+    except ValueError as exc:  # NaN / Infinity
+        raise ValueError(f"not JSON data: {exc}") from exc
 
 
 def _now() -> str:
@@ -157,16 +171,27 @@ class JobStore:
 
     # ----------------------------------------------------------------- API
     def submit(self, request: dict[str, Any], kind: str | None = None) -> JobInfo:
-        """Store a new queued job for ``request`` (JSON data) and return it."""
+        """Store a new queued job for ``request`` and return it.
+
+        ``request`` must be JSON data already (what ``JobRequest.model_dump(mode="json")``
+        gives): it is stored as its canonical JSON text (:func:`canonical_json`) and
+        never rewritten, so the task runs exactly the request that was validated. A
+        value JSON cannot carry (NaN, +/-Inf, an object that is not JSON data) raises
+        ValueError instead of being converted."""
+        text = canonical_json(request)
         job_id = uuid.uuid4().hex
         kind = kind or str(request.get("kind", "optimize"))
         with self._lock:
             self._db.execute(
                 "INSERT INTO jobs (id, kind, status, request, created_at) "
                 "VALUES (?, ?, ?, ?, ?)",
-                (job_id, kind, JobStatus.queued.value,
-                 json.dumps(jsonable(request), allow_nan=False), _now()))
+                (job_id, kind, JobStatus.queued.value, text, _now()))
             return self._info(self._row(job_id))
+
+    def request_text(self, job_id: str) -> str:
+        """The stored request of a job, as the JSON text kept in the database."""
+        with self._lock:
+            return self._row(job_id)["request"]
 
     def get(self, job_id: str) -> JobInfo:
         """The job ``job_id``; raises JobNotFound."""

@@ -25,10 +25,19 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from ..model import (
     Body,
@@ -52,13 +61,18 @@ __all__ = [
     "ManipulatorSpec",
     "load_spec",
     "SpecError",
+    "format_validation_error",
+    "input_path",
+    "split_cross_ref",
 ]
 
 _GAP_TOL = 1e-9  # m: parts closer than this count as touching
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: every float of a spec is finite (NaN and +/-Inf, which Python's
+    # and pydantic's JSON readers accept, are refused with the field's path)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Material(_Strict):
@@ -116,6 +130,15 @@ class ElasticPartSpec(_Strict):
 PartSpec = Annotated[RigidPartSpec | ElasticPartSpec, Field(discriminator="kind")]
 
 
+def _at_tag(value: Any) -> str:
+    return "Point" if isinstance(value, list | tuple) else "Station"
+
+
+#: a station on the parent's axis (m) or a point [x, y] on the ground
+JointPlace = Annotated[Annotated[float, Tag("Station")]
+                       | Annotated[tuple[float, float], Tag("Point")], Discriminator(_at_tag)]
+
+
 class JointSpec(_Strict):
     """Joint of a body to its ``parent`` (a body name listed earlier, or ``ground``).
 
@@ -126,7 +149,7 @@ class JointSpec(_Strict):
 
     kind: Literal["revolute", "prismatic"] = "revolute"
     parent: str = "ground"
-    at: float | tuple[float, float] = 0.0
+    at: JointPlace = 0.0
     angle: float = 0.0
     axis: float = 0.0
     actuated: bool = True
@@ -325,17 +348,52 @@ class SpecError(ValueError):
         super().__init__(f"invalid manipulator spec {source}:\n{lines}")
 
 
-def format_validation_error(exc: ValidationError) -> list[tuple[str, str]]:
-    """(field path, reason) pairs of a pydantic ValidationError."""
+#: error types whose last loc segment is a key absent from (or foreign to) the input
+_KEY_ERRORS = frozenset({"missing", "extra_forbidden"})
+
+
+def input_path(loc: tuple | list, data: Any = None, error_type: str | None = None) -> str:
+    """The dotted path of a pydantic error's ``loc`` in the input document ``data``.
+
+    pydantic puts the members of a union (``function-after[...]``, a tag such as
+    ``rigid``) into ``loc``; a segment that is not a key or an index of the input at
+    that point is such a member and is left out, so ``bodies.0.parts.0.rigid.mass``
+    reads ``bodies.0.parts.0.mass``. The last segment of a ``missing`` or
+    ``extra_forbidden`` error (``error_type``) stays: it names the key. Without ``data``
+    the loc is joined as it is."""
+    parts = list(loc)
+    if data is None:
+        return ".".join(str(p) for p in parts)
+    out, node = [], data
+    for i, p in enumerate(parts):
+        last = i == len(parts) - 1
+        if isinstance(node, dict) and isinstance(p, str) and p in node:
+            out.append(p)
+            node = node[p]
+        elif isinstance(node, list | tuple) and isinstance(p, int) and 0 <= p < len(node):
+            out.append(str(p))
+            node = node[p]
+        elif last and error_type in _KEY_ERRORS:
+            out.append(str(p))
+    return ".".join(out)
+
+
+def split_cross_ref(loc: str, msg: str) -> tuple[str, str]:
+    """A model-level check names its field in its message (``Value error,
+    bodies[2].joint.at: ...``): move that field into the path."""
+    m = _CROSS_REF.match(msg)
+    if not m:
+        return loc, msg
+    field = m.group(1).replace("[", ".").replace("]", "")
+    return (f"{loc}.{field}" if loc and loc != "(root)" else field), m.group(2)
+
+
+def format_validation_error(exc: ValidationError, data: Any = None) -> list[tuple[str, str]]:
+    """(field path, reason) pairs of a pydantic ValidationError; with the input ``data``
+    the paths are those of the input (see input_path)."""
     out = []
     for e in exc.errors():
-        loc = ".".join(str(x) for x in e["loc"])
-        msg = e["msg"]
-        m = _CROSS_REF.match(msg)
-        if not loc and m:
-            # a cross-field check names its field in the message: use it as the path
-            loc = m.group(1).replace("[", ".").replace("]", "")
-            msg = m.group(2)
+        loc, msg = split_cross_ref(input_path(e["loc"], data, e["type"]), e["msg"])
         out.append((loc or "(root)", msg))
     return out
 
@@ -364,4 +422,4 @@ def load_spec(source: str | Path | dict) -> ManipulatorSpec:
     try:
         return ManipulatorSpec.model_validate(data)
     except ValidationError as exc:
-        raise SpecError(name, format_validation_error(exc)) from exc
+        raise SpecError(name, format_validation_error(exc, data)) from exc
