@@ -93,19 +93,21 @@ class Settings(BaseSettings):
 
     def check_job(self, request: JobRequest) -> None:
         """Raise LimitExceeded (answered with 422 and the limit) for a job beyond the
-        limits: particles x iterations, particles, joblib workers, modes, elements,
-        horizon. An unknown preset is left to the task's validation."""
+        limits that apply to its kind: the swarm's (particles x iterations, particles,
+        joblib workers) for ``optimize`` only, the system's (modes, elements, horizon)
+        for every kind. An unknown preset is left to the task's validation."""
         o = request.options
-        if o.particles > self.max_particles:
-            raise LimitExceeded("options.particles", f"{o.particles} particles exceed the "
-                                f"limit of {self.max_particles}")
-        if request.evaluations > self.max_evaluations:
-            raise LimitExceeded(
-                "options", f"particles x iterations = {o.particles} x {o.iterations} = "
-                f"{request.evaluations} exceeds the limit of {self.max_evaluations}")
-        if o.workers > self.max_task_workers:
-            raise LimitExceeded("options.workers", f"{o.workers} workers exceed the limit "
-                                f"of {self.max_task_workers}")
+        if request.kind == "optimize":
+            if o.particles > self.max_particles:
+                raise LimitExceeded("options.particles", f"{o.particles} particles exceed "
+                                    f"the limit of {self.max_particles}")
+            if request.evaluations > self.max_evaluations:
+                raise LimitExceeded(
+                    "options", f"particles x iterations = {o.particles} x {o.iterations} "
+                    f"= {request.evaluations} exceeds the limit of {self.max_evaluations}")
+            if o.workers > self.max_task_workers:
+                raise LimitExceeded("options.workers", f"{o.workers} workers exceed the "
+                                    f"limit of {self.max_task_workers}")
         if request.modes is not None and request.modes > self.max_modes:
             raise LimitExceeded("modes", f"{request.modes} shape functions per part exceed "
                                 f"the limit of {self.max_modes}")

@@ -14,12 +14,18 @@ A request is a JSON-able dict (see relocate.jobs.models.JobRequest for the schem
     ``gamma`` (entries of Gamma) or ``weights`` (weights w of Eq. (57))
 ``bounds``
     ``{"relative": 0.2}`` around the base, or ``{"lower": [...], "upper": [...]}``
-``output``, ``method``, ``simulate``
-    for ``invert``: ``rigid`` | ``geometric`` | ``{"gamma": [[...]]}``, ``classical`` |
-    ``stable``, and whether to run the verification simulation
+``output``, ``method``, ``approach``, ``simulate``
+    for ``invert``: ``rigid`` | ``geometric`` | ``exact`` | ``{"gamma": [[...]]}`` |
+    ``{"weights": [...]}``, ``classical`` | ``stable``, for a parallel manipulator
+    ``servo`` | ``transform`` (default: by the output), and whether to run the
+    verification simulation
 ``options``
-    swarm options (particles, iterations, c1, c2, w, seed, tol, workers, backend,
-    scheduler)
+    swarm options (particles, iterations, c1, c2, w, seed, tol, tol_iterations,
+    velocity_clamp, workers)
+
+The CLI (``relocate optimize``) also passes ``options.backend`` and
+``options.scheduler`` (joblib's backend, a dask scheduler address); the REST API's
+request model does not have them.
 """
 
 from __future__ import annotations
@@ -104,45 +110,56 @@ def _output_gamma(request: dict, system):
     raise ValueError(f"output {out!r}: use 'rigid', 'geometric' or {{'gamma': [[...]]}}")
 
 
-def _check_parallel_output(out, spec):
-    """The output of a parallel-manipulator inversion: rigid, exact, geometric, or
-    {"weights": [...]} / {"gamma": [[...]]} of the right length / shape."""
-    if out in ("rigid", "exact", "geometric"):
-        return
-    if isinstance(out, dict) and "weights" in out:
-        from .parallel_cases import ParallelProblem
+def _check_serial_inversion(request: dict, spec: ManipulatorSpec) -> None:
+    """What ``relocate invert`` checks before any work, for a tree system: the system
+    builds, it is a two-arm chain with a trajectory (Eq. (10)), the trajectory stays in
+    the workspace on the output grid, and the output (Gamma) has the system's shape."""
+    from .trajectory import serial_output_trajectory
 
-        n = ParallelProblem.build(spec).n_weights
-        if len(out["weights"]) != n:
-            raise ValueError(f"output.weights needs {n} entries (one per long-arm shape "
-                             f"function of Eq. (57)), got {len(out['weights'])}")
-        return
-    if isinstance(out, dict) and "gamma" in out:
-        from .inversion.minimal import parallel_minimal
-        from .inversion.normal_form import check_gamma
+    if request.get("approach") is not None:
+        raise ValueError("approach applies to systems with a kinematic loop (parallel)")
+    system = spec.build()
+    trajectory = serial_output_trajectory(system, spec)
+    _output_gamma(request, system)
+    dt = float(request.get("grid_dt", 1e-3))
+    T = trajectory.horizon
+    trajectory(np.linspace(0.0, T, int(round(T / dt)) + 1))  # WorkspaceError
 
-        check_gamma(parallel_minimal(spec.build()), out["gamma"])
-        return
-    raise ValueError(f"output {out!r}: use 'rigid', 'exact', 'geometric', "
-                     "{'weights': [...]} or {'gamma': [[...]]}")
+
+def _check_parallel_inversion(request: dict, spec: ManipulatorSpec) -> None:
+    """What ``relocate invert parallel`` checks before any work: the machine, its
+    trajectories (inverse kinematics), the output (weights or Gamma of the right
+    length / shape) and the approach."""
+    from .parallel_cases import ParallelProblem, _resolve_output
+
+    problem = ParallelProblem.build(spec)
+    _resolve_output(problem, request.get("output", "rigid"), request.get("approach"))
 
 
 def validate_request(request: dict) -> None:
-    """Check a request against its system (cheap: builds the model, no optimisation).
+    """Check a request against its system before it is stored or run: everything that
+    can be known without the computation itself.
+
+    ``optimize``: the search problem is built (system, trajectory, parameterization,
+    bounds). ``invert``: the system and its trajectory are built and the output is
+    checked against them (unsupported topology, a trajectory outside the workspace or
+    missing, a Gamma or weights of the wrong shape, an ``approach`` for a tree system).
 
     Raises ValueError with a message naming the problem.
     """
     kind = request.get("kind", "optimize")
     if kind == "optimize":
+        if request.get("approach") is not None:
+            raise ValueError("approach applies to kind 'invert' only")
         build_problem(request)
     elif kind == "invert":
         spec = _spec_of(request)
         if request.get("method", "classical") not in ("classical", "stable"):
             raise ValueError("method must be 'classical' or 'stable'")
         if spec.loops:
-            _check_parallel_output(request.get("output", "rigid"), spec)
+            _check_parallel_inversion(request, spec)
         else:
-            _output_gamma(request, spec.build())
+            _check_serial_inversion(request, spec)
     else:
         raise ValueError(f"unknown kind {kind!r}; use 'optimize' or 'invert'")
 
@@ -264,6 +281,9 @@ def _run_invert(request, workdir) -> dict:
             request.get("output", "rigid"), request.get("method", "classical"),
             request.get("approach"), spec=spec, simulate=bool(request.get("simulate")),
             csv_path=workdir / "inversion.csv", plot_path=workdir / "error.png")
+        # artifacts by their names in the job's folder, never the server's paths
+        out["artifacts"] = [Path(a).relative_to(workdir).as_posix()
+                            for a in out.get("artifacts", [])]
     else:
         from .cases import run_inversion_request
 

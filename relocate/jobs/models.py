@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 from datetime import datetime
 from enum import StrEnum
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
 
 from ..systems.schema import ManipulatorSpec
 
@@ -41,7 +41,9 @@ __all__ = [
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # every float of a request (options, bounds, Gamma, weights) is finite: NaN and
+    # +/-Inf are refused here, with the field's path, not later by the computation
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class JobStatus(StrEnum):
@@ -77,8 +79,6 @@ class ExplicitBounds(_Strict):
             raise ValueError(f"lower has {len(self.lower)} entries but upper has "
                              f"{len(self.upper)}")
         for i, (lo, hi) in enumerate(zip(self.lower, self.upper, strict=True)):
-            if not (math.isfinite(lo) and math.isfinite(hi)):
-                raise ValueError(f"bound {i} is not finite: [{lo}, {hi}]")
             if lo > hi:
                 raise ValueError(f"bound {i}: lower {lo} > upper {hi}")
         return self
@@ -118,6 +118,44 @@ class SwarmOptions(_Strict):
     workers: int = Field(1, ge=1, description="joblib workers evaluating the swarm")
 
 
+def _system_tag(value: Any) -> str:
+    return "PresetName" if isinstance(value, str) else "ManipulatorSpec"
+
+
+def _bounds_tag(value: Any) -> str:
+    if isinstance(value, dict):
+        return ("ExplicitBounds" if "lower" in value or "upper" in value
+                else "RelativeBounds")
+    return "ExplicitBounds" if isinstance(value, ExplicitBounds) else "RelativeBounds"
+
+
+def _output_tag(value: Any) -> str:
+    if isinstance(value, str):
+        return "OutputName"
+    if isinstance(value, dict):
+        return ("WeightsOutput" if "weights" in value and "gamma" not in value
+                else "GammaOutput")
+    return "WeightsOutput" if isinstance(value, WeightsOutput) else "GammaOutput"
+
+
+# Discriminated unions: the input's own shape picks the member, so a bad inline spec is
+# reported at its field (system.bodies.0.joint.angle), not once per union member. The
+# tags are class-like names, never keys of an input, so that
+# relocate.systems.schema.input_path leaves them out of the paths it reports.
+SystemChoice = Annotated[
+    Annotated[str, Tag("PresetName")] | Annotated[ManipulatorSpec, Tag("ManipulatorSpec")],
+    Discriminator(_system_tag)]
+BoundsChoice = Annotated[
+    Annotated[RelativeBounds, Tag("RelativeBounds")]
+    | Annotated[ExplicitBounds, Tag("ExplicitBounds")],
+    Discriminator(_bounds_tag)]
+OutputChoice = Annotated[
+    Annotated[Literal["rigid", "geometric", "exact"], Tag("OutputName")]
+    | Annotated[GammaOutput, Tag("GammaOutput")]
+    | Annotated[WeightsOutput, Tag("WeightsOutput")],
+    Discriminator(_output_tag)]
+
+
 class JobRequest(_Strict):
     """A job: what to compute for which manipulator.
 
@@ -128,7 +166,7 @@ class JobRequest(_Strict):
     """
 
     kind: Literal["optimize", "invert"] = Field("optimize", description="what to compute")
-    system: str | ManipulatorSpec = Field(
+    system: SystemChoice = Field(
         "serial", description="a preset name (GET /systems) or an inline manipulator spec")
     modes: int | None = Field(None, ge=1, le=12,
                               description="shape functions per elastic part (override)")
@@ -136,13 +174,17 @@ class JobRequest(_Strict):
         None, description="modal reduction (override of the spec's)")
     parameters: Literal["gamma", "weights"] = Field(
         "gamma", description="the output parameterization that is optimized")
-    bounds: RelativeBounds | ExplicitBounds | None = Field(
+    bounds: BoundsChoice | None = Field(
         None, description="search box of the swarm; default: +/-20 % around the geometric "
         "Gamma for parameters 'gamma', [-1, 1] for 'weights'")
-    output: Literal["rigid", "geometric", "exact"] | GammaOutput | WeightsOutput = Field(
+    output: OutputChoice = Field(
         "geometric", description="for kind 'invert': the output to invert")
     method: Literal["classical", "stable"] = Field(
         "classical", description="for kind 'invert': the inverse model")
+    approach: Literal["servo", "transform"] | None = Field(
+        None, description="for kind 'invert' of a parallel manipulator: servo-constraints "
+        "(Sec. 6) or coordinate transformation (Sec. 5); default by the output (servo "
+        "for rigid, exact and weights, transform for geometric and gamma)")
     simulate: bool = Field(False, description="verify by a forward simulation with PID")
     options: SwarmOptions = Field(default_factory=SwarmOptions)
 
@@ -233,6 +275,8 @@ class ErrorResponse(BaseModel):
 
     detail: str
     errors: list[ErrorDetail] | None = None
+    error_id: str | None = Field(None, description="of a 500 only: the id under which the "
+                                 "server log has the traceback")
 
 
 def jsonable(value: Any) -> Any:
