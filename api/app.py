@@ -2,8 +2,10 @@
 
 The app owns a :class:`~relocate.jobs.JobStore` and a :class:`~relocate.jobs.Runner`
 for its lifetime (opened and started at startup, stopped at shutdown). Every error is
-answered as JSON ``{"detail": message, "errors": [{"loc", "msg"}]}``; an unexpected
-exception gives a 500 with its type only, never a traceback (that goes to the log).
+answered as JSON ``{"detail": message, "errors": [{"loc", "msg"}]}``. Only the client's
+input is a 4xx (a ValueError, pydantic ValidationError or SpecError raised while checking
+it); any other exception is our bug and gives a 500 with its type and an ``error_id``,
+never a traceback: that goes to the log, under the same id.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import json
 import logging
 import secrets
+import uuid
 from collections.abc import Callable
 from contextlib import asynccontextmanager
 from typing import Any
@@ -26,6 +29,7 @@ import relocate
 from relocate.jobs import JobNotFound, JobStateError, JobStore, Runner
 from relocate.jobs.runner import TaskFunction
 from relocate.systems import SpecError
+from relocate.systems.schema import input_path, split_cross_ref
 
 from .routes import health, jobs, systems
 from .settings import LimitExceeded, Settings
@@ -59,8 +63,13 @@ def _loc(parts) -> str:
 async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
     errors = []
     for e in exc.errors():
-        loc = _loc(e.get("loc", ()))
-        msg = str(e.get("msg", "invalid"))
+        parts = tuple(e.get("loc", ()))
+        if parts[:1] == ("body",) and exc.body is not None:  # the input's own path
+            path = input_path(parts[1:], exc.body, e.get("type"))
+            loc = f"body.{path}" if path else "body"
+        else:
+            loc = _loc(parts)
+        loc, msg = split_cross_ref(loc, str(e.get("msg", "invalid")))
         if e.get("type") == "json_invalid":
             parts = tuple(e.get("loc", ()))
             where = f" at position {parts[-1]}" if len(parts) > 1 else ""
@@ -120,10 +129,20 @@ async def _spec_error(request: Request, exc: SpecError) -> JSONResponse:
     return _error(422, f"invalid manipulator spec: {head}", errors)
 
 
+def new_error_id() -> str:
+    """A short random id tying a 500 answer to its traceback in the server log."""
+    return uuid.uuid4().hex[:12]
+
+
 async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
-    log.exception("unhandled error on %s %s", request.method, request.url.path)
-    return _error(500, f"internal error ({type(exc).__name__}); the server log has the "
-                       "details")
+    """A bug of ours, not the client's: 500 with an error id; the traceback goes to the
+    log under the same id (never to the client)."""
+    error_id = new_error_id()
+    log.error("error id %s: unhandled %s on %s %s", error_id, type(exc).__name__,
+              request.method, request.url.path, exc_info=exc)
+    body = {"detail": f"internal error ({type(exc).__name__}), error id {error_id}; the "
+                      "server log has the details", "error_id": error_id}
+    return JSONResponse(body, status_code=500)
 
 
 class BodyLimitMiddleware:
@@ -216,8 +235,9 @@ def create_app(settings: Settings | None = None, task: TaskFunction | None = Non
     settings : service settings; default from the environment (``RELOCATE_*``)
     task : the computation run for each job; default :func:`relocate.tasks.run_task`
         (tests of the queue logic may pass a small function of their own)
-    validate : the cheap check of a request before it is stored (raises ValueError with
-        the message for the client); default :func:`relocate.tasks.validate_request`
+    validate : the check of a request before it is stored (raises ValueError with the
+        message for the client: a 422; any other exception is a 500 with an error id);
+        default :func:`relocate.tasks.validate_request`
 
     Returns
     -------

@@ -13,7 +13,6 @@ _WHY = {
     404: "no such job or artifact",
     409: "the job is not in a state that allows this",
     422: "invalid request (malformed JSON, wrong types, unknown preset, a limit exceeded)",
-    503: "the service cannot take this request now",
 }
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import logging
 import mimetypes
 import re
 import time
@@ -26,13 +25,13 @@ from relocate.jobs import (
 )
 from relocate.jobs.models import JobDeleted, JobResult
 from relocate.systems import SpecError
+from relocate.tasks import validate_request
 
 from ..deps import JobRequestDep, RunnerDep, SettingsDep, StoreDep, TokenDep
+from ..settings import LimitExceeded
 from . import error_responses
 
 __all__ = ["router", "ARTIFACT_NAME", "artifact_path"]
-
-log = logging.getLogger("relocate.api")
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], dependencies=[TokenDep],
                    responses=error_responses(401, 422))
@@ -44,23 +43,17 @@ ARTIFACT_SUFFIXES = {".csv", ".png", ".json", ".txt", ".md", ".svg", ".pdf"}
 
 
 def _validate_request(data: dict, validate) -> None:
+    """Run the task's own checks on a request; a ValueError (SpecError, LimitExceeded,
+    a pydantic ValidationError) is the client's input: 422 with its message. Anything
+    else propagates: our bug, answered with a 500 and an error id (api.app)."""
     if validate is None:
-        try:
-            from relocate.tasks import validate_request as validate
-        except ImportError as exc:
-            raise HTTPException(503, "the computation (relocate.tasks) is not installed on "
-                                     "this server") from exc
+        validate = validate_request
     try:
         validate(data)
-    except SpecError:
-        raise
-    except (ValueError, KeyError) as exc:
-        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        raise HTTPException(422, str(msg) or type(exc).__name__) from exc
-    except Exception as exc:  # noqa: BLE001 - a user's numbers must not give a 500
-        log.warning("validation of a request failed unexpectedly", exc_info=True)
-        raise HTTPException(422, f"the request cannot be prepared: {type(exc).__name__}: "
-                                 f"{exc}") from exc
+    except (SpecError, LimitExceeded):
+        raise  # their own handlers name the field
+    except ValueError as exc:
+        raise HTTPException(422, str(exc) or type(exc).__name__) from exc
 
 
 def _link(operation: str, description: str) -> dict:
@@ -79,7 +72,7 @@ _SUBMITTED = {202: {"description": "the job is stored and queued", "links": {
 
 
 @router.post("", status_code=202, response_model=JobCreated, summary="Submit a job",
-             responses={**_SUBMITTED, **error_responses(422, 503)})
+             responses={**_SUBMITTED, **error_responses(422)})
 def submit_job(
     job: JobRequestDep, request: Request, response: Response, settings: SettingsDep,
     store: StoreDep, runner: RunnerDep,

@@ -3,23 +3,21 @@
 from __future__ import annotations
 
 import functools
-import logging
 import math
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Depends, Request
 from pydantic import BaseModel, Field, ValidationError
 
+from relocate.describe import describe
 from relocate.jobs.models import jsonable
 from relocate.systems import PRESETS, ManipulatorSpec, SpecError, load_spec, preset
+from relocate.systems.schema import format_validation_error
 
 from ..deps import SettingsDep, TokenDep
-from ..settings import LimitExceeded
 from . import error_responses
 
 __all__ = ["router", "SystemInfo", "SystemValidation", "derived_data"]
-
-log = logging.getLogger("relocate.api")
 
 router = APIRouter(prefix="/systems", tags=["systems"], dependencies=[TokenDep],
                    responses=error_responses(401, 422))
@@ -41,7 +39,10 @@ class SystemValidation(BaseModel):
     derived: dict[str, Any]
 
 
-def _fallback_description(spec: ManipulatorSpec) -> dict[str, Any]:
+def _loop_description(spec: ManipulatorSpec, note: str) -> dict[str, Any]:
+    """What can be derived of a spec with kinematic loops, which
+    :func:`relocate.describe.describe` does not handle: masses, coordinates and the
+    frequencies of each body's shape functions (of the cut tree)."""
     system = spec.build()
     tree = getattr(system, "tree", system)
     return {
@@ -56,22 +57,20 @@ def _fallback_description(spec: ManipulatorSpec) -> dict[str, Any]:
         "mode_frequencies_hz": {
             b.name: [float(w) / (2 * math.pi) for w in getattr(b, "mode_omega", [])]
             for b in tree.bodies},
+        "note": note,
     }
 
 
 def derived_data(spec: ManipulatorSpec) -> dict[str, Any]:
-    """The data derived from a spec's model: :func:`relocate.describe.describe` when it is
-    installed, else total mass, coordinates and mode frequencies computed here."""
-    try:
-        from relocate.describe import describe
-    except ImportError:
-        return jsonable(_fallback_description(spec))
+    """The data derived from a spec's model: :func:`relocate.describe.describe`, or for a
+    spec with kinematic loops (which describe() refuses) masses, coordinates and mode
+    frequencies of its cut tree."""
     try:
         return jsonable(describe(spec))
-    except ValueError as exc:  # e.g. a closed loop, which describe() does not handle
-        data = _fallback_description(spec)
-        data["note"] = str(exc)
-        return jsonable(data)
+    except ValueError as exc:
+        if not spec.loops:
+            raise
+        return jsonable(_loop_description(spec, str(exc)))
 
 
 @functools.cache
@@ -115,16 +114,13 @@ def validate_system(spec: Annotated[dict[str, Any], _SPEC_BODY], settings: Setti
     limits (modes, finite elements, horizon) also gets a 422 naming the limit.
     """
     model = load_spec(spec)
-    _strictly(model, body)
+    _strictly(spec, body)
     settings.check_spec(model, loc="")
     try:
         derived = derived_data(model)
-    except (ValueError, ArithmeticError, LimitExceeded) as exc:
+    except ValueError as exc:  # the spec's numbers give no model (LinAlgError too)
         raise _unbuildable(exc) from exc
-    except Exception as exc:  # noqa: BLE001 - a user's numbers must not give a 500
-        log.warning("spec %r validated but its model failed to build", model.name,
-                    exc_info=True)
-        raise _unbuildable(exc) from exc
+    # anything else is a bug of ours: a 500 with an error id (api.app)
     return SystemValidation(spec=model, derived=derived)
 
 
@@ -132,14 +128,13 @@ async def _raw_body(request: Request) -> bytes:
     return await request.body()
 
 
-def _strictly(model: ManipulatorSpec, body: bytes) -> None:
+def _strictly(data: dict[str, Any], body: bytes) -> None:
     """Refuse loosely typed values (``"2"`` for 2, ``1`` for true) that the spec's
     validation converts: a JSON API answers them with 422 (SpecError)."""
     try:
         ManipulatorSpec.model_validate_json(body, strict=True)
     except ValidationError as exc:
-        raise SpecError("(request)", [(".".join(str(x) for x in e["loc"]) or "(root)",
-                                       e["msg"]) for e in exc.errors()]) from exc
+        raise SpecError("(request)", format_validation_error(exc, data)) from exc
 
 
 def _unbuildable(exc: Exception):

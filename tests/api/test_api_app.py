@@ -7,14 +7,19 @@ from __future__ import annotations
 
 import copy
 import json
+import logging
 import os
+import re
 import time
+import traceback
 
 import pytest
 from fastapi.testclient import TestClient
 
 from api.app import create_app
 from api.settings import Settings
+from relocate.jobs import JobRequest
+from relocate.jobs.store import canonical_json
 from relocate.systems import preset
 
 SMALL = {"kind": "optimize", "system": "serial",
@@ -162,22 +167,144 @@ def test_request_size_limit(make_client):
     assert r.status_code == 422 and "limit of 2048 bytes" in r.json()["detail"]
 
 
-def test_unexpected_errors_are_json_without_traceback(make_client):
+def test_our_own_errors_are_500s_with_an_error_id_in_the_log(make_client, caplog):
+    """A bug of ours during validation (a ZeroDivisionError) is a 500, not the client's
+    422; the answer carries an error id and no traceback, and the log has the traceback
+    under that id."""
+    planted = [ZeroDivisionError("boom in our code")]
+
     def broken_validate(request):
-        raise ZeroDivisionError("boom")
+        raise planted[0]
 
     c = make_client(validate=broken_validate)
+    with caplog.at_level(logging.ERROR, logger="relocate.api"):
+        r = c.post("/jobs", json=SMALL)
+    assert r.status_code == 500, r.text
+    body = r.json()
+    error_id = body["error_id"]
+    assert re.fullmatch(r"[0-9a-f]{12}", error_id)
+    assert body["detail"] == (f"internal error (ZeroDivisionError), error id {error_id}; "
+                              "the server log has the details")
+    assert "boom in our code" not in r.text and "Traceback" not in r.text
+    logged = [rec for rec in caplog.records if error_id in rec.getMessage()]
+    assert len(logged) == 1 and logged[0].exc_info is not None
+    assert "boom in our code" in "".join(traceback.format_exception(*logged[0].exc_info))
+    assert c.get("/jobs").json()["total"] == 0  # nothing was stored
+
+    planted[0] = ValueError("output.gamma has the wrong shape")  # the client's input
     r = c.post("/jobs", json=SMALL)
-    assert r.status_code == 422 and "ZeroDivisionError" in r.json()["detail"]
+    assert r.status_code == 422 and r.json()["detail"] == "output.gamma has the wrong shape"
 
     @c.app.get("/explode")
     def explode():
         raise RuntimeError("secret internals")
 
     r = c.get("/explode")
-    assert r.status_code == 500
-    assert r.json() == {"detail": "internal error (RuntimeError); the server log has the "
-                                  "details"}
+    assert r.status_code == 500 and "secret internals" not in r.text
+    assert r.json()["detail"].startswith("internal error (RuntimeError), error id ")
+
+
+def _spec_with(path, value):
+    spec = preset("serial").model_dump(mode="json")
+    node = spec
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    return spec
+
+
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize("body, loc", [
+    ({"system": _spec_with(("bodies", 0, "joint", "angle"), NAN)},
+     "body.system.bodies.0.joint.angle"),
+    ({"system": _spec_with(("bodies", 0, "parts", 0, "mass"), INF)},
+     "body.system.bodies.0.parts.0.mass"),
+    ({"system": _spec_with(("bodies", 0, "joint", "at"), [0.0, -INF])},
+     "body.system.bodies.0.joint.at.1"),
+    ({"system": _spec_with(("trajectory", "end"), [NAN, -0.45])},
+     "body.system.trajectory.end.0"),
+    ({"system": _spec_with(("material", "damping"), INF)}, "body.system.material.damping"),
+    ({"options": {"tol": INF}}, "body.options.tol"),
+    ({"options": {"c1": NAN}}, "body.options.c1"),
+    ({"bounds": {"lower": [0.0, NAN], "upper": [1.0, 1.0]}}, "body.bounds.lower.1"),
+    ({"bounds": {"relative": INF}}, "body.bounds.relative"),
+    ({"kind": "invert", "output": {"gamma": [[0.0, 1.0], [NAN, 0.0]]}},
+     "body.output.gamma.1.0"),
+    ({"kind": "invert", "output": {"weights": [0.5, -INF]}}, "body.output.weights.1"),
+])
+def test_non_finite_numbers_are_refused_at_their_field(client, body, loc):
+    """NaN and +/-Inf (which JSON readers accept as NaN / Infinity) in a spec, the
+    options, the bounds or an output are a 422 naming the field's path in the input."""
+    r = client.post("/jobs", content=json.dumps(body),  # json.dumps writes NaN, Infinity
+                    headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    errors = r.json()["errors"]
+    assert [e["loc"] for e in errors] == [loc], errors
+    assert errors[0]["msg"] == "Input should be a finite number"
+    assert loc in r.json()["detail"]
+
+
+def test_validate_refuses_an_infinite_mass(client):
+    spec = _spec_with(("bodies", 0, "parts", 0, "mass"), INF)
+    r = client.post("/systems/validate", content=json.dumps(spec),
+                    headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    assert r.json()["errors"] == [{"loc": "bodies.0.parts.0.mass",
+                                   "msg": "Input should be a finite number"}]
+
+
+def test_the_stored_request_is_the_validated_one_byte_for_byte(make_client, small_task):
+    """What runs is what was validated: the store keeps the canonical JSON of the
+    validated request, and the task receives exactly that (floats bit for bit)."""
+    seen = []
+
+    def recording(request, workdir, progress=None, should_cancel=None):
+        seen.append(request)
+        return small_task(request, workdir, progress, should_cancel)
+
+    c = make_client(task=recording)
+    spec = _spec_with(("bodies", 0, "joint", "angle"), -1.5707963267948966)
+    spec["bodies"][0]["parts"][0]["mass"] = 0.1 + 0.2  # 0.30000000000000004
+    spec["material"]["damping"] = 5e-324  # the smallest subnormal
+    body = {"system": spec, "bounds": {"lower": [-1e-300] * 6, "upper": [1e300] * 6},
+            "options": {"particles": 2, "iterations": 2, "seed": 1}}
+    text = json.dumps(body)
+    r = c.post("/jobs", content=text, headers={"content-type": "application/json"})
+    assert r.status_code == 202, r.text
+    job_id = r.json()["id"]
+    assert wait_status(c, job_id)["status"] == "succeeded"
+    validated = JobRequest.model_validate_json(text, strict=True)
+    store = c.app.state.store
+    assert store.request_text(job_id) == canonical_json(validated.model_dump(mode="json"))
+    assert seen == [validated.model_dump(mode="json")]
+    ran = seen[0]["system"]
+    assert ran["bodies"][0]["parts"][0]["mass"] == 0.30000000000000004
+    assert ran["material"]["damping"] == 5e-324
+    assert JobRequest.model_validate(seen[0]) == validated
+
+
+def test_the_store_refuses_to_rewrite_non_finite_numbers(store):
+    with pytest.raises(ValueError, match="not JSON data"):
+        store.submit({"kind": "optimize", "options": {"tol": float("nan")}})
+    with pytest.raises(ValueError, match="not JSON data"):
+        store.submit({"kind": "optimize", "bounds": {"lower": {1.0}}})
+    assert store.list()[1] == 0
+
+
+def test_swarm_limits_apply_to_optimize_only(make_client):
+    """An invert job has no swarm: a tight max_evaluations refuses optimize jobs but not
+    inversions (whose options the computation does not read)."""
+    c = make_client(workers=0, max_evaluations=30, max_particles=5)
+    r = c.post("/jobs", json={"kind": "optimize", "options": {"particles": 8,
+                                                             "iterations": 4}})
+    assert r.status_code == 422 and "limit of 5" in r.json()["detail"]
+    r = c.post("/jobs", json={"kind": "invert", "output": "rigid"})
+    assert r.status_code == 202, r.text  # the default options: 100 x 50
+    r = c.post("/jobs", json={"kind": "invert", "output": "rigid",
+                              "options": {"particles": 1000, "iterations": 1000}})
+    assert r.status_code == 202, r.text
 
 
 def test_unknown_endpoint_and_method(client):
