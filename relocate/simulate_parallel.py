@@ -97,15 +97,6 @@ class Feedforward:
         c = list(cars)
         return cls(tg, st.u, st.q[:, c], st.qd[:, c])
 
-    @classmethod
-    def from_samples(cls, t, u, s=None, sd=None) -> Feedforward:
-        """From sampled inputs (and optionally car references); without references the
-        feedback gains should be zero (open loop)."""
-        t, u = np.asarray(t, float), np.asarray(u, float)
-        z = np.zeros((len(t), 2))
-        return cls(t, u, z if s is None else np.asarray(s, float),
-                   z if sd is None else np.asarray(sd, float))
-
 
 @dataclass
 class ParallelSimulation(TrajectoryResultStatus):

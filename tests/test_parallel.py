@@ -353,8 +353,8 @@ def test_servo_constraints_and_coordinate_transformation_agree(par, trajs, rng):
     zero dynamics: the servo-constraints with the tangent-frame rigid output (Eq. (57),
     w = 0) hold s1 and alpha, which is the output y = q_r + Gamma q_e with Gamma = 0 of the
     minimal form (Eq. (33), (34)) in the normal form of Eq. (7)-(9)."""
-    normal_form = pytest.importorskip("relocate.inversion.normal_form")
-    zero_dynamics = pytest.importorskip("relocate.zero_dynamics")
+    from relocate import zero_dynamics
+    from relocate.inversion import normal_form
     traj, rigid = trajs
     mc = parallel_minimal(par)
     G = np.zeros((mc.n_r, mc.n_e))

@@ -48,7 +48,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from ..systems import PRESETS, resolve
-    from ..tasks import Cancelled, run_task, validate_request
+    from ..tasks import run_task, validate_request
 
     # a spec file is read here and goes into the request as data (run_task takes preset
     # names or inline specs only: the API must not open paths)
@@ -74,11 +74,8 @@ def run(args) -> int:
                             feasible=f"{p['feasible_fraction']:.0%}")
             bar.refresh()
 
-    try:
+    try:  # no should_cancel: Ctrl-C is a KeyboardInterrupt (relocate.cli, exit 130)
         result = run_task(request, args.out, progress=progress)
-    except Cancelled as exc:  # pragma: no cover - only through signals
-        print(f"cancelled: {exc}", file=sys.stderr)
-        return 130
     finally:
         if bar is not None:
             bar.close()

@@ -324,20 +324,6 @@ class ConstrainedSystem:
             f"the configuration ({', '.join(f'{n} = {v:.6g}' for n, v in zip(self.coordinate_names, q[i], strict=False))})",  # noqa: E501
             q[i], float(res[i]))
 
-    def solve_velocities(self, q, qd, dependent) -> np.ndarray:
-        """Consistent velocities: the dependent entries of qd from C qd = 0,
-        qd_d = -C_d^-1 C_i qd_i (velocity level of Eq. (28))."""
-        q = np.atleast_2d(np.asarray(q, float))
-        qd = np.array(qd, dtype=float)
-        single = qd.ndim == 1
-        qd = np.atleast_2d(qd).copy()
-        dep = list(dependent)
-        C = self.constraints(q).C
-        ind = [i for i in range(self.tree.f) if i not in dep]
-        rhs = np.einsum("bcf,bf->bc", C[:, :, ind], qd[:, ind])
-        qd[:, dep] = -np.linalg.solve(C[:, :, dep], rhs[..., None])[..., 0]
-        return qd[0] if single else qd
-
     # ------------------------------------------------------------------- dynamics
     def _loaded(self, q, qd, u):
         """``M`` (B, f, f), the constraint kinematics, ``g - k + B u`` (B, f) and whether a

@@ -174,5 +174,8 @@ def server_factory(tmp_path):
 
 @pytest.fixture(scope="module")
 def real_tasks():
-    """relocate.tasks (the real computation); the end-to-end tests need it."""
-    return pytest.importorskip("relocate.tasks", reason="relocate/tasks.py is not there yet")
+    """relocate.tasks (the real computation) for the end-to-end tests: a plain import, so
+    that an import error fails them instead of skipping them."""
+    import relocate.tasks
+
+    return relocate.tasks
