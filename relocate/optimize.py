@@ -8,8 +8,11 @@ that:
   draws from the global ``np.random`` and has no seed, its issue #235): velocity updates
   draw from it, and two jobs in one process never share it;
 - the whole swarm (positions, velocities, personal and global bests, the generator's
-  state, the history) is checkpointed as JSON after every iteration, and a run resumed
-  from a checkpoint ends with the same result as an uninterrupted run with the same seed;
+  state, the history) is checkpointed as JSON after every iteration, with a fingerprint
+  of the problem (the caller's ``meta``, the options, the bounds) and relocate's
+  version; a run resumed from a checkpoint evaluates only the remaining iterations and
+  ends with the same result as an uninterrupted run with the same seed, and a checkpoint
+  of another problem or another relocate version is refused (CheckpointMismatch);
 - out-of-bounds particles are reflected at the bounds (pyswarms' "random" strategy
   would send all of them to one point);
 - a cancel flag is checked between iterations; a callback reports every iteration.
@@ -22,6 +25,8 @@ configuration: ``loky`` (local processes, default), ``threading``, ``sequential`
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import json
 import os
 import time
@@ -43,10 +48,15 @@ __all__ = [
     "OptimizationResult",
     "OptimizationCancelled",
     "ParallelConfig",
+    "SwarmState",
+    "CheckpointMismatch",
+    "fingerprint",
+    "load_checkpoint",
     "particle_swarm",
 ]
 
-CHECKPOINT_VERSION = 1
+#: format of checkpoint.json (2: with the problem's fingerprint and relocate's version)
+CHECKPOINT_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -103,7 +113,11 @@ class IterationInfo:
 
 @dataclass
 class OptimizationResult:
-    """Outcome of a swarm run."""
+    """Outcome of a swarm run.
+
+    ``resumed_from`` is the iteration of the checkpoint the run started from (0: from
+    the seed) and ``evaluations`` the criterion evaluations (particles) of this call:
+    ``particles x (iterations_run - resumed_from)``."""
 
     best_cost: float
     best_parameters: np.ndarray
@@ -114,10 +128,107 @@ class OptimizationResult:
     seconds: float
     version: str = __version__
     extra: dict = field(default_factory=dict)
+    resumed_from: int = 0
+    evaluations: int = 0
+
+
+@dataclass
+class SwarmState:
+    """The whole state of a swarm after ``iteration`` iterations: what a checkpoint
+    holds and what a resumed run continues from. ``rng_state`` is the
+    ``bit_generator.state`` of the optimizer's generator."""
+
+    iteration: int
+    position: np.ndarray
+    velocity: np.ndarray
+    pbest_pos: np.ndarray
+    pbest_cost: np.ndarray
+    best_pos: np.ndarray
+    best_cost: float
+    rng_state: dict
+    history: list
+
+    @classmethod
+    def of(cls, swarm: Swarm, rng, iteration: int, history: list) -> SwarmState:
+        """A copy of a live swarm's state (nothing shared with the running swarm)."""
+        return cls(int(iteration), np.array(swarm.position, float),
+                   np.array(swarm.velocity, float), np.array(swarm.pbest_pos, float),
+                   np.array(swarm.pbest_cost, float), np.array(swarm.best_pos, float),
+                   float(swarm.best_cost), copy.deepcopy(rng.bit_generator.state),
+                   copy.deepcopy(history))
+
+    def to_json(self) -> dict:
+        """The JSON data of the state (floats round-trip exactly through JSON)."""
+        return {"iteration": self.iteration, "position": self.position.tolist(),
+                "velocity": self.velocity.tolist(), "pbest_pos": self.pbest_pos.tolist(),
+                "pbest_cost": self.pbest_cost.tolist(), "best_pos": self.best_pos.tolist(),
+                "best_cost": self.best_cost, "rng": self.rng_state, "history": self.history}
+
+    @classmethod
+    def from_json(cls, data: dict) -> SwarmState:
+        """The state of to_json's data."""
+        return cls(int(data["iteration"]), np.array(data["position"], float),
+                   np.array(data["velocity"], float), np.array(data["pbest_pos"], float),
+                   np.array(data["pbest_cost"], float), np.array(data["best_pos"], float),
+                   float(data["best_cost"]), data["rng"], data["history"])
 
 
 class OptimizationCancelled(Exception):
-    """The run was cancelled between iterations; the checkpoint holds its last state."""
+    """The run was cancelled between iterations; the checkpoint holds its last state,
+    which is also ``state`` (a SwarmState, or None when no iteration had run)."""
+
+    def __init__(self, message: str, state: SwarmState | None = None):
+        super().__init__(message)
+        self.state = state
+
+
+class CheckpointMismatch(ValueError):
+    """A checkpoint that cannot resume this run: written for another problem or options
+    (another request), by another relocate version, or in an unknown format."""
+
+
+def fingerprint(meta: dict, version: str | None = None) -> str:
+    """SHA-256 of the canonical JSON of a run's problem description ``meta`` and the
+    relocate ``version`` (default: this one): what a checkpoint must match to be
+    resumed."""
+    version = __version__ if version is None else version
+    text = json.dumps({"meta": meta, "version": version}, sort_keys=True,
+                      separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def load_checkpoint(path: str | Path, meta: dict | None = None,
+                    version: str | None = None) -> SwarmState:
+    """The swarm state of the checkpoint ``path``.
+
+    With ``meta`` (the run's problem description, as particle_swarm completes it) the
+    checkpoint must have been written for the same problem and by relocate ``version``
+    (default: this one): otherwise CheckpointMismatch, with a message saying which and
+    what to do. Without ``meta`` only the format is checked."""
+    path = Path(path)
+    version = __version__ if version is None else version
+    try:
+        data = json.loads(path.read_text())
+    except ValueError as exc:
+        raise CheckpointMismatch(f"checkpoint {path} is not JSON ({exc}); delete it to "
+                                 "start over") from exc
+    if data.get("checkpoint_version") != CHECKPOINT_VERSION:
+        raise CheckpointMismatch(
+            f"checkpoint {path} has format version {data.get('checkpoint_version')!r}, "
+            f"this relocate reads {CHECKPOINT_VERSION}; delete it to start over")
+    if meta is not None:
+        if data.get("relocate_version") != version:
+            raise CheckpointMismatch(
+                f"checkpoint {path} was written by relocate {data.get('relocate_version')}"
+                f", this is relocate {version}: its run may not continue the same way; "
+                "delete it to start over")
+        expected = fingerprint(meta, version)
+        if data.get("fingerprint") != expected:
+            raise CheckpointMismatch(
+                f"checkpoint {path} belongs to a different problem or options (another "
+                f"request: fingerprint {str(data.get('fingerprint'))[:12]}, this run "
+                f"{expected[:12]}); delete it or use another folder")
+    return SwarmState.from_json(data["state"])
 
 
 def _evaluate(evaluator, positions: np.ndarray, parallel: ParallelConfig):
@@ -165,20 +276,10 @@ def _save_checkpoint(path: Path, state: dict):
     os.replace(tmp, path)
 
 
-def _swarm_state(swarm: Swarm, rng, k, history, meta) -> dict:
-    return {
-        "checkpoint_version": CHECKPOINT_VERSION,
-        "iteration": k,
-        "position": swarm.position.tolist(),
-        "velocity": swarm.velocity.tolist(),
-        "pbest_pos": swarm.pbest_pos.tolist(),
-        "pbest_cost": swarm.pbest_cost.tolist(),
-        "best_pos": np.asarray(swarm.best_pos).tolist(),
-        "best_cost": float(swarm.best_cost),
-        "rng": rng.bit_generator.state,
-        "history": history,
-        "meta": meta,
-    }
+def _checkpoint_data(state: SwarmState, meta: dict) -> dict:
+    return {"checkpoint_version": CHECKPOINT_VERSION, "relocate_version": __version__,
+            "fingerprint": fingerprint(meta, __version__), "meta": meta,
+            "state": state.to_json()}
 
 
 def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | None = None, *,
@@ -198,10 +299,14 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
     parallel : ParallelConfig (default: one worker, in process)
     callback : called with an IterationInfo after every iteration
     checkpoint : JSON file; written after every iteration; if it exists at the start, the
-        run resumes from it (its ``meta`` must match)
-    cancel : polled between iterations; True raises OptimizationCancelled
-    meta : JSON-able description of the problem stored in (and checked against) the
-        checkpoint, so a checkpoint cannot resume a different problem
+        run resumes from it and evaluates only the remaining iterations (its fingerprint
+        must match: same meta, options and bounds, same relocate version, else
+        CheckpointMismatch)
+    cancel : polled between iterations; True raises OptimizationCancelled (with the
+        swarm's state)
+    meta : JSON-able description of the problem (relocate.tasks puts the request in it)
+        whose fingerprint is stored in and checked against the checkpoint, so a
+        checkpoint cannot resume a different problem
 
     Returns
     -------
@@ -222,20 +327,16 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
     vmax = opt.velocity_clamp * (ub - lb)
     t_start = time.perf_counter()
     if ckpt is not None and ckpt.exists():
-        state = json.loads(ckpt.read_text())
-        if state.get("checkpoint_version") != CHECKPOINT_VERSION:
-            raise ValueError(f"checkpoint {ckpt} has an unknown version")
-        if state["meta"] != meta:
-            raise ValueError(f"checkpoint {ckpt} belongs to a different problem or options")
+        state = load_checkpoint(ckpt, meta)
         rng = np.random.default_rng()
-        rng.bit_generator.state = state["rng"]
-        swarm = Swarm(np.array(state["position"]), np.array(state["velocity"]))
-        swarm.pbest_pos = np.array(state["pbest_pos"])
-        swarm.pbest_cost = np.array(state["pbest_cost"])
-        swarm.best_pos = np.array(state["best_pos"])
-        swarm.best_cost = float(state["best_cost"])
-        k0 = int(state["iteration"])
-        history = state["history"]
+        rng.bit_generator.state = state.rng_state
+        swarm = Swarm(state.position.copy(), state.velocity.copy())
+        swarm.pbest_pos = state.pbest_pos.copy()
+        swarm.pbest_cost = state.pbest_cost.copy()
+        swarm.best_pos = state.best_pos.copy()
+        swarm.best_cost = state.best_cost
+        k0 = state.iteration
+        history = state.history
     else:
         rng = np.random.default_rng(opt.seed)
         pos = lb + (ub - lb) * rng.random((opt.particles, d))
@@ -246,9 +347,14 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
         k0 = 0
         history = []
     stopped = "iterations"
+    evaluations, resumed_from = 0, k0
+    if k0 > 0 and opt.tol is not None and _stalled(history, opt):
+        k0, stopped = opt.iterations, "tolerance"  # it had stopped early: nothing left
     for k in range(k0, opt.iterations):
         if cancel is not None and cancel():
-            raise OptimizationCancelled(f"cancelled before iteration {k + 1}")
+            raise OptimizationCancelled(
+                f"cancelled before iteration {k + 1}",
+                SwarmState.of(swarm, rng, k, history) if k > 0 else None)
         t_it = time.perf_counter()
         if k > 0:
             # velocity update (our generator) and reflective positions
@@ -259,6 +365,7 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
             swarm.velocity = np.clip(v, -vmax, vmax)
             swarm.position = bh(swarm.position + swarm.velocity, (lb, ub))
         res = _evaluate(evaluator, swarm.position, par)
+        evaluations += len(swarm.position)
         cost = np.asarray(getattr(res, "cost", res), float)
         reasons = getattr(res, "reason", np.full(len(cost), "ok"))
         swarm.current_cost = cost
@@ -276,15 +383,24 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
             seconds=time.perf_counter() - t_it)
         history.append(asdict(info) | {"seconds": round(info.seconds, 4)})
         if ckpt is not None:
-            _save_checkpoint(ckpt, _swarm_state(swarm, rng, k + 1, history, meta))
+            _save_checkpoint(ckpt, _checkpoint_data(SwarmState.of(swarm, rng, k + 1, history),
+                                                    meta))
         if callback is not None:
             callback(info)
-        if opt.tol is not None and len(history) > opt.tol_iterations:
-            old = history[-1 - opt.tol_iterations]["best_cost"]
-            if old - swarm.best_cost <= opt.tol * abs(swarm.best_cost):
-                stopped = "tolerance"
-                break
+        if opt.tol is not None and _stalled(history, opt):
+            stopped = "tolerance"
+            break
     return OptimizationResult(
         best_cost=float(swarm.best_cost), best_parameters=np.asarray(swarm.best_pos, float),
         history=history, iterations_run=len(history), stopped=stopped, options=asdict(opt),
-        seconds=time.perf_counter() - t_start)
+        seconds=time.perf_counter() - t_start, resumed_from=resumed_from,
+        evaluations=evaluations)
+
+
+def _stalled(history: list, opt: SwarmOptions) -> bool:
+    """The early stop of ``tol``: the best f improved by at most tol (relative) over the
+    last ``tol_iterations`` iterations."""
+    if len(history) <= opt.tol_iterations:
+        return False
+    old, new = history[-1 - opt.tol_iterations]["best_cost"], history[-1]["best_cost"]
+    return old - new <= opt.tol * abs(new)

@@ -169,9 +169,13 @@ def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None
     """Run a request, writing ``result.json`` and artifacts into ``workdir``.
 
     An ``optimize`` task checkpoints its swarm to ``workdir/checkpoint.json`` after every
-    iteration and resumes from it when present. ``progress`` gets a dict per iteration
-    (iteration, iterations, best_cost, feasible_fraction); ``should_cancel`` is polled
-    between iterations and raises Cancelled. Returns the result dict.
+    iteration and resumes from it when present (a checkpoint of another request or
+    relocate version raises relocate.optimize.CheckpointMismatch, a ValueError); its
+    result says where it resumed (``resumed_from``, an iteration, 0 for a fresh run)
+    and how many criterion evaluations this call made (``evaluations``). ``progress``
+    gets a dict per iteration (iteration, iterations, best_cost, feasible_fraction);
+    ``should_cancel`` is polled between iterations and raises Cancelled. Returns the
+    result dict.
     """
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
@@ -202,14 +206,18 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
             progress({"iteration": info.iteration, "iterations": info.iterations,
                       "best_cost": info.best_cost, "feasible_fraction": info.feasible_fraction})
 
+    # the request is part of the checkpoint's fingerprint: another request's checkpoint
+    # in this folder is refused (relocate.optimize.CheckpointMismatch), never resumed
+    meta = {**meta, "request": request}
     try:
         res = particle_swarm(objective, lower, upper, opts, parallel=par, callback=cb,
                              checkpoint=workdir / "checkpoint.json", cancel=should_cancel,
                              meta=meta)
     except OptimizationCancelled as exc:
         raise Cancelled(str(exc)) from exc
+    resume = {"resumed_from": res.resumed_from, "evaluations": res.evaluations}
     if hasattr(objective, "optimize_result"):  # weights (relocate.parallel_objective)
-        return objective.optimize_result(res, workdir, lower, upper, par)
+        return objective.optimize_result(res, workdir, lower, upper, par) | resume
     system, tr = objective.system, objective.trajectory
     G = objective.parameterization.gammas(res.best_parameters)[0]
     outputs = np.stack([tr.rest("start"), tr.rest("end")])
@@ -233,6 +241,7 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
         "bounds": {"lower": np.asarray(lower).tolist(), "upper": np.asarray(upper).tolist()},
         "criterion": objective.settings,
         "seconds": res.seconds,
+        **resume,
         "version": __version__,
     }
     _write_history_csv(workdir / "history.csv", res.history)

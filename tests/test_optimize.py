@@ -7,9 +7,11 @@ import pytest
 
 from relocate.objective import SerialObjective
 from relocate.optimize import (
+    CheckpointMismatch,
     OptimizationCancelled,
     ParallelConfig,
     SwarmOptions,
+    load_checkpoint,
     particle_swarm,
 )
 from relocate.systems import preset
@@ -50,27 +52,114 @@ def test_result_improves_and_stays_in_bounds(objective, reference):
     assert reference.best_cost < 0.01  # a minimum-phase output beats S1's centimetres
 
 
-def test_checkpoint_resume_equals_uninterrupted(objective, reference, tmp_path):
+class Recording:
+    """The criterion, recording every batch of positions it evaluates."""
+
+    def __init__(self, objective):
+        self.objective, self.batches = objective, []
+
+    def __call__(self, positions):
+        self.batches.append(np.array(positions))
+        return self.objective(positions)
+
+
+def _assert_same_state(a, b):
+    assert a.iteration == b.iteration
+    for name in ("position", "velocity", "pbest_pos", "pbest_cost", "best_pos"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.best_cost == b.best_cost
+    assert a.rng_state == b.rng_state
+    assert a.history == b.history
+
+
+def test_resume_continues_the_interrupted_state_and_evaluates_only_the_rest(objective,
+                                                                           tmp_path):
+    """A run cancelled after 2 of 4 iterations, then resumed from its checkpoint:
+
+    - the state restored from the checkpoint (positions, velocities, personal and global
+      bests, the generator's state, the history) equals the state in memory at the
+      interruption, which is that of an uninterrupted run after 2 iterations;
+    - the resumed run evaluates exactly the 2 remaining iterations (20 particles), the
+      same positions as the uninterrupted run's iterations 3 and 4, and ends with its
+      result. A resume that ignored the checkpoint would evaluate 4 iterations."""
     lo, hi = objective.bounds
+    whole = Recording(objective)
+    reference = particle_swarm(whole, lo, hi, OPTS)
+    assert len(whole.batches) == OPTS.iterations and reference.resumed_from == 0
+    assert reference.evaluations == OPTS.iterations * OPTS.particles
+
     ckpt = tmp_path / "checkpoint.json"
-    calls = {"n": 0}
+    first = Recording(objective)
+    with pytest.raises(OptimizationCancelled) as stop:
+        particle_swarm(first, lo, hi, OPTS, checkpoint=ckpt,
+                       cancel=lambda: len(first.batches) >= 2)
+    at_stop = stop.value.state
+    assert at_stop.iteration == 2 and len(first.batches) == 2
+    np.testing.assert_array_equal(at_stop.position, whole.batches[1])
+    assert [h["best_cost"] for h in at_stop.history] == _costs(reference)[:2]
+    _assert_same_state(load_checkpoint(ckpt), at_stop)
 
-    def cancel_after_two():
-        calls["n"] += 1
-        return calls["n"] > 2
-
-    with pytest.raises(OptimizationCancelled):
-        particle_swarm(objective, lo, hi, OPTS, checkpoint=ckpt, cancel=cancel_after_two)
-    state = json.loads(ckpt.read_text())
-    assert state["iteration"] == 2
-    resumed = particle_swarm(objective, lo, hi, OPTS, checkpoint=ckpt)
+    rest = Recording(objective)
+    resumed = particle_swarm(rest, lo, hi, OPTS, checkpoint=ckpt)
+    assert len(rest.batches) == OPTS.iterations - 2
+    assert resumed.resumed_from == 2
+    assert resumed.evaluations == (OPTS.iterations - 2) * OPTS.particles
+    for got, expected in zip(rest.batches, whole.batches[2:], strict=True):
+        np.testing.assert_array_equal(got, expected)
     assert resumed.best_cost == reference.best_cost
     np.testing.assert_array_equal(resumed.best_parameters, reference.best_parameters)
     assert _costs(resumed) == _costs(reference)
-    # a checkpoint of another problem is refused
-    with pytest.raises(ValueError, match="different problem"):
-        particle_swarm(objective, lo, hi, SwarmOptions(particles=10, iterations=4, seed=5),
-                       checkpoint=ckpt)
+
+    done = Recording(objective)  # a finished run's checkpoint: nothing left to evaluate
+    again = particle_swarm(done, lo, hi, OPTS, checkpoint=ckpt)
+    assert done.batches == [] and again.evaluations == 0
+    assert again.best_cost == reference.best_cost
+
+
+@pytest.fixture
+def interrupted_checkpoint(objective, tmp_path):
+    lo, hi = objective.bounds
+    ckpt = tmp_path / "checkpoint.json"
+    calls = []
+    with pytest.raises(OptimizationCancelled):
+        particle_swarm(objective, lo, hi, OPTS, checkpoint=ckpt, meta={"request": {"n": 1}},
+                       callback=calls.append, cancel=lambda: len(calls) >= 1)
+    return ckpt
+
+
+def test_a_checkpoint_of_another_request_is_refused(objective, interrupted_checkpoint):
+    lo, hi = objective.bounds
+    never = Recording(objective)
+    for options, meta in [(SwarmOptions(particles=10, iterations=4, seed=5), {"request":
+                                                                              {"n": 1}}),
+                          (OPTS, {"request": {"n": 2}}),
+                          (OPTS, None)]:
+        with pytest.raises(CheckpointMismatch, match="different problem or options"):
+            particle_swarm(never, lo, hi, options, checkpoint=interrupted_checkpoint,
+                           meta=meta)
+    with pytest.raises(CheckpointMismatch, match="different problem"):
+        particle_swarm(never, lo, 0.5 * (lo + hi), OPTS, checkpoint=interrupted_checkpoint,
+                       meta={"request": {"n": 1}})
+    assert never.batches == []  # refused before any work
+
+
+def test_a_checkpoint_of_another_version_is_refused(objective, interrupted_checkpoint,
+                                                    monkeypatch):
+    import relocate.optimize as optimize
+
+    lo, hi = objective.bounds
+    monkeypatch.setattr(optimize, "__version__", "99.0")
+    with pytest.raises(CheckpointMismatch,
+                       match=r"written by relocate \S+, this is relocate 99\.0"):
+        particle_swarm(objective, lo, hi, OPTS, checkpoint=interrupted_checkpoint,
+                       meta={"request": {"n": 1}})
+    monkeypatch.undo()
+    data = json.loads(interrupted_checkpoint.read_text())
+    data["checkpoint_version"] = 1  # the format before fingerprints
+    interrupted_checkpoint.write_text(json.dumps(data))
+    with pytest.raises(CheckpointMismatch, match="format version 1"):
+        particle_swarm(objective, lo, hi, OPTS, checkpoint=interrupted_checkpoint,
+                       meta={"request": {"n": 1}})
 
 
 def test_two_runs_in_one_process_do_not_share_random_state(objective, reference):
