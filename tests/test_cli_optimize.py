@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import json
 
+import pytest
+import yaml
+
 from relocate.cli import main
 from relocate.systems import preset
 
@@ -29,3 +32,41 @@ def test_optimize_unknown_system(tmp_path, capsys):
     rc = main(["optimize", "no-such-arm", "--out", str(tmp_path / "run"), "--quiet"])
     assert rc == 2
     assert "unknown preset 'no-such-arm'" in capsys.readouterr().err
+
+
+def _spec_file_with_nan(tmp_path):
+    text = yaml.safe_dump(preset("serial").model_dump(mode="json"))
+    assert text.count("angle: -1.5707963267948966") == 1
+    path = tmp_path / "nan.yaml"
+    path.write_text(text.replace("angle: -1.5707963267948966", "angle: .nan"))
+    return path
+
+
+@pytest.mark.parametrize("command", [
+    ["optimize", "--quiet"], ["invert", "--output", "rigid", "--method", "classical"]])
+def test_a_spec_with_nan_is_refused_naming_the_field(tmp_path, capsys, command):
+    """YAML's .nan (and .inf) read as floats; the spec refuses them at their field."""
+    path = _spec_file_with_nan(tmp_path)
+    rc = main([command[0], str(path), *command[1:], *(["--out", str(tmp_path / "o")]
+                                                      if command[0] == "optimize" else [])])
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err
+    assert f"invalid manipulator spec {path}" in err
+    assert "bodies.0.joint.angle: Input should be a finite number" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_checkpoint_of_another_request_is_refused(tmp_path, capsys):
+    """--out holds the checkpoint of a run with seed 0; a run with seed 1 into the same
+    folder stops with the reason instead of resuming (or silently using) it."""
+    out = tmp_path / "run"
+    base = ["optimize", "serial", "--particles", "2", "--iters", "1", "--out", str(out),
+            "--quiet"]
+    assert main([*base, "--seed", "0"]) == 0
+    capsys.readouterr()
+    assert main([*base, "--seed", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "belongs to a different problem or options (another request" in err, err
+    assert "delete it or use another folder" in err
+    assert main([*base, "--seed", "0"]) == 0  # the same request: resumed, nothing left
+    assert json.loads((out / "result.json").read_text())["evaluations"] == 0

@@ -39,7 +39,9 @@ def store(tmp_path):
 def random_search(request, workdir, progress=None, should_cancel=None, delay=0.02):
     """A small real task with the contract of relocate.tasks.run_task: a seeded random
     search minimizing |x - 1|^2 over ``particles`` candidates per iteration, with a
-    checkpoint (``workdir/checkpoint.json``) after every iteration from which it resumes.
+    checkpoint (``workdir/checkpoint.json``) after every iteration from which it resumes;
+    every iteration it computes is appended to ``workdir/computed.txt`` (so a test can
+    tell a resume from a restart).
 
     ``request["options"]["fail"]`` makes it raise (``"value"``: ValueError, else
     RuntimeError) at iteration 1; ``request["options"]["delay"]`` slows iterations down.
@@ -62,6 +64,8 @@ def random_search(request, workdir, progress=None, should_cancel=None, delay=0.0
         x = rng.uniform(-2, 2, (n_part, 3))
         best = min(best, float(((x - 1.0) ** 2).sum(axis=1).min()))
         history.append(best)
+        with open(Path(workdir) / "computed.txt", "a") as fh:  # what each call computed
+            fh.write(f"{k + 1}\n")
         time.sleep(delay)
         ckpt.write_text(json.dumps({"iteration": k + 1, "best": best, "history": history,
                                     "rng": rng.bit_generator.state}))

@@ -81,9 +81,10 @@ def test_client_submit_watch_result_artifacts(real_tasks, server_factory, tmp_pa
 
 def test_sigkill_restart_resumes_with_the_same_result(real_tasks, server_factory, tmp_path):
     """SIGKILL of the server while a job runs, restart on the same database: the job
-    resumes from its swarm checkpoint and ends with the result of an uninterrupted run of
-    the same request and seed (a second, identical job that was still queued at the kill
-    and so runs from scratch after the restart)."""
+    resumes from its swarm checkpoint, evaluates only the iterations after it (a restart
+    from scratch would evaluate all 6) and ends with the result of an uninterrupted run
+    of the same request and seed (a second, identical job that was still queued at the
+    kill and so runs from scratch after the restart)."""
     db = tmp_path / "store" / "jobs.db"
     request = {**SMALL, "options": {"particles": 10, "iterations": 6, "seed": 11}}
     server = server_factory(db=db, workers=1)
@@ -106,6 +107,8 @@ def test_sigkill_restart_resumes_with_the_same_result(real_tasks, server_factory
     states = dict(con.execute("SELECT id, status FROM jobs"))
     con.close()
     assert states == {interrupted: "running", uninterrupted: "queued"}
+    at_kill = json.loads(checkpoint.read_text())["state"]["iteration"]
+    assert 1 <= at_kill < 6
 
     server = server_factory(db=db, workers=1)
     with Client(server.url) as api:
@@ -113,8 +116,12 @@ def test_sigkill_restart_resumes_with_the_same_result(real_tasks, server_factory
         second = api.wait(uninterrupted, progress=False, timeout=180)
         assert first["status"] == second["status"] == "succeeded", (first, second)
         assert first["attempts"] == 2 and second["attempts"] == 1
-        assert before < 6
+        assert before <= at_kill
         a, b = api.result(interrupted), api.result(uninterrupted)
+    assert (a["resumed_from"], a["evaluations"]) == (at_kill, (6 - at_kill) * 10)
+    assert (b["resumed_from"], b["evaluations"]) == (0, 60)
+    assert a["history"][:at_kill] == json.loads(checkpoint.read_text())["state"][
+        "history"][:at_kill]
     assert a["best_cost"] == b["best_cost"]
     assert a["best_parameters"] == b["best_parameters"]
     if "gamma" in a:
@@ -138,6 +145,19 @@ def test_bad_input_gets_a_4xx_naming_the_problem(real_tasks, server_factory):
         (post(None, json={"options": {"particles": 1000, "iterations": 1000}}),
          ["particles x iterations", "limit"]),
         (post(None, json={"modes": 99}), ["modes"]),
+        (post(None, json={"kind": "invert", "system": _three_arm_chain()}),
+         ["two-arm manipulator", "3 arms"]),
+        (post(None, json={"kind": "invert", "system": _serial_with(trajectory=None)}),
+         ["has no trajectory"]),
+        (post(None, json={"kind": "invert", "system": _serial_with(trajectory={
+            "start": [0.15, -0.45], "end": [3.0, -0.45]})}), ["outside the workspace"]),
+        (post(None, json={"kind": "invert", "system": "parallel",
+                          "output": {"weights": [0.5, 0.5]}}), ["output.weights", "6"]),
+        (post(None, json={"kind": "invert", "system": "serial", "approach": "servo"}),
+         ["approach applies to systems with a kinematic loop"]),
+        (post(None, content=json.dumps({"system": _serial_with(material={  # Infinity
+            "E": float("inf")})}), headers={"content-type": "application/json"}),
+         ["system.material.E", "finite number"]),
         (post(None, content=b"[" + b"1," * 600_000 + b"1]",
               headers={"content-type": "application/json"}), ["exceeds the limit", "bytes"]),
         (httpx2.get(server.url + "/jobs", params={"status": "done"}), ["status"]),
@@ -145,10 +165,43 @@ def test_bad_input_gets_a_4xx_naming_the_problem(real_tasks, server_factory):
     ]
     for response, words in cases:
         assert 400 <= response.status_code < 500, response.text
+        assert response.status_code != 500
         body = response.json()
         assert isinstance(body["detail"], str)
         for w in words:
             assert w.lower() in body["detail"].lower(), (w, body)
+
+
+def _serial_with(**fields):
+    from relocate.systems import preset
+
+    return {**preset("serial").model_dump(mode="json"), **fields}
+
+
+def _three_arm_chain():
+    spec = _serial_with()
+    third = json.loads(json.dumps(spec["bodies"][1]))
+    third["name"], third["joint"]["parent"], third["joint"]["at"] = "arm3", "arm2", 0.2
+    spec["bodies"].append(third)
+    spec["end_effector"] = {"body": "arm3"}
+    return spec
+
+
+def test_invert_jobs_that_can_run_are_accepted(real_tasks, server_factory):
+    """The counterparts of the refused inversions: a parallel inversion with its
+    approach, and an inversion with options a swarm limit would refuse."""
+    server = server_factory(workers=0, env={"RELOCATE_MAX_EVALUATIONS": "10"})
+    for body in [{"kind": "invert", "system": "parallel", "output": "rigid",
+                  "approach": "transform", "method": "stable"},
+                 {"kind": "invert", "system": "serial", "output": "rigid",
+                  "options": {"particles": 100, "iterations": 50}}]:
+        r = httpx2.post(server.url + "/jobs", json=body, timeout=60)
+        assert r.status_code == 202, r.text
+        stored = httpx2.get(server.url + r.headers["location"], timeout=30).json()
+        assert stored["request"]["approach"] == body.get("approach")
+    r = httpx2.post(server.url + "/jobs", json={"options": {"particles": 4,
+                                                            "iterations": 4}}, timeout=30)
+    assert r.status_code == 422 and "limit of 10" in r.json()["detail"]
 
 
 def test_token_401_without_200_with(real_tasks, server_factory):

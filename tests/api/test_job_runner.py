@@ -123,8 +123,10 @@ def test_failures_are_recorded_with_their_message(store, small_task):
 
 def test_graceful_stop_requeues_and_the_next_runner_resumes(tmp_path, small_task):
     """A stop in the middle of a job puts it back in the queue; a new runner on the same
-    database resumes it from its checkpoint and ends with the result of an uninterrupted
-    run with the same seed."""
+    database resumes it from its checkpoint: it computes only the iterations after the
+    checkpoint (each of the 12 is computed exactly once over both runners, which a
+    restart from scratch would not do) and ends with the result of an uninterrupted run
+    with the same seed."""
     store = JobStore(tmp_path / "a" / "jobs.db")
     runner = Runner(store, concurrency=1, task=small_task, poll=0.05)
     runner.start()
@@ -134,6 +136,9 @@ def test_graceful_stop_requeues_and_the_next_runner_resumes(tmp_path, small_task
     runner.stop()
     info = store.get(job.id)
     assert info.status == JobStatus.queued and 4 <= info.progress.iteration < 12
+    computed = store.folder(job.id) / "computed.txt"
+    stopped_at = len(computed.read_text().split())
+    assert stopped_at == info.progress.iteration
     store.close()
 
     store = JobStore(tmp_path / "a" / "jobs.db")
@@ -145,6 +150,7 @@ def test_graceful_stop_requeues_and_the_next_runner_resumes(tmp_path, small_task
         runner.stop()
     resumed = store.get(job.id)
     assert resumed.status == JobStatus.succeeded and resumed.attempts == 2
+    assert computed.read_text().split() == [str(k) for k in range(1, 13)]
     reference = small_task(request(iterations=12, delay=0.0), _mk(tmp_path / "ref"))
     assert store.result(job.id) == reference
     store.close()
