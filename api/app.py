@@ -250,7 +250,8 @@ def create_app(settings: Settings | None = None, task: TaskFunction | None = Non
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         store = JobStore(settings.db)
-        runner = Runner(store, concurrency=settings.workers, task=task)
+        runner = Runner(store, concurrency=settings.workers, task=task,
+                        max_crashes=settings.max_crashes)
         runner.start()
         app.state.store, app.state.runner = store, runner
         log.info("relocate service: store %s (schema %d), %d worker(s)", store.path,

@@ -19,6 +19,8 @@ RELOCATE_MAX_ELEMENTS      400                          finite elements of a sys
 RELOCATE_MAX_TASK_WORKERS  number of CPUs               joblib workers of one job
 RELOCATE_EVENTS_MAX_SECONDS 300                         longest event stream (then a
                                                         ``timeout`` event; reconnect)
+RELOCATE_MAX_CRASHES       3                            attempts a job may crash the
+                                                        server in; then it ends failed
 =========================  ===========================  ==============================
 """
 
@@ -31,6 +33,7 @@ from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from relocate.jobs.models import JobRequest
+from relocate.jobs.store import DEFAULT_MAX_CRASHES
 from relocate.systems import ManipulatorSpec, preset
 
 __all__ = ["Settings", "LimitExceeded", "DEFAULT_DB"]
@@ -68,6 +71,9 @@ class Settings(BaseSettings):
     max_task_workers: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)
     events_max_seconds: float = Field(300.0, gt=0, description="longest event stream; "
                                       "the client reconnects after its 'timeout' event")
+    max_crashes: int = Field(DEFAULT_MAX_CRASHES, ge=1, le=1000, description="a job "
+                             "during which the server died this many times ends failed "
+                             "(a poison job) instead of being run again")
     title: str = "relocate"
 
     @field_validator("token", mode="before")

@@ -217,6 +217,9 @@ class JobInfo(BaseModel):
     error: str | None = Field(None, description="why the job failed (or was cancelled)")
     cancel_requested: bool = False
     attempts: int = Field(0, description="how often a runner started it (restarts resume)")
+    crashes: int = Field(0, description="attempts during which the server died; a job "
+                         "that crashed the server max_crashes times (RELOCATE_MAX_CRASHES, "
+                         "default 3) ends failed")
     request: dict[str, Any] = Field(description="the stored request")
 
 

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from .models import JobInfo, JobStatus
-from .store import JobStore
+from .store import DEFAULT_MAX_CRASHES, JobStore
 
 try:  # POSIX
     import fcntl
@@ -65,6 +65,8 @@ class Runner:
         default :func:`relocate.tasks.run_task`
     poll : seconds between looks at the queue when nobody notifies (another process may
         have added jobs)
+    max_crashes : a job the server died in this many times is failed on the next start
+        instead of run again (JobStore.recover)
 
     Notes
     -----
@@ -74,9 +76,12 @@ class Runner:
     """
 
     def __init__(self, store: JobStore, concurrency: int = 1, task: TaskFunction | None = None,
-                 poll: float = 1.0):
+                 poll: float = 1.0, max_crashes: int = DEFAULT_MAX_CRASHES):
         if concurrency < 0:
             raise ValueError(f"concurrency must be >= 0, not {concurrency}")
+        if max_crashes < 1:
+            raise ValueError(f"max_crashes must be >= 1, not {max_crashes}")
+        self.max_crashes = int(max_crashes)
         self.store = store
         self.concurrency = int(concurrency)
         self.task = task or _default_task
@@ -90,11 +95,12 @@ class Runner:
 
     # ----------------------------------------------------------------- lifecycle
     def start(self) -> list[str]:
-        """Lock the store, requeue jobs a dead server left running, start the workers.
+        """Lock the store, requeue jobs a dead server left running (failing those it died
+        in ``max_crashes`` times), start the workers.
 
         Returns the ids of the requeued jobs."""
         self._acquire_lock()
-        resumed = self.store.recover()
+        resumed = self.store.recover(self.max_crashes)
         for jid in resumed:
             log.info("job %s was running when the server stopped: it resumes", jid)
         self._stopping.clear()

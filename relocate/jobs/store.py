@@ -26,7 +26,7 @@ from typing import Any
 from .models import FINISHED, JobInfo, JobProgress, JobStatus, jsonable
 
 __all__ = ["JobStore", "JobNotFound", "JobStateError", "MIGRATIONS", "SCHEMA_VERSION",
-           "canonical_json"]
+           "DEFAULT_MAX_CRASHES", "canonical_json"]
 
 #: (version, SQL script): migrations from version - 1 to version, applied in order
 MIGRATIONS: list[tuple[int, str]] = [
@@ -48,7 +48,16 @@ MIGRATIONS: list[tuple[int, str]] = [
         );
         CREATE INDEX jobs_status ON jobs (status, seq);
     """),
+    # 2: crashes (attempts the server died in: poison jobs end after max_crashes) and
+    # completions (times the job was recorded finished: 1 for every finished job)
+    (2, """
+        ALTER TABLE jobs ADD COLUMN crashes INTEGER NOT NULL DEFAULT 0;
+        ALTER TABLE jobs ADD COLUMN completions INTEGER NOT NULL DEFAULT 0;
+    """),
 ]
+
+#: attempts a job may crash the server in before recover() fails it (Settings.max_crashes)
+DEFAULT_MAX_CRASHES = 3
 SCHEMA_VERSION = MIGRATIONS[-1][0]
 
 
@@ -163,6 +172,7 @@ class JobStore:
             created_at=row["created_at"], started_at=row["started_at"],
             finished_at=row["finished_at"], error=row["error"],
             cancel_requested=bool(row["cancel_requested"]), attempts=row["attempts"],
+            crashes=row["crashes"] if "crashes" in row.keys() else 0,  # schema 1: none
             request=json.loads(row["request"]))
 
     def folder(self, job_id: str) -> Path:
@@ -238,8 +248,9 @@ class JobStore:
         text = None if result is None else json.dumps(jsonable(result), allow_nan=False)
         with self._lock:
             self._db.execute(
-                "UPDATE jobs SET status = ?, result = ?, error = ?, finished_at = ? "
-                "WHERE id = ?", (JobStatus(status).value, text, error, _now(), job_id))
+                "UPDATE jobs SET status = ?, result = ?, error = ?, finished_at = ?, "
+                "completions = completions + 1 WHERE id = ?",
+                (JobStatus(status).value, text, error, _now(), job_id))
             return self._info(self._row(job_id))
 
     def requeue(self, job_id: str) -> None:
@@ -248,20 +259,35 @@ class JobStore:
             self._db.execute("UPDATE jobs SET status = ? WHERE id = ? AND status = ?",
                              (JobStatus.queued.value, job_id, JobStatus.running.value))
 
-    def recover(self) -> list[str]:
-        """After a restart: jobs left ``running`` by a dead server go back to the queue
-        (those whose cancellation was asked are cancelled). Returns the requeued ids."""
+    def recover(self, max_crashes: int = DEFAULT_MAX_CRASHES) -> list[str]:
+        """After a restart: jobs left ``running`` by a dead server crashed in their
+        attempt. Each gets one more ``crashes``; one whose cancellation was asked is
+        cancelled, one that has crashed ``max_crashes`` times is failed with the reason
+        (a poison job: it would kill every server that runs it), the others go back to
+        the queue. Returns the requeued ids."""
+        if max_crashes < 1:
+            raise ValueError(f"max_crashes must be >= 1, not {max_crashes}")
+        now = _now()
+        running = JobStatus.running.value
         with self._lock:
             self._db.execute("BEGIN IMMEDIATE")
             try:
+                self._db.execute("UPDATE jobs SET crashes = crashes + 1 WHERE status = ?",
+                                 (running,))
                 self._db.execute(
-                    "UPDATE jobs SET status = ?, finished_at = ?, error = ? "
-                    "WHERE status = ? AND cancel_requested = 1",
-                    (JobStatus.cancelled.value, _now(), "cancelled by the client",
-                     JobStatus.running.value))
+                    "UPDATE jobs SET status = ?, finished_at = ?, error = ?, "
+                    "completions = completions + 1 WHERE status = ? AND cancel_requested = 1",
+                    (JobStatus.cancelled.value, now, "cancelled by the client", running))
+                self._db.execute(
+                    "UPDATE jobs SET status = ?, finished_at = ?, completions = completions "
+                    "+ 1, error = 'the server died while running this job in ' || crashes "
+                    "|| ' attempts (the limit is ' || ? || ' crashes): it is not run "
+                    "again; the server log has its last messages' "
+                    "WHERE status = ? AND crashes >= ?",
+                    (JobStatus.failed.value, now, max_crashes, running, max_crashes))
                 rows = self._db.execute(
                     "UPDATE jobs SET status = ? WHERE status = ? RETURNING id",
-                    (JobStatus.queued.value, JobStatus.running.value)).fetchall()
+                    (JobStatus.queued.value, running)).fetchall()
                 self._db.execute("COMMIT")
             except BaseException:
                 self._db.execute("ROLLBACK")
@@ -281,7 +307,7 @@ class JobStore:
                 if info.status == JobStatus.queued:
                     self._db.execute(
                         "UPDATE jobs SET status = ?, cancel_requested = 1, finished_at = ?, "
-                        "error = ? WHERE id = ?",
+                        "error = ?, completions = completions + 1 WHERE id = ?",
                         (JobStatus.cancelled.value, _now(), "cancelled by the client",
                          job_id))
                 else:

@@ -166,3 +166,52 @@ def test_sigkill_while_writing_leaves_a_sound_database(tmp_path):
     assert all(j.status == JobStatus.queued for j in jobs)
     assert max(j.progress.iteration for j in jobs) >= 1
     s.close()
+
+
+def test_a_version_1_store_is_migrated_with_its_jobs(tmp_path, monkeypatch):
+    """A store written before crashes were counted (schema 1) opens at the current
+    version; its jobs keep their requests and start with no crash and no completion."""
+    monkeypatch.setattr(store_module, "MIGRATIONS", store_module.MIGRATIONS[:1])
+    monkeypatch.setattr(store_module, "SCHEMA_VERSION", 1)
+    old = JobStore(tmp_path / "jobs.db")
+    job = old.submit(REQUEST)
+    old.close()
+    monkeypatch.undo()
+    s = JobStore(tmp_path / "jobs.db")
+    assert s.schema_version == SCHEMA_VERSION >= 2
+    info = s.get(job.id)
+    assert info.request == REQUEST and info.crashes == 0
+    row = s._db.execute("SELECT crashes, completions FROM jobs").fetchone()
+    assert tuple(row) == (0, 0)
+    s.close()
+
+
+def test_a_job_that_crashed_max_crashes_times_ends_failed(store):
+    """recover() counts a crash for every job a dead server left running; at the limit
+    the job fails with the reason instead of going back to the queue."""
+    poison = store.submit(REQUEST)
+    store.claim_next()
+    assert store.recover(max_crashes=2) == [poison.id]
+    info = store.get(poison.id)
+    assert (info.status, info.crashes, info.attempts) == (JobStatus.queued, 1, 1)
+    healthy = store.submit(REQUEST)
+    assert store.claim_next().id == poison.id
+    assert store.recover(max_crashes=2) == []
+    info = store.get(poison.id)
+    assert (info.status, info.crashes, info.attempts) == (JobStatus.failed, 2, 2)
+    assert info.error == ("the server died while running this job in 2 attempts (the limit "
+                          "is 2 crashes): it is not run again; the server log has its last "
+                          "messages")
+    assert store.get(healthy.id).status == JobStatus.queued  # never ran: no crash
+    assert store.get(healthy.id).crashes == 0
+    with pytest.raises(ValueError, match="max_crashes"):
+        store.recover(max_crashes=0)
+
+
+def test_completions_are_counted(store):
+    a, b = store.submit(REQUEST), store.submit(REQUEST)
+    store.claim_next()
+    store.finish(a.id, JobStatus.succeeded, result={"best_cost": 1.0})
+    store.request_cancel(b.id)
+    counts = dict(store._db.execute("SELECT id, completions FROM jobs"))
+    assert counts == {a.id: 1, b.id: 1}
