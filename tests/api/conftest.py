@@ -99,29 +99,45 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+#: the checkout these tests belong to: the servers they start import it, not another
+#: installed copy of relocate
+ROOT = Path(__file__).resolve().parents[2]
+
+
 class Server:
-    """``relocate serve`` in a subprocess on a free loopback port."""
+    """``relocate serve`` in a subprocess on a free loopback port.
+
+    ``command`` replaces ``python -m relocate.cli`` (a script taking the same ``serve``
+    arguments, e.g. one that builds the app with a task of its own)."""
 
     def __init__(self, db: Path, workers: int = 1, env: dict[str, str] | None = None,
-                 log: Path | None = None):
+                 log: Path | None = None, command: list[str] | None = None):
         self.db, self.workers = Path(db), workers
         base = {k: v for k, v in os.environ.items() if not k.startswith("RELOCATE_")}
-        self.env = {**base, "MPLBACKEND": "Agg", **(env or {})}
+        path = os.pathsep.join(p for p in (str(ROOT), base.get("PYTHONPATH")) if p)
+        self.env = {**base, "MPLBACKEND": "Agg", "PYTHONPATH": path, **(env or {})}
         self.log = log or self.db.parent / "server.log"
+        self.command = command or [sys.executable, "-m", "relocate.cli"]
         self.proc: subprocess.Popen | None = None
         self.url = ""
 
-    def start(self, timeout: float = 60.0) -> Server:
-        """Start and wait until /health answers."""
+    def launch(self) -> Server:
+        """Start the process on a new free port, without waiting for it."""
+        self._close_log()
         port = free_port()
         self.url = f"http://127.0.0.1:{port}"
         self.log.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log, "ab")  # noqa: SIM115 - closed by kill() / stop()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "relocate.cli", "serve", "--host", "127.0.0.1",
+            [*self.command, "serve", "--host", "127.0.0.1",
              "--port", str(port), "--db", str(self.db), "--workers", str(self.workers),
              "--log-level", "warning"],
-            env=self.env, stdout=self._log, stderr=subprocess.STDOUT)
+            env=self.env, stdout=self._log, stderr=subprocess.STDOUT, cwd=ROOT)
+        return self
+
+    def start(self, timeout: float = 60.0) -> Server:
+        """Start and wait until /health answers."""
+        self.launch()
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
@@ -162,12 +178,13 @@ class Server:
 
 @pytest.fixture
 def server_factory(tmp_path):
-    """``make(db=None, workers=1, env=None) -> Server`` (started); every server is
-    killed at the end of the test."""
+    """``make(db=None, workers=1, env=None, command=None) -> Server`` (started); every
+    server is killed at the end of the test."""
     servers: list[Server] = []
 
-    def make(db: Path | None = None, workers: int = 1, env: dict[str, str] | None = None):
-        s = Server(db or tmp_path / "store" / "jobs.db", workers, env)
+    def make(db: Path | None = None, workers: int = 1, env: dict[str, str] | None = None,
+             command: list[str] | None = None):
+        s = Server(db or tmp_path / "store" / "jobs.db", workers, env, command=command)
         servers.append(s)
         return s.start()
 
