@@ -12,14 +12,17 @@ The config (YAML) names the jobs and the tolerance::
 or on a relocate server through :class:`relocate.client.Client`), writes
 ``<out>/<YYYY-MM-DD>/report.md``, ``report.json`` and each job's figures, and compares
 with the newest earlier report in ``<out>``: a changed verdict, a failed job that
-succeeded before, or a criterion value worse than the previous one by more than the
-tolerance is a regression.
+succeeded before, a result status that was ``ok`` and is not (an inversion that now
+diverges or fails), or a metric (the criterion ``best_cost``, the errors
+``max_e_inverse_m`` and ``max_e_abs_m``) worse than the previous one by more than the
+tolerance is a regression, for every kind of job.
 """
 
 from __future__ import annotations
 
 import datetime as dt
 import json
+import math
 import re
 import shutil
 import tempfile
@@ -37,7 +40,8 @@ import relocate
 from .jobs.models import JobRequest, jsonable
 
 __all__ = ["NightlyConfig", "NightlyJob", "NightlyOutcome", "load_config", "run_nightly",
-           "compare_reports", "previous_report", "cost_of", "DEFAULT_TOLERANCE"]
+           "compare_reports", "previous_report", "cost_of", "metrics_of", "METRICS",
+           "DEFAULT_TOLERANCE"]
 
 #: relative tolerance on the criterion value f before a worse f counts as a regression
 DEFAULT_TOLERANCE = 0.05
@@ -103,6 +107,29 @@ def cost_of(result: dict[str, Any] | None) -> float | None:
     return cost_of(case) if isinstance(case, dict) else None
 
 
+#: the numbers of a result compared night to night (m; larger is worse): the criterion
+#: of an optimization, the inverse model's and the simulation's end-effector errors
+METRICS = ("best_cost", "max_e_inverse_m", "max_e_abs_m")
+
+
+def metrics_of(result: dict[str, Any] | None) -> dict[str, Any]:
+    """What the nightly comparison looks at in a result, for every kind of job: the
+    result's ``status`` (an inversion's ``ok``, ``diverged``, ...; None for an
+    optimization) and each of :data:`METRICS` (None when the result has no finite value
+    for it). An inversion case nested under ``case`` counts as the result."""
+    result = result or {}
+    case = result.get("case") if isinstance(result.get("case"), dict) else {}
+    source = {**case, **result}
+    status = source.get("status")
+    out: dict[str, Any] = {"status": status if isinstance(status, str) else None}
+    for key in METRICS:
+        value = source.get(key)
+        ok = (isinstance(value, int | float) and not isinstance(value, bool)
+              and math.isfinite(value))
+        out[key] = float(value) if ok else None
+    return out
+
+
 def verdict_of(result: dict[str, Any] | None) -> Any:
     """The verdict of a result (of the zero dynamics, or of an inversion case)."""
     if not result:
@@ -159,9 +186,18 @@ def compare_reports(current: dict[str, Any], previous: dict[str, Any],
                     tolerance: float = DEFAULT_TOLERANCE) -> list[str]:
     """The regressions of ``current`` against ``previous`` (one line each).
 
-    Per job name present in both: a succeeded job that now fails, a changed verdict, or
-    a criterion value f larger than ``previous f * (1 + tolerance)`` (the job's own
-    tolerance if it has one). New or dropped jobs are not regressions."""
+    Per job name present in both, for every kind of job:
+
+    - a job that succeeded before and now fails;
+    - a changed verdict (of the zero dynamics);
+    - a result status that was ``ok`` and is not any more (an inversion that now
+      diverges, fails or loses its simulation);
+    - a metric (``best_cost``, ``max_e_inverse_m``, ``max_e_abs_m``, see metrics_of)
+      larger than ``before * (1 + tolerance)`` (the job's own tolerance if it has one),
+      or without a value now where it had one (unless the status change says why).
+
+    Reports written before the metrics were recorded are compared by their ``cost``
+    (f) only. New or dropped jobs are not regressions, nor are improvements."""
     before = {j["name"]: j for j in previous.get("jobs", [])}
     out = []
     for job in current.get("jobs", []):
@@ -179,11 +215,23 @@ def compare_reports(current: dict[str, Any], previous: dict[str, Any],
                        f"{job.get('verdict')!r}")
         tol = job.get("tolerance")
         tol = tolerance if tol is None else tol
-        f_new, f_old = job.get("cost"), old.get("cost")
-        if f_new is not None and f_old is not None and f_new > f_old * (1 + tol) + 1e-15:
-            out.append(f"{name}: f = {f_new:.6g} is worse than {f_old:.6g} by "
-                       f"{(f_new / f_old - 1) * 100 if f_old else float('inf'):.1f} % "
-                       f"(tolerance {tol * 100:g} %)")
+        was, now = old.get("metrics"), job.get("metrics")
+        if was is None or now is None:  # a report from before the metrics: f only
+            was, now = {"f": old.get("cost")}, {"f": job.get("cost")}
+        status_lost = was.get("status") == "ok" and now.get("status") != "ok"
+        if status_lost:
+            out.append(f"{name}: status changed from 'ok' to {now.get('status')!r}")
+        for key, f_old in was.items():
+            if key == "status" or f_old is None:
+                continue
+            f_new = now.get(key)
+            if f_new is None:
+                if not status_lost:
+                    out.append(f"{name}: {key} has no value now (it was {f_old:.6g})")
+            elif f_new > f_old * (1 + tol) + 1e-15:
+                worse = (f_new / f_old - 1) * 100 if f_old else float("inf")
+                out.append(f"{name}: {key} = {f_new:.6g} is worse than {f_old:.6g} by "
+                           f"{worse:.1f} % (tolerance {tol * 100:g} %)")
     return out
 
 
@@ -267,9 +315,11 @@ def run_nightly(config: NightlyConfig | str | Path, out: str | Path,
                                 figures.append(f"{job.name}/{f.name}")
                 (job_dir / "result.json").write_text(json.dumps(jsonable(result), indent=2))
                 entry.update(status="succeeded", cost=cost_of(result),
-                             verdict=verdict_of(result), figures=figures, error=None)
+                             verdict=verdict_of(result), metrics=metrics_of(result),
+                             figures=figures, error=None)
             except Exception as exc:  # noqa: BLE001 - a failed job is reported, not raised
-                entry.update(status="failed", cost=None, verdict=None, figures=[],
+                entry.update(status="failed", cost=None, verdict=None,
+                             metrics=metrics_of(None), figures=[],
                              error=f"{type(exc).__name__}: {exc}")
                 failures.append(f"{job.name}: {entry['error']}")
             entry["runtime_s"] = round(time.perf_counter() - t0, 3)
@@ -316,11 +366,18 @@ def _markdown(report: dict[str, Any], prev_path: Path | None) -> str:
     else:
         lines.append("No regression.")
     lines += ["", f"Compared with: {prev_path.parent.name if prev_path else '(none)'}", "",
-              "| job | status | f | verdict | runtime (s) |",
-              "| --- | --- | --- | --- | --- |"]
+              "| job | status | f | verdict | result status | max e inverse (m) | "
+              "max e_abs (m) | runtime (s) |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+
+    def num(x):
+        return "" if x is None else f"{x:.6g}"
+
     for j in report["jobs"]:
-        cost = "" if j.get("cost") is None else f"{j['cost']:.6g}"
-        lines.append(f"| {j['name']} | {j['status']} | {cost} | {j.get('verdict') or ''} | "
+        m = j.get("metrics") or {}
+        lines.append(f"| {j['name']} | {j['status']} | {num(j.get('cost'))} | "
+                     f"{j.get('verdict') or ''} | {m.get('status') or ''} | "
+                     f"{num(m.get('max_e_inverse_m'))} | {num(m.get('max_e_abs_m'))} | "
                      f"{j['runtime_s']} |")
     for j in report["jobs"]:
         lines += ["", f"## {j['name']}", "", "```json", json.dumps(j["request"]), "```"]

@@ -271,7 +271,7 @@ def test_nightly_against_a_server_detects_a_planted_regression(real_tasks, serve
     shutil.copytree(today, planted)
     old = json.loads((planted / "report.json").read_text())
     old["date"] = "2000-01-01"
-    old["jobs"][0]["cost"] = job["cost"] / 2
+    old["jobs"][0]["metrics"]["best_cost"] = job["metrics"]["best_cost"] / 2
     old["jobs"][0]["verdict"] = "planted-verdict"
     (planted / "report.json").write_text(json.dumps(old))
     shutil.rmtree(today)
@@ -279,6 +279,7 @@ def test_nightly_against_a_server_detects_a_planted_regression(real_tasks, serve
     second = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert second.returncode == 1, second.stdout + second.stderr
     assert "REGRESSION: serial-small: verdict changed from 'planted-verdict'" in second.stdout
+    assert "REGRESSION: serial-small: best_cost = " in second.stdout
     assert "is worse than" in second.stdout
     report = json.loads((today / "report.json").read_text())
     assert report["previous"]["date"] == "2000-01-01" and len(report["regressions"]) == 2

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from relocate.nightly import compare_reports, cost_of, load_config, previous_report
+from relocate.nightly import compare_reports, cost_of, load_config, metrics_of, previous_report
 
 
 def report(*jobs):
@@ -73,3 +73,103 @@ def test_example_config_is_valid():
 
     config = load_config(Path(__file__).resolve().parents[2] / "examples" / "nightly.yaml")
     assert config.tolerance == 0.05 and [j.name for j in config.jobs][0] == "serial-gamma"
+
+
+def entry(name, status="ok", verdict="minimum_phase", job_status="succeeded", **metrics):
+    """A report entry as run_nightly writes it, with a result status and metrics."""
+    m = {"status": status, "best_cost": None, "max_e_inverse_m": None, "max_e_abs_m": None}
+    m.update(metrics)
+    return {"name": name, "status": job_status, "verdict": verdict, "metrics": m,
+            "cost": m["best_cost"] or m["max_e_abs_m"], "error": None}
+
+
+def night(*entries):
+    return {"jobs": list(entries)}
+
+
+INVERT = {"max_e_inverse_m": 1.8e-3, "max_e_abs_m": 2.0e-3}
+
+
+@pytest.mark.parametrize("now", ["diverged", "singular_decoupling", "simulation_failed"])
+def test_an_inversion_that_stops_being_ok_is_a_regression(now):
+    found = compare_reports(night(entry("inv", status=now)), night(entry("inv", **INVERT)))
+    assert found == [f"inv: status changed from 'ok' to {now!r}"]
+
+
+def test_an_inversion_job_that_now_fails_is_a_regression():
+    found = compare_reports(night(entry("inv", status=None, job_status="failed")),
+                            night(entry("inv", **INVERT)))
+    assert len(found) == 1 and found[0].startswith("inv: failed (succeeded before)")
+
+
+def test_a_larger_inverse_model_error_is_a_regression():
+    old = night(entry("inv", **INVERT))
+    grown = night(entry("inv", max_e_inverse_m=1.8e-3 * 1.06, max_e_abs_m=2.0e-3))
+    found = compare_reports(grown, old, 0.05)
+    assert found == ["inv: max_e_inverse_m = 0.001908 is worse than 0.0018 by 6.0 % "
+                     "(tolerance 5 %)"]
+    within = night(entry("inv", max_e_inverse_m=1.8e-3 * 1.04, max_e_abs_m=2.0e-3))
+    assert compare_reports(within, old, 0.05) == []
+
+
+def test_a_larger_simulation_error_is_a_regression():
+    old = night(entry("inv", **INVERT))
+    doubled = night(entry("inv", max_e_inverse_m=1.8e-3, max_e_abs_m=4.0e-3))
+    found = compare_reports(doubled, old, 0.05)
+    assert found == ["inv: max_e_abs_m = 0.004 is worse than 0.002 by 100.0 % "
+                     "(tolerance 5 %)"]
+
+
+def test_a_larger_criterion_of_an_optimization_is_a_regression():
+    old = night(entry("opt", status=None, best_cost=1.0e-3))
+    found = compare_reports(night(entry("opt", status=None, best_cost=1.2e-3)), old, 0.05)
+    assert found == ["opt: best_cost = 0.0012 is worse than 0.001 by 20.0 % "
+                     "(tolerance 5 %)"]
+
+
+def test_a_metric_that_lost_its_value_is_a_regression():
+    found = compare_reports(night(entry("inv", max_e_inverse_m=1.8e-3)),
+                            night(entry("inv", **INVERT)))
+    assert found == ["inv: max_e_abs_m has no value now (it was 0.002)"]
+
+
+def test_improvements_are_not_regressions():
+    old = night(entry("inv", status="diverged"), entry("opt", status=None, best_cost=2e-3))
+    new = night(entry("inv", **INVERT), entry("opt", status=None, best_cost=1e-3))
+    assert compare_reports(new, old) == []
+
+
+def test_metrics_of_every_kind_of_result():
+    assert metrics_of({"best_cost": 1e-3, "verdict": "minimum_phase"}) == {
+        "status": None, "best_cost": 1e-3, "max_e_inverse_m": None, "max_e_abs_m": None}
+    assert metrics_of({"status": "ok", "max_e_inverse_m": 1.8e-3, "max_e_abs_m": None}) == {
+        "status": "ok", "best_cost": None, "max_e_inverse_m": 1.8e-3, "max_e_abs_m": None}
+    assert metrics_of({"case": {"status": "diverged", "max_e_abs_m": float("nan")}}) == {
+        "status": "diverged", "best_cost": None, "max_e_inverse_m": None,
+        "max_e_abs_m": None}
+    assert metrics_of(None)["status"] is None
+
+
+def test_a_nightly_invert_job_whose_error_grew_is_flagged(tmp_path):
+    """In process, with the real inversion: a planted earlier report with half the
+    inverse model's error of tonight's makes the run exit with 1, naming the metric."""
+    import datetime as dt
+
+    from relocate.nightly import NightlyConfig, run_nightly
+
+    config = NightlyConfig.model_validate({"jobs": [
+        {"name": "s1", "request": {"kind": "invert", "system": "serial",
+                                   "output": "rigid", "method": "classical"}}]})
+    first = run_nightly(config, tmp_path, date=dt.date(2031, 5, 5))
+    metrics = first.report["jobs"][0]["metrics"]
+    assert first.exit_code == 0 and metrics["status"] == "ok"
+    assert metrics["max_e_inverse_m"] > 0 and metrics["best_cost"] is None
+    report = json.loads((first.folder / "report.json").read_text())
+    report["jobs"][0]["metrics"]["max_e_inverse_m"] /= 2
+    (first.folder / "report.json").write_text(json.dumps(report))
+    second = run_nightly(config, tmp_path, date=dt.date(2031, 5, 6))
+    assert second.exit_code == 1
+    assert len(second.regressions) == 1
+    assert second.regressions[0].startswith("s1: max_e_inverse_m = ")
+    assert "by 100.0 %" in second.regressions[0]
+    assert "| s1 | succeeded |" in (second.folder / "report.md").read_text()
