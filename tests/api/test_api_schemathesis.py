@@ -2,11 +2,16 @@
 the real computation): no 500, no answer outside the documented status codes, content
 types, headers and schemas, auth enforced.
 
+"No 500" is a real check: the service answers 4xx only for the client's input (a
+ValueError or ValidationError while checking it) and 500 with an error id for anything
+else, so a bug that an input reaches fails this test instead of hiding as a 422.
+
 The server runs with a token and small job limits so that the jobs schemathesis manages
-to submit are tiny; each operation gets a bounded number of examples (MAX_EXAMPLES) in
-the examples, fuzzing and stateful phases. The coverage phase (boundary values of every
-field, about 1500 requests, 45 s here) is not bounded by that number and is left out of
-the suite; it passed when run by hand (see docs/service.md).
+to submit are tiny; each operation gets a bounded number of examples (MAX_EXAMPLES, a few
+dozen: about 500 test cases, 1 min here) in the examples, fuzzing and stateful phases.
+The coverage phase (boundary values of every field, about 1500 requests, 45 s here) is
+not bounded by that number and is left out of the suite; it passed when run by hand
+(see docs/service.md).
 
 The check ``positive_data_acceptance`` is left out on purpose: a request can match the
 schema and still be refused with a 422 naming the problem, because some rules cannot be
@@ -25,7 +30,7 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
-MAX_EXAMPLES = 12
+MAX_EXAMPLES = 30
 
 
 def test_schemathesis_finds_no_server_error_and_no_schema_violation(real_tasks,
@@ -51,4 +56,5 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(real_tasks,
                          cwd=tmp_path)
     out = run.stdout + run.stderr
     assert run.returncode == 0, out[-8000:]
-    assert "passed" in out.split("SUMMARY")[-1]
+    summary = out.split("SUMMARY")[-1]
+    assert "passed" in summary and "Tested: 12" in summary, summary  # every endpoint
