@@ -3,6 +3,7 @@ bounded concurrency, cancellation, failures, graceful stop and resume, the store
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 
@@ -198,3 +199,16 @@ def test_a_second_runner_on_the_same_store_is_refused(store, tmp_path):
     again = Runner(store, concurrency=0)  # the lock is released by stop()
     again.start()
     again.stop()
+
+
+@pytest.mark.slow
+def test_results_name_artifacts_relative_to_the_job_folder(real_tasks, tmp_path):
+    """A parallel inversion's result names its files by their names in the job's folder;
+    no string of the result carries the server's path (it did, absolute, before)."""
+    workdir = tmp_path / "job"
+    result = real_tasks.run_task({"kind": "invert", "system": "parallel",
+                                  "output": "rigid", "method": "classical"}, workdir)
+    assert result["status"] == "ok"
+    assert result["artifacts"] == ["inversion.csv", "error.png"]
+    assert all((workdir / name).is_file() for name in result["artifacts"])
+    assert str(tmp_path) not in json.dumps(result)
