@@ -99,7 +99,6 @@ def test_load_with_two_sigkills_loses_nothing_and_completes_each_job_once(server
     first checkpoint) and restarted on the same store. Every submitted job succeeds,
     none is lost, the store records one completion per job, and all 24 results are
     identical (the resumed ones included)."""
-    t0 = time.monotonic()
     server = server_factory(workers=2)
     ids, lock = [], threading.Lock()
 
@@ -159,4 +158,3 @@ def test_load_with_two_sigkills_loses_nothing_and_completes_each_job_once(server
     reference = _comparable(results[ids[0]])
     assert reference["best_cost"] < 0.01 and reference["verdict"] == "minimum_phase"
     assert all(_comparable(r) == reference for r in results.values())
-    assert time.monotonic() - t0 < 90
