@@ -79,11 +79,16 @@ def submit_job(
 ) -> JobCreated:
     """Queue an optimization or an inversion.
 
-    The request is checked before it is stored: its types and ranges (422 naming the
-    field), the service's limits on particles x iterations, modes, finite elements and
-    horizon (422 naming the limit), and the task's own checks (an unknown preset, a Gamma
-    of the wrong shape for the system, bounds of the wrong length: 422 with the reason).
-    A stored job is durable: it runs even if the server restarts before it starts.
+    The request is checked before it is stored: its types and ranges, every number
+    finite (422 naming the field's path), the service's limits for its kind (swarm
+    size and particles x iterations for ``optimize``; modes, finite elements and
+    horizon for every kind: 422 naming the limit), and the task's own checks, which
+    build what the job needs (an unknown preset, bounds of the wrong length; for an
+    inversion the system and its trajectory: an unsupported topology, a trajectory
+    outside the workspace or missing, a Gamma or weights of the wrong shape, an
+    ``approach`` for a tree system: 422 with the reason). The stored request is the
+    canonical JSON of the validated one, and that is what runs. A stored job is
+    durable: it runs even if the server restarts before it starts.
 
     Answers 202 with the job id and its URL, also in the ``Location`` header; follow it
     with ``GET /jobs/{id}`` or ``GET /jobs/{id}/events``.
