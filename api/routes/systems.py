@@ -11,7 +11,7 @@ from pydantic import BaseModel, Field, ValidationError
 
 from relocate.describe import describe
 from relocate.jobs.models import jsonable
-from relocate.systems import PRESETS, ManipulatorSpec, SpecError, load_spec, preset
+from relocate.systems import PRESETS, ManipulatorSpec, SpecError, preset
 from relocate.systems.schema import format_validation_error
 
 from ..deps import SettingsDep, TokenDep
@@ -113,7 +113,10 @@ def validate_system(spec: Annotated[dict[str, Any], _SPEC_BODY], settings: Setti
     a field path (``bodies.0.parts.1.end``) and the reason; a spec beyond the service's
     limits (modes, finite elements, horizon) also gets a 422 naming the limit.
     """
-    model = load_spec(spec)
+    try:  # load_spec's checks, with the error paths of the input (no union tags)
+        model = ManipulatorSpec.model_validate(spec)
+    except ValidationError as exc:
+        raise SpecError("(dict)", format_validation_error(exc, spec)) from exc
     _strictly(spec, body)
     settings.check_spec(model, loc="")
     try:

@@ -389,11 +389,21 @@ def split_cross_ref(loc: str, msg: str) -> tuple[str, str]:
 
 
 def format_validation_error(exc: ValidationError, data: Any = None) -> list[tuple[str, str]]:
-    """(field path, reason) pairs of a pydantic ValidationError; with the input ``data``
-    the paths are those of the input (see input_path)."""
+    """(field path, reason) pairs of a pydantic ValidationError.
+
+    Without ``data`` the paths are pydantic's (a part's kind in them:
+    ``bodies.0.parts.0.rigid.mass``), as load_spec reports them; with the input ``data``
+    they are those of the input (``bodies.0.parts.0.mass``, see input_path), as the
+    REST API reports them. A model-level check that names its field moves it into the
+    path (split_cross_ref)."""
     out = []
     for e in exc.errors():
-        loc, msg = split_cross_ref(input_path(e["loc"], data, e["type"]), e["msg"])
+        if data is None:
+            loc, msg = ".".join(str(x) for x in e["loc"]), e["msg"]
+            if not loc:
+                loc, msg = split_cross_ref(loc, msg)
+        else:
+            loc, msg = split_cross_ref(input_path(e["loc"], data, e["type"]), e["msg"])
         out.append((loc or "(root)", msg))
     return out
 
@@ -422,4 +432,4 @@ def load_spec(source: str | Path | dict) -> ManipulatorSpec:
     try:
         return ManipulatorSpec.model_validate(data)
     except ValidationError as exc:
-        raise SpecError(name, format_validation_error(exc, data)) from exc
+        raise SpecError(name, format_validation_error(exc)) from exc
