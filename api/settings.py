@@ -19,6 +19,8 @@ RELOCATE_MAX_ELEMENTS      400                          finite elements of a sys
 RELOCATE_MAX_TASK_WORKERS  number of CPUs               joblib workers of one job
 RELOCATE_EVENTS_MAX_SECONDS 300                         longest event stream (then a
                                                         ``timeout`` event; reconnect)
+RELOCATE_MAX_CRASHES       3                            attempts a job may crash the
+                                                        server in; then it ends failed
 =========================  ===========================  ==============================
 """
 
@@ -31,6 +33,7 @@ from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from relocate.jobs.models import JobRequest
+from relocate.jobs.store import DEFAULT_MAX_CRASHES
 from relocate.systems import ManipulatorSpec, preset
 
 __all__ = ["Settings", "LimitExceeded", "DEFAULT_DB"]
@@ -68,6 +71,9 @@ class Settings(BaseSettings):
     max_task_workers: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)
     events_max_seconds: float = Field(300.0, gt=0, description="longest event stream; "
                                       "the client reconnects after its 'timeout' event")
+    max_crashes: int = Field(DEFAULT_MAX_CRASHES, ge=1, le=1000, description="a job "
+                             "during which the server died this many times ends failed "
+                             "(a poison job) instead of being run again")
     title: str = "relocate"
 
     @field_validator("token", mode="before")
@@ -93,19 +99,21 @@ class Settings(BaseSettings):
 
     def check_job(self, request: JobRequest) -> None:
         """Raise LimitExceeded (answered with 422 and the limit) for a job beyond the
-        limits: particles x iterations, particles, joblib workers, modes, elements,
-        horizon. An unknown preset is left to the task's validation."""
+        limits that apply to its kind: the swarm's (particles x iterations, particles,
+        joblib workers) for ``optimize`` only, the system's (modes, elements, horizon)
+        for every kind. An unknown preset is left to the task's validation."""
         o = request.options
-        if o.particles > self.max_particles:
-            raise LimitExceeded("options.particles", f"{o.particles} particles exceed the "
-                                f"limit of {self.max_particles}")
-        if request.evaluations > self.max_evaluations:
-            raise LimitExceeded(
-                "options", f"particles x iterations = {o.particles} x {o.iterations} = "
-                f"{request.evaluations} exceeds the limit of {self.max_evaluations}")
-        if o.workers > self.max_task_workers:
-            raise LimitExceeded("options.workers", f"{o.workers} workers exceed the limit "
-                                f"of {self.max_task_workers}")
+        if request.kind == "optimize":
+            if o.particles > self.max_particles:
+                raise LimitExceeded("options.particles", f"{o.particles} particles exceed "
+                                    f"the limit of {self.max_particles}")
+            if request.evaluations > self.max_evaluations:
+                raise LimitExceeded(
+                    "options", f"particles x iterations = {o.particles} x {o.iterations} "
+                    f"= {request.evaluations} exceeds the limit of {self.max_evaluations}")
+            if o.workers > self.max_task_workers:
+                raise LimitExceeded("options.workers", f"{o.workers} workers exceed the "
+                                    f"limit of {self.max_task_workers}")
         if request.modes is not None and request.modes > self.max_modes:
             raise LimitExceeded("modes", f"{request.modes} shape functions per part exceed "
                                 f"the limit of {self.max_modes}")

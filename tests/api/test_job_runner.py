@@ -3,6 +3,7 @@ bounded concurrency, cancellation, failures, graceful stop and resume, the store
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 
@@ -123,8 +124,10 @@ def test_failures_are_recorded_with_their_message(store, small_task):
 
 def test_graceful_stop_requeues_and_the_next_runner_resumes(tmp_path, small_task):
     """A stop in the middle of a job puts it back in the queue; a new runner on the same
-    database resumes it from its checkpoint and ends with the result of an uninterrupted
-    run with the same seed."""
+    database resumes it from its checkpoint: it computes only the iterations after the
+    checkpoint (each of the 12 is computed exactly once over both runners, which a
+    restart from scratch would not do) and ends with the result of an uninterrupted run
+    with the same seed."""
     store = JobStore(tmp_path / "a" / "jobs.db")
     runner = Runner(store, concurrency=1, task=small_task, poll=0.05)
     runner.start()
@@ -134,6 +137,9 @@ def test_graceful_stop_requeues_and_the_next_runner_resumes(tmp_path, small_task
     runner.stop()
     info = store.get(job.id)
     assert info.status == JobStatus.queued and 4 <= info.progress.iteration < 12
+    computed = store.folder(job.id) / "computed.txt"
+    stopped_at = len(computed.read_text().split())
+    assert stopped_at == info.progress.iteration
     store.close()
 
     store = JobStore(tmp_path / "a" / "jobs.db")
@@ -145,6 +151,7 @@ def test_graceful_stop_requeues_and_the_next_runner_resumes(tmp_path, small_task
         runner.stop()
     resumed = store.get(job.id)
     assert resumed.status == JobStatus.succeeded and resumed.attempts == 2
+    assert computed.read_text().split() == [str(k) for k in range(1, 13)]
     reference = small_task(request(iterations=12, delay=0.0), _mk(tmp_path / "ref"))
     assert store.result(job.id) == reference
     store.close()
@@ -192,3 +199,16 @@ def test_a_second_runner_on_the_same_store_is_refused(store, tmp_path):
     again = Runner(store, concurrency=0)  # the lock is released by stop()
     again.start()
     again.stop()
+
+
+@pytest.mark.slow
+def test_results_name_artifacts_relative_to_the_job_folder(real_tasks, tmp_path):
+    """A parallel inversion's result names its files by their names in the job's folder;
+    no string of the result carries the server's path (it did, absolute, before)."""
+    workdir = tmp_path / "job"
+    result = real_tasks.run_task({"kind": "invert", "system": "parallel",
+                                  "output": "rigid", "method": "classical"}, workdir)
+    assert result["status"] == "ok"
+    assert result["artifacts"] == ["inversion.csv", "error.png"]
+    assert all((workdir / name).is_file() for name in result["artifacts"])
+    assert str(tmp_path) not in json.dumps(result)
