@@ -19,10 +19,11 @@ import numpy as np
 
 from .inversion.classical import classical_inversion
 from .inversion.stable import STABLE_TOL, stable_inversion
+from .kinematics import KinematicTrajectory
 from .outputs import geometric_gamma
 from .simulation.tree import PID_BANDWIDTH_HZ, SIM_RTOL, simulate
 from .systems import resolve
-from .trajectory import OutputTrajectory, StraightLine, serial_output_trajectory
+from .trajectory import PathTrajectory, StraightLine
 from .zero_dynamics import analyze
 
 __all__ = ["Case", "CASES", "register_case", "get_case", "run_case", "scaled_path",
@@ -131,7 +132,7 @@ register_case("S3", _optimized, "classical", output="Gamma from PSO, +/-20 % (10
               "inversion", paper="minimum phase; about 0.28 mm")
 
 
-def scaled_path(trajectory: OutputTrajectory, scale: float) -> OutputTrajectory:
+def scaled_path(trajectory: PathTrajectory, scale: float) -> PathTrajectory:
     """The trajectory along the first ``scale`` of its straight path (same start, timing
     and horizon)."""
     if scale == 1.0:
@@ -176,7 +177,7 @@ def run_case(name: str, system="serial", modes: int | None = None,
     case = get_case(name)
     spec = resolve(system, modes=modes, reduction=reduction)
     sysm = spec.build()
-    traj = scaled_path(serial_output_trajectory(sysm, spec), case.path_scale)
+    traj = scaled_path(KinematicTrajectory.from_spec(spec, sysm), case.path_scale)
     G = np.asarray(case.gamma(sysm, traj), float)
     zd = analyze(sysm, G, [traj.rest("start"), traj.rest("end")])
     T = traj.horizon
@@ -295,7 +296,7 @@ def run_inversion_request(request: dict, workdir) -> dict:
     from pathlib import Path
 
     from .report import plot_errors, to_jsonable, write_csv
-    from .simulation.tree import path_errors
+    from .simulation import path_errors
 
     t0 = time.perf_counter()
     workdir = Path(workdir)
@@ -306,7 +307,7 @@ def run_inversion_request(request: dict, workdir) -> dict:
     spec = resolve(request.get("system", "serial"), modes=request.get("modes"),
                    reduction=request.get("reduction"))
     system = spec.build()
-    traj = serial_output_trajectory(system, spec)
+    traj = KinematicTrajectory.from_spec(spec, system)
     G, label = _request_gamma(request.get("output", "geometric"), system)
     dt = float(request.get("grid_dt", 1e-3))
     T = traj.horizon

@@ -25,10 +25,10 @@ import numpy as np
 import scipy.linalg
 
 from .inversion.normal_form import decoupling_matrix
+from .kinematics import start_configuration as kinematic_start
 from .model import ElasticPart, FlexibleMultibodySystem, RigidPart
 from .outputs import geometric_gamma
 from .systems import ManipulatorSpec, resolve
-from .trajectory import serial_output_trajectory, two_link_fk
 
 __all__ = [
     "start_configuration",
@@ -78,12 +78,13 @@ def start_configuration(system: FlexibleMultibodySystem, spec: ManipulatorSpec):
     Returns
     -------
     q0 : ndarray (f,)
-        ``q_r = y_d(0)`` from the rigid inverse kinematics of Eq. (10) (so that the
+        ``q_r`` from the rigid inverse kinematics of the model's own end-effector
+        (relocate.kinematics.start_configuration: Newton on Eq. (10)'s equations, so the
         output of Eq. (16) is ``y = q_r`` with ``q_e = 0``), ``q_e = 0``.
     info : dict
         ``q_r`` (rad), ``source`` (how ``q_r`` was found), and, for a trajectory start,
-        ``trajectory_start`` (m) and the model's end-effector there, ``end_effector``
-        (m); they differ if the spec's joint-angle convention is not that of Eq. (10).
+        ``trajectory_start`` (m) and the model's end-effector there, ``end_effector`` and
+        ``rigid_end_effector`` (m; equal to the start to Newton's tolerance).
 
     Raises
     ------
@@ -91,24 +92,23 @@ def start_configuration(system: FlexibleMultibodySystem, spec: ManipulatorSpec):
 
     Notes
     -----
-    Without a trajectory, or for a system that is not a two-arm serial chain (Eq. (10)
-    does not apply), ``q_r = 0``.
+    Without a trajectory, or for a system whose joints the end-effector does not fix
+    (not two joint coordinates), ``q_r = 0``.
     """
     q0 = np.zeros(system.f)
-    try:
-        traj = serial_output_trajectory(system, spec)
-    except ValueError as exc:
+    if spec.trajectory is None or system.n_r != 2:
+        why = "no trajectory" if spec.trajectory is None else f"{system.n_r} joint coordinates"
         return q0, {"q_r": q0[: system.n_r].tolist(),
-                    "source": f"zero joint coordinates ({exc})"}
-    y0 = traj.rest("start")
-    q0[: system.n_r] = y0
+                    "source": f"zero joint coordinates ({why})"}
+    start = tuple(spec.trajectory.start)
+    q0 = kinematic_start(system, start)
     r_model = system.point(q0).r
     return q0, {
-        "q_r": y0.tolist(),
-        "source": "rigid inverse kinematics, Eq. (10), of the trajectory start at t = 0",
-        "trajectory_start": [float(x) for x in traj.end_effector(0.0)[0]],
+        "q_r": q0[: system.n_r].tolist(),
+        "source": "rigid inverse kinematics (Newton) of the trajectory start at t = 0",
+        "trajectory_start": [float(x) for x in start],
         "end_effector": [float(x) for x in r_model],
-        "rigid_end_effector": [float(x) for x in two_link_fk(y0, traj.l1, traj.l2)],
+        "rigid_end_effector": [float(x) for x in system.point_position(q0)],
     }
 
 

@@ -60,8 +60,8 @@ from .inversion.linearization import (
 from .inversion.minimal import MinimalCoordinates, parallel_minimal
 from .inversion.servo_setup import linear_servo
 from .inversion.servo_stable import BVP_TOL, INVERSE_DT, servo_stable_inversion
+from .kinematics import desired_trajectories
 from .outputs import parallel_gamma, read_output_file
-from .parallel import parallel_trajectories
 from .relocation.weights import ServoFamily
 from .simulation.loops import (
     SIM_ATOL,
@@ -161,7 +161,7 @@ class ParallelProblem:
             raise ValueError(f"system {spec.name!r} has no kinematic loop (not a parallel "
                              "manipulator)")
         system = spec.build()
-        traj, rigid = parallel_trajectories(spec)
+        traj, rigid = desired_trajectories(spec)[::-1]
         return cls(spec, system, parallel_minimal(system), traj, rigid, frame,
                    ServoFamily(system, traj, frame))
 
@@ -655,7 +655,7 @@ def run_parallel_inversion(output, method: str = "classical", approach: str | No
     inversion is a summary with its status, not an exception.
     """
     from .report import plot_errors, write_csv, write_json
-    from .simulation.loops import path_errors
+    from .simulation import path_errors
 
     t0 = time.perf_counter()
     pb = ParallelProblem.build(spec)
@@ -673,7 +673,7 @@ def run_parallel_inversion(output, method: str = "classical", approach: str | No
                 e, what = (sim.e_ip, sim.e_op, sim.e_abs), "verification simulation"
             else:
                 e = path_errors(inv.r_d, inv.r_ee, pb.trajectory.path.direction)
-                e, what = (e[1], e[2], e[0]), "inverse model"
+                what = "inverse model"
             plot_errors(inv.t, *e, plot_path,
                         f"{pb.spec.name}, {inv.approach}, {inv.method}: {what}")
             artifacts.append(str(plot_path))

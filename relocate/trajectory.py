@@ -1,5 +1,7 @@
-"""Desired trajectories: the ninth-order rest-to-rest polynomial, straight-line paths and
-the rigid inverse kinematics of Eq. (10) that gives the output trajectory y_d.
+"""Desired end-effector motion: the ninth-order rest-to-rest polynomial and straight-line
+paths along it (REFERENCE.md, the test trajectories). The output trajectory y_d that the
+inverse models track comes from these by the rigid inverse kinematics
+(relocate.kinematics).
 
 All functions take arrays of times and are vectorised; derivatives are analytic.
 """
@@ -15,11 +17,7 @@ __all__ = [
     "rest_to_rest",
     "StraightLine",
     "WorkspaceError",
-    "two_link_ik",
-    "two_link_fk",
-    "OutputTrajectory",
     "PathTrajectory",
-    "serial_output_trajectory",
 ]
 
 # s(tau) = 126 tau^5 - 420 tau^6 + 540 tau^7 - 315 tau^8 + 70 tau^9
@@ -115,79 +113,6 @@ class WorkspaceError(ValueError):
             f"t = {self.t:.6g} s is outside the workspace: {reason}")
 
 
-def two_link_fk(y, l1: float, l2: float):
-    """Eq. (10): r(y) = [l1 sin y1 + l2 sin(y1 + y2), -l1 cos y1 - l2 cos(y1 + y2)]."""
-    y = np.asarray(y, dtype=float)
-    y1, y12 = y[..., 0], y[..., 0] + y[..., 1]
-    return np.stack([l1 * np.sin(y1) + l2 * np.sin(y12), -l1 * np.cos(y1) - l2 * np.cos(y12)],
-                    axis=-1)
-
-
-def two_link_ik(t, r, rd, rdd, l1: float, l2: float, branch: str = "positive",
-                margin: float = 1e-6):
-    """Rigid inverse kinematics of Eq. (10) with analytic derivatives.
-
-    Parameters
-    ----------
-    t : times (T,) (only for error messages)
-    r, rd, rdd : end-effector position, velocity, acceleration (T, 2)
-    l1, l2 : link lengths (m)
-    branch : ``positive`` for 0 < y2 < pi (the paper's), ``negative`` for -pi < y2 < 0
-    margin : smallest |sin y2| accepted (a singular configuration is an error)
-
-    Returns
-    -------
-    y, yd, ydd : (T, 2) output trajectory and its first two derivatives
-
-    Raises
-    ------
-    WorkspaceError naming the first time and point out of reach.
-    """
-    t = np.atleast_1d(np.asarray(t, float))
-    r, rd, rdd = (np.ascontiguousarray(np.atleast_2d(np.asarray(a, float)))
-                  for a in (r, rd, rdd))
-    sgn = 1.0 if branch == "positive" else -1.0
-    y, yd, ydd, bad = _two_link_ik(r, rd, rdd, float(l1), float(l2), sgn, float(margin))
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        dist = np.hypot(*r[i])
-        raise WorkspaceError(
-            t[i], r[i], f"distance {dist:.6g} m from joint 1 not within the reach "
-            f"[{abs(l1 - l2):.6g}, {l1 + l2:.6g}] m (or too close to a singular pose)")
-    return y, yd, ydd
-
-
-@numba.njit(cache=True)
-def _two_link_ik(r, rd, rdd, l1, l2, sgn, margin):  # pragma: no cover - compiled
-    """The closed-form two-link inverse kinematics per point (see two_link_ik):
-    r = l1 e(y1) + l2 e(y1 + y2) with e(a) = [sin a, -cos a], then rd = J yd and
-    rdd = J ydd + Jdot yd solved by Cramer's rule."""
-    n = r.shape[0]
-    y, yd, ydd = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
-    bad = np.zeros(n, dtype=np.bool_)
-    for i in range(n):
-        c2 = (r[i, 0] ** 2 + r[i, 1] ** 2 - l1**2 - l2**2) / (2.0 * l1 * l2)
-        if abs(c2) > 1.0 - margin:
-            bad[i] = True
-            continue
-        y2 = sgn * np.arccos(c2)
-        y1 = np.arctan2(r[i, 0], -r[i, 1]) - np.arctan2(l2 * np.sin(y2), l1 + l2 * np.cos(y2))
-        c1, s1, c12, s12 = np.cos(y1), np.sin(y1), np.cos(y1 + y2), np.sin(y1 + y2)
-        J00, J01 = l1 * c1 + l2 * c12, l2 * c12
-        J10, J11 = l1 * s1 + l2 * s12, l2 * s12
-        det = J00 * J11 - J01 * J10
-        v0 = (J11 * rd[i, 0] - J01 * rd[i, 1]) / det
-        v1 = (J00 * rd[i, 1] - J10 * rd[i, 0]) / det
-        w12 = v0 + v1
-        b0 = rdd[i, 0] - (-l1 * s1 * v0**2 - l2 * s12 * w12**2)
-        b1 = rdd[i, 1] - (l1 * c1 * v0**2 + l2 * c12 * w12**2)
-        y[i, 0], y[i, 1] = y1, y2
-        yd[i, 0], yd[i, 1] = v0, v1
-        ydd[i, 0] = (J11 * b0 - J01 * b1) / det
-        ydd[i, 1] = (J00 * b1 - J10 * b0) / det
-    return y, yd, ydd, bad
-
-
 class PathTrajectory:
     """What every desired trajectory defined along a ``path`` (StraightLine) on
     ``[0, horizon]`` shares: the desired end-effector point, the motion's start and end
@@ -209,39 +134,3 @@ class PathTrajectory:
         """The output y at the start or end rest configuration."""
         t = 0.0 if where == "start" else self.horizon
         return self(np.array([t]))[0][0]
-
-
-@dataclass(frozen=True)
-class OutputTrajectory(PathTrajectory):
-    """A desired output trajectory y_d(t) defined through an end-effector path and a rigid
-    inverse kinematics. ``__call__(t)`` returns ``(y, yd, ydd)`` each (T, m);
-    ``end_effector(t)`` returns the desired point r_d (T, 2)."""
-
-    path: StraightLine
-    l1: float
-    l2: float
-    horizon: float = 1.6
-    branch: str = "positive"
-
-    def __call__(self, t):
-        t = np.atleast_1d(np.asarray(t, float))
-        r, rd, rdd = self.path(t)
-        return two_link_ik(t, r, rd, rdd, self.l1, self.l2, self.branch)
-
-
-def serial_output_trajectory(system, spec) -> OutputTrajectory:
-    """y_d for a two-arm serial manipulator: the spec's straight path through Eq. (10),
-    with link lengths from joint 1 to joint 2 and from joint 2 to the end-effector."""
-    from .outputs import serial_chain
-
-    chain = serial_chain(system)
-    if len(chain) != 2:
-        raise ValueError("Eq. (10) is the kinematics of a two-arm manipulator; this system "
-                         f"has {len(chain)} arms in its chain")
-    if spec.trajectory is None:
-        raise ValueError(f"the spec {spec.name!r} has no trajectory")
-    l1 = system.joints[chain[1]].at[0]
-    l2 = system.points["end_effector"].x
-    tr = spec.trajectory
-    path = StraightLine(tuple(tr.start), tuple(tr.end), tr.t0, tr.tf)
-    return OutputTrajectory(path, l1, l2, horizon=tr.horizon)

@@ -44,9 +44,9 @@ def serial(serial_spec):
 @pytest.fixture(scope="session")
 def trajectory(serial, serial_spec):
     """The serial preset's test trajectory y_d (Eq. (10) on the straight path)."""
-    from relocate.trajectory import serial_output_trajectory
+    from relocate.kinematics import KinematicTrajectory
 
-    return serial_output_trajectory(serial, serial_spec)
+    return KinematicTrajectory.from_spec(serial_spec, serial)
 
 
 @pytest.fixture(scope="session")

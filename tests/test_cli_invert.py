@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from relocate.cli import main
+from relocate.kinematics import KinematicTrajectory
 from relocate.outputs import geometric_gamma
-from relocate.trajectory import serial_output_trajectory
 
 HEAD = ["t", "T1", "T2", "alpha", "beta", "alpha_dot", "beta_dot", "x_d", "y_d"]
 
@@ -85,7 +85,7 @@ def test_gamma_file_of_the_wrong_shape(tmp_path, capsys):
 
 def test_singular_decoupling_output(tmp_path, serial, serial_spec, capsys):
     # first row of H M^-1 B = P_rr + Gamma P_er (P = M^-1) made zero at the start
-    tr = serial_output_trajectory(serial, serial_spec)
+    tr = KinematicTrajectory.from_spec(serial_spec, serial)
     P = np.linalg.inv(serial.mass_matrix(np.r_[tr.rest("start"), np.zeros(4)][None])[0])
     G = geometric_gamma(serial)
     G[0] = -P[0, :2] @ np.linalg.solve(P[2:, :2].T @ P[2:, :2], P[2:, :2].T)

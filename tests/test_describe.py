@@ -24,9 +24,9 @@ from relocate.describe import (
     locked_frequencies,
     start_configuration,
 )
+from relocate.kinematics import two_link_fk
 from relocate.outputs import geometric_gamma
 from relocate.systems import load_spec, resolve
-from relocate.trajectory import two_link_fk
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "two_link.yaml"
 GAMMA_PAPER = np.array([[25.779, 47.552, 0.0, 0.0], [13.500, 88.897, 32.316, 39.470]])

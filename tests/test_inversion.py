@@ -17,9 +17,10 @@ from relocate.inversion.normal_form import (
     inverse_model,
 )
 from relocate.inversion.stable import stable_inversion
+from relocate.kinematics import KinematicTrajectory
 from relocate.outputs import geometric_gamma
 from relocate.systems import load_spec
-from relocate.trajectory import WorkspaceError, serial_output_trajectory
+from relocate.trajectory import WorkspaceError
 from relocate.zero_dynamics import analyze
 
 
@@ -79,11 +80,11 @@ def test_trajectory_leaving_the_workspace_is_a_clear_error(serial_dict):
     data["trajectory"]["end"] = [0.70, -0.45]  # |r| = 0.83 m > l1 + l2 = 0.6385 m
     spec = load_spec(data)
     system = spec.build()
-    tr = serial_output_trajectory(system, spec)
-    with pytest.raises(WorkspaceError, match="outside the workspace"):
-        stable_inversion(system, np.zeros((2, 4)), tr)
-    with pytest.raises(WorkspaceError, match=r"t = 0\.\d+ s"):
-        tr(np.linspace(0.0, tr.horizon, 161))
+    # the rigid inverse kinematics runs along the path when the trajectory is built, so
+    # the point out of reach is reported there, with its time (inside the motion)
+    with pytest.raises(WorkspaceError, match=r"outside the workspace.*") as err:
+        KinematicTrajectory.from_spec(spec, system)
+    assert 0.2 < err.value.t < 1.2
 
 
 def test_s1_is_minimum_phase_with_centimetre_errors(serial, trajectory, s1):

@@ -20,12 +20,13 @@ from relocate.kinematics import (
     KinematicTrajectory,
     RigidKinematics,
     chain_coordinates,
+    long_arm_ik,
     start_configuration,
+    two_link_ik,
 )
-from relocate.parallel import long_arm_ik
 from relocate.systems import load_spec, preset
 from relocate.systems.parallel import rigid_closure
-from relocate.trajectory import StraightLine, WorkspaceError, two_link_ik
+from relocate.trajectory import StraightLine, WorkspaceError
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from relocate.kinematics import two_link_fk
 from relocate.model import ElasticPart, MarkedPoint, RigidPart
 from relocate.outputs import geometric_gamma
 from relocate.systems import load_spec
-from relocate.trajectory import two_link_fk
 
 #: Gauss-Legendre points per element for the independent kinetic energy (the model's own
 #: quadrature uses 4).

@@ -17,11 +17,11 @@ import pytest
 from relocate.inversion.linearization import rest_configurations, servo_zero_dynamics_matrix
 from relocate.inversion.minimal import MinimalCoordinates, parallel_minimal
 from relocate.inversion.servo_setup import parallel_servo
+from relocate.kinematics import desired_trajectories, long_arm_fk, long_arm_ik, start_configuration
 from relocate.model.constraints import ConstrainedSystem, SingularConstraintError
-from relocate.parallel import long_arm_fk, long_arm_ik, parallel_trajectories
 from relocate.simulation.loops import Feedforward, simulate_parallel
 from relocate.systems import SpecError, load_spec, preset
-from relocate.systems.parallel import initial_configuration
+from relocate.systems.parallel import L_LONG
 from relocate.zero_dynamics import servo_zero_dynamics
 
 #: tolerances of the forward integrations in these tests (the library defaults are
@@ -43,7 +43,7 @@ def par(spec):
 
 @pytest.fixture(scope="module")
 def trajs(spec):
-    return parallel_trajectories(spec)
+    return desired_trajectories(spec)[::-1]
 
 
 @pytest.fixture(scope="module")
@@ -248,13 +248,18 @@ def test_long_arm_inverse_kinematics(trajs):
     traj = trajs[0]
     t = np.linspace(0.0, 1.6, 401)
     r, rd, rdd = traj(t)
-    qr, qrd, qrdd = long_arm_ik(t, r, rd, rdd)
-    np.testing.assert_allclose(long_arm_fk(qr[:, 0], qr[:, 1]), r, atol=1e-14)
+    qr, qrd, qrdd = long_arm_ik(t, r, rd, rdd, L_LONG)
+    np.testing.assert_allclose(long_arm_fk(qr[:, 0], qr[:, 1], L_LONG), r, atol=1e-14)
     np.testing.assert_allclose(qr[0], [0.0, np.radians(60.0)], atol=1e-12)
     np.testing.assert_allclose(np.gradient(qr, t, axis=0)[1:-1], qrd[1:-1], atol=2e-4)
     np.testing.assert_allclose(np.gradient(qrd, t, axis=0)[1:-1], qrdd[1:-1], atol=5e-3)
-    # the Eq. (34) target is the same inverse kinematics
-    np.testing.assert_allclose(trajs[1](t)[0], qr, atol=0)
+    # the Eq. (34) target is the same inverse kinematics, by Newton on the model's own
+    # end-effector and loop (relocate.kinematics) interpolated between 1 ms nodes:
+    # measured 7e-14 in y, 2e-11 and 5e-9 of the peaks in yd, ydd (tests/test_kinematics)
+    y, yd, ydd = trajs[1](t)
+    np.testing.assert_allclose(y, qr, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(yd, qrd, rtol=0, atol=1e-10 * np.abs(qrd).max())
+    np.testing.assert_allclose(ydd, qrdd, rtol=0, atol=2e-8 * np.abs(qrdd).max())
 
 
 # -------------------------------------------------------------- zero dynamics
@@ -369,3 +374,9 @@ def test_servo_constraints_and_coordinate_transformation_agree(par, trajs, rng):
     zd_s = servo_zero_dynamics(inv, outputs=[traj.rest("start")])
     np.testing.assert_allclose(np.sort_complex(zd_t.eigenvalues[0]),
                                np.sort_complex(zd_s.eigenvalues[0]), rtol=1e-7)
+
+
+def initial_configuration(par):
+    """The preset's start: the rigid configuration with the end-effector at the test
+    path's start (relocate.kinematics.start_configuration)."""
+    return start_configuration(par, preset("parallel").trajectory.start)

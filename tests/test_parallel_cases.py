@@ -24,6 +24,7 @@ from readme_tables import README, assert_printed, numbers, table_after
 
 from relocate.cli import main
 from relocate.inversion.normal_form import inverse_model
+from relocate.kinematics import start_configuration
 from relocate.parallel_cases import (
     CSV_HEAD,
     PARALLEL_CASES,
@@ -36,7 +37,6 @@ from relocate.parallel_cases import (
 from relocate.relocation.criterion import DEFAULT_COST, REASONS
 from relocate.relocation.weights import WeightsObjective, evaluate_weights
 from relocate.systems import preset
-from relocate.systems.parallel import initial_configuration
 from relocate.tasks import build_problem, run_task, validate_request
 from relocate.zero_dynamics import analyze, servo_zero_dynamics
 
@@ -263,7 +263,7 @@ def test_geometric_gamma_includes_the_chord_rotation(problem):
     # joint with respect to q_e, by central differences of the full deformed kinematics
     # (step 1e-6 in mass-normalised units; truncation ~1e-12, rounding ~1e-10 rad/unit)
     tree = problem.system.tree
-    q0 = initial_configuration(problem.system)
+    q0 = start_configuration(problem.system, problem.spec.trajectory.start)
 
     def direction(q):
         R = tree.frame(q, body=out.body)[0]

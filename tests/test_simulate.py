@@ -9,7 +9,8 @@ import pytest
 from relocate.inversion.classical import classical_inversion
 from relocate.inversion.stable import stable_inversion
 from relocate.outputs import geometric_gamma
-from relocate.simulation.tree import path_errors, pid_gains, simulate
+from relocate.simulation import path_errors
+from relocate.simulation.tree import pid_gains, simulate
 
 
 @pytest.fixture(scope="module")

@@ -22,10 +22,10 @@ from relocate.inversion.classical import classical_inversion
 from relocate.inversion.linearization import zero_dynamics_matrix
 from relocate.inversion.normal_form import decoupling_matrix, inverse_model
 from relocate.inversion.stable import stable_inversion
+from relocate.kinematics import KinematicTrajectory
 from relocate.outputs import geometric_gamma
 from relocate.simulation.tree import simulate
 from relocate.systems import resolve
-from relocate.trajectory import serial_output_trajectory
 from relocate.zero_dynamics import analyze
 
 
@@ -229,7 +229,7 @@ def test_failed_solves_say_why(serial, trajectory, short):
 def test_s2_with_three_modes_and_the_arm_reduction(options):
     spec = resolve("serial", **options)
     system = spec.build()
-    tr = serial_output_trajectory(system, spec)
+    tr = KinematicTrajectory.from_spec(spec, system)
     G = geometric_gamma(system)
     assert analyze(system, G, [tr.rest("start"), tr.rest("end")]).verdict == \
         "non_minimum_phase"

@@ -8,14 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from relocate.trajectory import (
-    StraightLine,
-    WorkspaceError,
-    rest_to_rest,
-    serial_output_trajectory,
-    two_link_fk,
-    two_link_ik,
-)
+from relocate.kinematics import KinematicTrajectory, two_link_fk, two_link_ik
+from relocate.trajectory import StraightLine, WorkspaceError, rest_to_rest
 
 L1, L2 = 0.351, 0.2875
 #: REFERENCE.md sec. 1: s(tau) = 126 tau^5 - 420 tau^6 + 540 tau^7 - 315 tau^8 + 70 tau^9
@@ -100,8 +94,7 @@ def test_inverse_kinematics_round_trips_through_forward_kinematics(branch, rng):
 
 
 def test_output_trajectory_derivatives_match_finite_differences(serial, serial_spec):
-    traj = serial_output_trajectory(serial, serial_spec)
-    assert (traj.l1, traj.l2) == pytest.approx((L1, L2))
+    traj = KinematicTrajectory.from_spec(serial_spec, serial)
     t = np.linspace(0.0, 1.6, 81)
     y, yd, ydd = traj(t)
     np.testing.assert_allclose(two_link_fk(y, L1, L2), traj.end_effector(t), atol=1e-13)

@@ -239,15 +239,15 @@ def _recompute(request: dict[str, Any], result: dict[str, Any]) -> tuple[dict, s
 
     objective, _, _, _ = build_problem(request)
     if hasattr(objective, "optimize_result"):  # weights of a closed-loop system
-        from relocate.inversion.servo import parallel_servo
-        from relocate.simulate_parallel import path_errors
+        from relocate.inversion.servo_setup import parallel_servo
+        from relocate.simulation import path_errors
 
         w = np.asarray(result["best_parameters"], float)
         r = parallel_servo(objective.system, objective.trajectory, w,
                            frame=objective.frame).classical()
         if not r.ok:
             raise ErrorsUnavailable("the inverse model of the best weights did not solve")
-        e_abs, e_ip, e_op = path_errors(r.r_d, r.r_ee, objective.trajectory.path.direction)
+        e_ip, e_op, e_abs = path_errors(r.r_d, r.r_ee, objective.trajectory.path.direction)
         t = r.t
         source = "inverse model of the best weights (servo-constraints, classical)"
     else:

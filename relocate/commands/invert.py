@@ -13,11 +13,12 @@ from ..cases import inversion_columns
 from ..inversion.classical import classical_inversion
 from ..inversion.normal_form import check_gamma
 from ..inversion.stable import STABLE_TOL, stable_inversion
+from ..kinematics import KinematicTrajectory
 from ..outputs import geometric_gamma, read_output_file
 from ..report import plot_errors, write_csv, write_json
-from ..simulation.tree import PID_BANDWIDTH_HZ, path_errors, simulate
+from ..simulation import path_errors
+from ..simulation.tree import PID_BANDWIDTH_HZ, simulate
 from ..systems import resolve
-from ..trajectory import serial_output_trajectory
 from ..zero_dynamics import analyze
 from ._args import positive_int
 
@@ -108,7 +109,7 @@ def run(args) -> int:
     if args.approach is not None:
         raise ValueError("--approach applies to systems with a kinematic loop (parallel)")
     system = spec.build()
-    trajectory = serial_output_trajectory(system, spec)
+    trajectory = KinematicTrajectory.from_spec(spec, system)
     G, label = load_gamma(args.output, system)
     if args.dt <= 0 or args.tol <= 0:
         raise ValueError("--dt and --tol must be positive")

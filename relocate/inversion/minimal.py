@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kinematics.closed_forms import deformed_closure
 from ..model.constraints import ASSEMBLY_TOL, COND_MAX, ConstrainedSystem
 from ..model.system import MarkedPoint, PointKinematics
 
@@ -224,10 +225,8 @@ class MinimalCoordinates:
 def parallel_minimal(system: ConstrainedSystem, **kwargs) -> MinimalCoordinates:
     """Minimal form of the parallel manipulator with q_i = [s1, alpha, q_e] and
     q_d = [s2, beta]; the Newton iterations start from the closed-form closure of the
-    deformed arms (relocate.parallel.deformed_closure), which also fixes the branch
+    deformed arms (relocate.kinematics.deformed_closure), which also fixes the branch
     beta in (90, 180) deg."""
-    from ..parallel import deformed_closure
-
     tree = system.tree
     lp = system.loops[0]
     long_b, short_b = lp.b.body, lp.a.body

@@ -100,7 +100,7 @@ class ServoConstraintInversion:
     system : ConstrainedSystem (M, k, g, B of the cut tree and the loop constraints)
     output : WeightedOutput of Eq. (57)
     trajectory : y_d(t): ``trajectory(t) -> (y, yd, ydd)`` each (T, m)
-        (relocate.parallel.EndEffectorTrajectory)
+        (relocate.kinematics.EndEffectorTrajectory)
     driven : indices of the rigid coordinates found algebraically (default: all joint
         coordinates; their number must be m + n_c)
     guess : optional ``guess(q, y_d) -> q_driven`` (B, n): starting point of the Newton

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kinematics.closed_forms import deformed_closure
 from ..model.constraints import ConstrainedSystem
 from ..outputs.weighted import LinearServoOutput, WeightedOutput
-from ..parallel import deformed_closure
 from .servo import ServoConstraintInversion
 
 __all__ = ["closed_form_start", "parallel_servo", "linear_servo"]
@@ -30,8 +30,6 @@ def closed_form_start(system: ConstrainedSystem, trajectory):
     ``guess(q (B, f), r_d (B, 2)) -> [s1, s2, alpha, beta] (B, 4)``. The loop's shape data
     are computed once here, so a swarm can make one guess per weight vector cheaply.
     """
-    from ..parallel import deformed_closure
-
     lp = system.loops[0]
     tree = system.tree
     long_b, short_b = lp.b.body, lp.a.body
@@ -82,7 +80,7 @@ def parallel_servo(system: ConstrainedSystem, trajectory, weights=0.0, frame: st
 
 def linear_servo(system, gamma, trajectory) -> ServoConstraintInversion:
     """The servo-constraint inverse model (Eq. (35), (54)) with the output Eq. (34)
-    tracking ``trajectory`` (relocate.parallel.RigidOutputTrajectory: y_d = [s1_d,
+    tracking ``trajectory`` (relocate.kinematics.KinematicTrajectory: y_d = [s1_d,
     alpha_d]). Newton starts from the closed form s1 = y1 - Gamma_1 q_e,
     alpha = y2 - Gamma_2 q_e and the closure of the deformed arms."""
     tree = system.tree

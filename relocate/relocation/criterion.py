@@ -256,11 +256,11 @@ class SerialObjective:
     def __init__(self, spec, parameterization: GammaParameterization | None = None, *,
                  rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
                  max_steps: int = MAX_STEPS, bound: float = DIVERGENCE_BOUND):
-        from ..trajectory import serial_output_trajectory
+        from ..kinematics import KinematicTrajectory
 
         self.spec = spec
         self.system = spec.build()
-        self.trajectory = serial_output_trajectory(self.system, spec)
+        self.trajectory = KinematicTrajectory.from_spec(spec, self.system)
         self.geometric = geometric_gamma(self.system)
         self.parameterization = parameterization or GammaParameterization.relative(
             self.geometric, gamma_mask(self.system), 0.2)

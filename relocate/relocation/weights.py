@@ -130,7 +130,7 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
     Parameters
     ----------
     system : the ConstrainedSystem of the parallel manipulator
-    trajectory : relocate.parallel.EndEffectorTrajectory (y_d = r_d, at rest outside
+    trajectory : relocate.kinematics.EndEffectorTrajectory (y_d = r_d, at rest outside
         [t0, tf])
     weights : (P, n_w) or (n_w,) weights in ``frame``
     frame : ``secant`` (the paper's, default) or ``tangent`` (see WeightedOutput)
@@ -264,14 +264,14 @@ class WeightsObjective:
     def __init__(self, spec, lower=-1.0, upper=1.0, *, frame: str = "secant",
                  rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
                  max_steps: int = MAX_STEPS, bound: float = SERVO_DIVERGENCE_BOUND):
-        from ..parallel import parallel_trajectories
+        from ..kinematics import desired_trajectories
 
         if not spec.loops:
             raise ValueError(f"system {spec.name!r} has no kinematic loop: the weights of "
                              "Eq. (57) are defined for the parallel manipulator")
         self.spec = spec
         self.system = spec.build()
-        self.trajectory, self.rigid_trajectory = parallel_trajectories(spec)
+        self.trajectory, self.rigid_trajectory = desired_trajectories(spec)[::-1]
         self.frame = frame
         self.inverse = parallel_servo(self.system, self.trajectory, 0.0, frame=frame)
         n = self.inverse.output.phi.size
@@ -390,19 +390,19 @@ class WeightsObjective:
               "exact (w = 1)": np.array([complex(*z) for z in fields["eigenvalues_exact"]])}
         report.plot_eigenvalues(ev, workdir / "eigenvalues.png")
         if np.isfinite(res.best_cost) and fields["verdict"] == "minimum_phase":
-            from ..simulation.loops import path_errors
+            from ..simulation import path_errors
 
             inv = parallel_servo(self.system, self.trajectory, w, frame=self.frame)
             r = inv.classical()
             if r.ok:
-                e_abs, e_ip, e_op = path_errors(r.r_d, r.r_ee, self.trajectory.path.direction)
+                e_ip, e_op, e_abs = path_errors(r.r_d, r.r_ee, self.trajectory.path.direction)
                 report.plot_errors(r.t, e_ip, e_op, e_abs, workdir / "error.png",
                                    "inverse model, best weights (servo-constraints, "
                                    "classical inversion)")
         return result
 
 
-def build_weights_problem(spec, request: dict):
+def build_weights_problem(spec, request: dict, frame: str = "secant"):
     """``(objective, lower, upper, meta)`` of an ``optimize`` request for a system with
     kinematic loops (relocate.tasks.build_problem): ``parameters`` must be ``weights``.
 
@@ -416,7 +416,7 @@ def build_weights_problem(spec, request: dict):
         raise ValueError(f"parameters {parameters!r} are not available for system "
                          f"{spec.name!r} (a kinematic loop); use 'weights' (Eq. (57))")
     bounds = request.get("bounds")
-    objective = WeightsObjective(spec)
+    objective = WeightsObjective(spec, frame=frame)
     n = objective.dimensions
     if not bounds:
         lower, upper = -1.0, 1.0

@@ -34,13 +34,13 @@ from scipy.interpolate import CubicSpline
 from ..inversion.classical import TrajectoryResultStatus
 from ..inversion.minimal import MinimalCoordinates, parallel_minimal
 from ..model.constraints import ConstrainedSystem
+from .common import path_errors
 
 __all__ = [
     "CarPID",
     "Feedforward",
     "ParallelSimulation",
     "simulate_parallel",
-    "path_errors",
     "SIM_RTOL",
     "SIM_ATOL",
 ]
@@ -130,18 +130,14 @@ class ParallelSimulation(TrajectoryResultStatus):
     info: dict = field(default_factory=dict)
 
     @property
+    def max_e_abs(self) -> float:
+        """max_t e_abs (m)."""
+        return float(np.max(self.e_abs))
+
+    @property
     def max_constraint_residual(self) -> float:
         """Largest |c| over the trajectory, including the drift before projection (m)."""
         return float(max(np.max(self.residual_position), np.max(self.drift)))
-
-
-def path_errors(r_d, r, direction):
-    """e_abs, e_ip (along ``direction``) and e_op (orthogonal, positive to the left) of
-    e = r_d - r (T, 2)."""
-    e = np.asarray(r_d) - np.asarray(r)
-    d = np.asarray(direction, float) / np.linalg.norm(direction)
-    n = np.array([-d[1], d[0]])
-    return np.linalg.norm(e, axis=1), e @ d, e @ n
 
 
 def _pid(gains, ff, t, s, sd, z):
@@ -262,7 +258,7 @@ def simulate_parallel(system: ConstrainedSystem, feedforward: Feedforward, q0, q
     r_ee = system.tree.point(q, qd, "end_effector").r
     if trajectory is not None:
         r_d = trajectory.end_effector(t_eval)
-        e_abs, e_ip, e_op = path_errors(r_d, r_ee, trajectory.path.direction)
+        e_ip, e_op, e_abs = path_errors(r_d, r_ee, trajectory.path.direction)
     else:
         r_d = np.full_like(r_ee, np.nan)
         e_abs = e_ip = e_op = np.full(len(t_eval), np.nan)

@@ -26,13 +26,13 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
 from ..inversion.normal_form import _input_matrix
+from .common import path_errors
 
 __all__ = [
     "PIDGains",
     "pid_gains",
     "SimulationResult",
     "simulate",
-    "path_errors",
     "SIM_RTOL",
     "PID_BANDWIDTH_HZ",
 ]
@@ -138,17 +138,6 @@ class SimulationResult:
             "feedback_share": self.feedback_share.tolist(),
             **{k: v for k, v in self.info.items() if k != "gains"},
         }
-
-
-def path_errors(r_d, r, direction):
-    """Split e = r_d - r (T, 2) into the component along the unit vector ``direction``
-    (e_ip), the one orthogonal to it (e_op, positive to the left of the path) and
-    e_abs = |e|."""
-    d = np.asarray(direction, float)
-    d = d / np.linalg.norm(d)
-    nrm = np.array([-d[1], d[0]])
-    e = np.asarray(r_d) - np.asarray(r)
-    return e @ d, e @ nrm, np.linalg.norm(e, axis=1)
 
 
 def _path_direction(trajectory):

@@ -46,8 +46,6 @@ __all__ = [
     "ALPHA0",
     "DISPLACEMENT",
     "parallel_spec",
-    "initial_configuration",
-    "rigid_closure",
 ]
 
 #: long arm length (m), end-effector station on the long arm
@@ -150,15 +148,3 @@ def rigid_closure(s1, alpha, x_loop: float = X_LOOP_LONG, l_short: float = L_SHO
     beta = np.pi - np.arcsin(ratio)
     s2 = px - l_short * np.cos(beta)
     return s2, beta
-
-
-def initial_configuration(system=None) -> np.ndarray:
-    """The consistent initial configuration q0 (f,) of the rigid model: s1 = 0,
-    alpha = 60 deg, s2 and beta from the closure (beta = 123.29 deg, s2 = 0.5777 m),
-    q_e = 0. ``system`` (for f) defaults to the preset's."""
-    if system is None:
-        system = parallel_spec().build()
-    s2, beta = rigid_closure(S1_0, ALPHA0)
-    q0 = np.zeros(system.f)
-    q0[:4] = [S1_0, float(s2), ALPHA0, float(beta)]
-    return q0

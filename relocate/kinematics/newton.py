@@ -1,4 +1,4 @@
-"""Rigid inverse kinematics from the spec (issue 12, item 2) and the output trajectory.
+"""Rigid inverse kinematics from the spec by Newton's method.
 
 The rigid model is the flexible one at q_e = 0. Its end-effector point (Eq. (10) for the
 serial arm, Eq. (57) with w = 0 for the parallel machine) and loop closures (Eq. (24))
@@ -10,35 +10,23 @@ preset length enters:
 square for n_r = 2 + n_c (serial: 2 + 0; parallel two-car machine: 4 = 2 + 2). The rates
 follow from J qd_r = [rd ; 0] and J qdd_r = [rdd - a ; -c''] (Eq. (27)). The closed forms
 (two_link_ik; long_arm_ik + rigid_closure) are only starting guesses and test oracles.
-``KinematicTrajectory`` solves once on a time grid and interpolates (quintic Hermite).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from .model import FlexibleMultibodySystem, MarkedPoint
-from .model.constraints import COND_MAX, ConstrainedSystem, points_and_frames
-from .trajectory import PathTrajectory, StraightLine, WorkspaceError, rest_to_rest, two_link_ik
+from ..model import FlexibleMultibodySystem, MarkedPoint
+from ..model.constraints import COND_MAX, ConstrainedSystem, points_and_frames
+from ..trajectory import WorkspaceError
+from .closed_forms import long_arm_ik, rigid_closure, two_link_ik
 
-__all__ = [
-    "RigidKinematics",
-    "KinematicTrajectory",
-    "start_configuration",
-    "chain_coordinates",
-    "NEWTON_TOL",
-    "GRID_DT",
-]
+__all__ = ["RigidKinematics", "start_configuration", "chain_coordinates", "NEWTON_TOL"]
 
 #: Newton tolerance of the rigid inverse kinematics: largest |F| (m) accepted.
 NEWTON_TOL = 1e-13
-#: largest node spacing (s) of KinematicTrajectory. Not finer: the truncation error falls
-#: as h^6 (y), h^4 (ydd), but the nodes' rounding enters ydd as ~60 noise / h^2; on 1 s
-#: motions ydd is best near 2 ms and 4 times worse at 0.5 ms than at 1 ms (measured).
-GRID_DT = 1e-3
 #: largest distance (rad or m) of a continuation's solution from its Taylor prediction:
 #: more is a jump to another branch.
 MAX_JUMP = 0.1
@@ -267,9 +255,6 @@ def _two_link_guess(tree, point, t):
 def _two_car_guess(system, point, t):
     """q_r from long_arm_ik and rigid_closure for two cars on one rail with an arm each,
     the end-effector on one arm and one loop to the other, or None."""
-    from .parallel import long_arm_ik
-    from .systems.parallel import rigid_closure
-
     tree = system.tree
     ee = tree.points["end_effector"]
     js = tree.joints
@@ -342,141 +327,3 @@ def start_configuration(spec_or_system, point, guess=None, t: float = 0.0) -> np
     q = np.zeros(kin.f)
     q[: kin.n_r] = kin.solve(point, np.asarray(guess, float)[: kin.n_r], t=[t])
     return q
-
-
-# ------------------------------------------------------------- output trajectory
-def _hermite_coefficients(h, q, qd, qdd):
-    """Quintic Hermite polynomials between nodes (spacing h) of q, qd, qdd (n + 1, m) in
-    s in [0, 1]: (n, 15, m), the coefficients of s^0..5 of y, s^0..4 of yd, s^0..3 of ydd."""
-    P0, P1 = q[:-1], q[1:]
-    V0, V1 = h * qd[:-1], h * qd[1:]
-    A0, A1 = h**2 * qdd[:-1], h**2 * qdd[1:]
-    D = P1 - P0
-    c3 = 10 * D - 6 * V0 - 4 * V1 - 1.5 * A0 + 0.5 * A1
-    c4 = -15 * D + 8 * V0 + 7 * V1 + 1.5 * A0 - A1
-    c5 = 6 * D - 3 * V0 - 3 * V1 - 0.5 * A0 + 0.5 * A1
-    c = np.stack([P0, V0, 0.5 * A0, c3, c4, c5], axis=1)
-    k = np.arange(6.0)[None, :, None]
-    cd = (k * c)[:, 1:]
-    cdd = (k[:, :5] * cd)[:, 1:]
-    return np.concatenate([c, cd / h, cdd / h**2], axis=1)
-
-
-#: the powers of s of those 15 coefficients, and which of y, yd, ydd each belongs to
-_POWERS = np.concatenate([np.arange(6.0), np.arange(5.0), np.arange(4.0)])
-_ROWS = np.zeros((3, 15))
-_ROWS[0, :6] = _ROWS[1, 6:11] = _ROWS[2, 11:] = 1.0
-
-
-def _path_at(path, t):
-    """r, rd, rdd (T, 2) of the path at the nodes t; a StraightLine by the symmetry
-    s(tau) = 1 - s(1 - tau) for tau > 1/2 (StraightLine's Horner sum loses 7e-14 in s near
-    tau = 1, which the Hermite interpolation would amplify by ~60 / h^2 in ydd)."""
-    if type(path) is not StraightLine:
-        return path(t)
-    T = path.tf - path.t0
-    tau = (t - path.t0) / T
-    late = tau > 0.5
-    s, sd, sdd = rest_to_rest(np.where(late, 1.0 - tau, tau))
-    s = np.where(late, 1.0 - s, s)
-    sdd = np.where(late, -sdd, sdd)
-    d = np.subtract(path.end, path.start)
-    return (np.asarray(path.start, float) + s[:, None] * d, (sd / T)[:, None] * d,
-            (sdd / T**2)[:, None] * d)
-
-
-@dataclass(frozen=True)
-class KinematicTrajectory(PathTrajectory):
-    """The desired output y_d(t) of a built machine by the rigid inverse kinematics
-    along its end-effector path (interface of relocate.trajectory.OutputTrajectory:
-    ``__call__(t) -> (y, yd, ydd)`` each (T, m), ``end_effector``, ``rest``, ``t0``, ``tf``).
-
-    Parameters
-    ----------
-    system : the built model; path : StraightLine, at rest outside [t0, tf]
-    horizon : end of the analysis horizon (s)
-    coordinates : y = q_r[coordinates]; default ``chain_coordinates``: [alpha, beta]
-        (Eq. (10)'s y = q_r + Gamma q_e at q_e = 0) serial, [s1, alpha] (Eq. (34)) parallel
-    guess : (n_r,) guess at the path's start (the branch); default ``start_configuration``'s
-    dt : largest node spacing (s) on [t0, tf]
-
-    Notes
-    -----
-    Newton (``RigidKinematics.along``) runs once on the nodes; between them (q, qd, qdd)
-    are the quintic Hermite interpolant, constant outside [t0, tf]. With dt = 1 ms,
-    against the closed forms on the presets and both examples (tests/test_kinematics.py):
-    y < 7e-14 (the closed forms' own path rounding), yd < 2e-11 and ydd < 5e-9 of their
-    peaks; a call costs ~20 us (1 time) and ~50 us (100). ``dataclasses.replace`` solves
-    again.
-    """
-
-    system: object = field(repr=False, compare=False)
-    path: StraightLine
-    horizon: float = 1.6
-    coordinates: tuple[int, ...] | None = None
-    guess: tuple[float, ...] | None = None
-    dt: float = GRID_DT
-    nodes: tuple = field(init=False, repr=False, compare=False)
-    _coef: np.ndarray = field(init=False, repr=False, compare=False)
-    _ycoef: np.ndarray = field(init=False, repr=False, compare=False)
-    _h: float = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self):
-        kin = RigidKinematics(self.system)
-        coords = (chain_coordinates(self.system) if self.coordinates is None
-                  else tuple(int(i) for i in self.coordinates))
-        if not all(0 <= i < kin.n_r for i in coords):
-            raise ValueError(f"coordinates {coords} outside the {kin.n_r} joint coordinates")
-        object.__setattr__(self, "coordinates", coords)
-        if self.guess is not None:
-            object.__setattr__(self, "guess", tuple(float(x) for x in self.guess))
-        p = self.path
-        q_start = start_configuration(self.system, p.start, self.guess, t=p.t0)
-        n = max(1, math.ceil((p.tf - p.t0) / self.dt - 1e-9))
-        t = np.linspace(p.t0, p.tf, n + 1)
-        q, qd, qdd = kin.along(t, *_path_at(p, t), q_start)
-        h = (p.tf - p.t0) / n
-        object.__setattr__(self, "nodes", (t, q, qd, qdd))
-        object.__setattr__(self, "_h", h)
-        coef = _hermite_coefficients(h, q, qd, qdd)
-        object.__setattr__(self, "_coef", coef)
-        object.__setattr__(self, "_ycoef", np.ascontiguousarray(coef[:, :, coords]))
-
-    @classmethod
-    def from_spec(cls, spec, system=None, coordinates=None, guess=None,
-                  dt: float = GRID_DT) -> KinematicTrajectory:
-        """The trajectory of a spec's straight test path (``spec.trajectory``)."""
-        if spec.trajectory is None:
-            raise ValueError(f"the spec {spec.name!r} has no trajectory")
-        tr = spec.trajectory
-        path = StraightLine(tuple(tr.start), tuple(tr.end), tr.t0, tr.tf)
-        system = spec.build() if system is None else system
-        return cls(system, path, tr.horizon, coordinates, guess, dt)
-
-    def _interpolate(self, t, coef):
-        """(y, yd, ydd) (T, m) of the piecewise polynomials ``coef`` (n, 15, m) at t."""
-        t = np.atleast_1d(np.asarray(t, float))
-        n = coef.shape[0]
-        u = np.clip((t - self.path.t0) * (1.0 / self._h), 0.0, n)
-        i = np.minimum(u.astype(np.intp), n - 1)
-        P = np.power((u - i)[:, None], _POWERS)
-        # at rest outside [t0, tf]: no rates (the polynomials are held at the ends)
-        P[:, 6:] *= ((t > self.path.t0) & (t < self.path.tf))[:, None]
-        out = (P[:, None, :] * _ROWS) @ coef[i]
-        return out[:, 0], out[:, 1], out[:, 2]
-
-    def __call__(self, t):
-        """y_d, yd_d, ydd_d (T, m) at times t (constant outside [t0, tf])."""
-        return self._interpolate(t, self._ycoef)
-
-    def joints(self, t):
-        """All joint coordinates q_r, qd_r, qdd_r (T, n_r) of the rigid motion at t (for
-        the parallel machine [s1, s2, alpha, beta]; ``__call__`` gives the outputs)."""
-        return self._interpolate(t, self._coef)
-
-    def configuration(self, t) -> np.ndarray:
-        """The rigid configurations q (T, f) at t (q_e = 0): consistent (c = 0)."""
-        q_r = self.joints(t)[0]
-        q = np.zeros((q_r.shape[0], _tree(self.system).f))
-        q[:, : q_r.shape[1]] = q_r
-        return q
