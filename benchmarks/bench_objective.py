@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from timing import best_time  # noqa: E402
 
 from relocate.inversion.classical import classical_inversion  # noqa: E402
-from relocate.parallel_cases import ParallelProblem, invert_parallel  # noqa: E402
+from relocate.plant import LoopPlant  # noqa: E402
 from relocate.relocation.criterion import SerialObjective  # noqa: E402
 from relocate.relocation.swarm import ParallelConfig, SwarmOptions, particle_swarm  # noqa: E402
 from relocate.relocation.weights import WeightsObjective  # noqa: E402
@@ -113,7 +113,7 @@ def serial_ratio(n: int, rng) -> dict:
 def parallel_ratio(n: int, rng) -> dict:
     spec = preset("parallel")
     obj = WeightsObjective(spec)
-    pb = ParallelProblem.build(spec)
+    plant = LoopPlant(spec)
     w = feasible_weights(obj, n, rng)
     rtol, atol = obj.settings["rtol"], obj.settings["atol"]
     obj.evaluate(w[:1])  # warm up
@@ -122,8 +122,8 @@ def parallel_ratio(n: int, rng) -> dict:
         def run():
             f = []
             for x in w:
-                r = invert_parallel(pb, {"weights": x.tolist()}, "classical", "servo",
-                                    rtol=rt, atol=at)
+                r = plant.invert({"weights": x.tolist()}, "classical", "servo", rtol=rt,
+                                 atol=at)
                 f.append(r.max_error if r.ok else np.nan)
             return f
         return run

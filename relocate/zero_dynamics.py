@@ -81,7 +81,8 @@ def _summary(ev: np.ndarray, outputs) -> ZeroDynamics:
 
 def batch_margins(system, Gammas, outputs) -> tuple[np.ndarray, np.ndarray]:
     """Largest real part of the zero-dynamics eigenvalues per candidate (P,) over all rest
-    outputs, and the eigenvalues (P, n_conf, 2 f_e): step 1 of the criterion, batched."""
+    outputs, and the eigenvalues (P, n_conf, 2 f_e): step 1 of the criterion, Eq. (19),
+    batched."""
     G = check_gamma(system, Gammas)
     G = G[None] if G.ndim == 2 else G
     outputs = np.atleast_2d(np.asarray(outputs, float))

@@ -6,6 +6,8 @@ readable (a compiled kernel may be longer if its docstring says why)."""
 from __future__ import annotations
 
 import ast
+import importlib
+import re
 from pathlib import Path
 
 import pytest
@@ -91,7 +93,11 @@ def _resolve(target: str) -> str | None:
 
 
 def _graph() -> dict[str, set[str]]:
-    return {name: {m for t in _imports(name, path) if (m := _resolve(t)) and m != name}
+    """Module -> the project modules it imports. A module's own ancestor packages are
+    left out: Python imports them before the module anyway (``from . import x`` names
+    the package but loads ``x``)."""
+    return {name: {m for t in _imports(name, path) if (m := _resolve(t)) and m != name
+                   and not name.startswith(m + ".")}
             for name, path in MODULES.items()}
 
 
@@ -147,3 +153,41 @@ def test_modules_and_functions_are_small():
                     long_functions.append(f"{name}.{node.name}: {n} lines")
     assert not long_modules, long_modules
     assert not long_functions, long_functions
+
+
+def _equations(cell: str) -> set[int]:
+    """The equation numbers of a table cell: ``(5), (6)`` and ranges ``(11)-(16)``."""
+    out = set()
+    for a, b in re.findall(r"\((\d+)[a-c]?\)(?:-\((\d+)[a-c]?\))?", cell):
+        out.update(range(int(a), int(b or a) + 1))
+    return out
+
+
+def test_equation_table_names_functions_that_cite_it():
+    """Every row of docs/architecture.md's equation table names a function (or class)
+    that exists and whose own docstring cites at least one of the row's equations; the
+    rows cover every equation from (1) to (57) that the code uses."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    rows = [line.split("|")[1:-1] for line in text.splitlines()
+            if line.startswith("| (")]
+    assert len(rows) > 20
+    covered, bad = set(), []
+    for eq_cell, _, fn_cell in rows:
+        target = fn_cell.strip().strip("`")
+        module, _, attr = target.rpartition(".")
+        obj_path = []
+        while module not in MODULES:  # relocate.x.Class.method
+            module, _, head = module.rpartition(".")
+            obj_path.insert(0, head)
+        obj = importlib.import_module(module)
+        for name in [*obj_path, attr]:
+            obj = getattr(obj, name)
+        eqs = _equations(eq_cell)
+        cited = _equations(" ".join(re.findall(r"Eqs?\. ([\d(), \-and]+)",
+                                               obj.__doc__ or "")))
+        if not eqs & cited:
+            bad.append(f"{target} cites none of {sorted(eqs)} (cites {sorted(cited)})")
+        covered |= eqs
+    assert not bad, "\n".join(bad)
+    missing = set(range(1, 58)) - covered - {23, 39, 40}
+    assert not missing, f"equations without a row: {sorted(missing)}"

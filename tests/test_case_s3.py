@@ -18,10 +18,10 @@ from relocate import cases
 def small_s3():
     name = "S3-test"
     if name not in cases.CASES:
-        cases.register_case(
-            name, lambda system, trajectory: cases._optimized(
-                system, trajectory, particles=30, iterations=12, seed=1),
-            "classical", output="Gamma from PSO (30 particles x 12 iterations)")
+        cases.register_case(cases.Case(
+            name, "tree", "optimized", "classical", parameters="gamma",
+            swarm={"particles": 30, "iterations": 12, "seed": 1},
+            label="Gamma from PSO (30 particles x 12 iterations)"))
     return cases.run_case(name)
 
 

@@ -162,15 +162,20 @@ def test_report_figures_and_files(tmp_path):
 
 
 def test_inversion_request_of_the_job_runner(tmp_path):
-    """relocate.tasks runs ``invert`` jobs through relocate.cases.run_inversion_request."""
-    from relocate.cases import run_inversion_request
+    """relocate.tasks runs ``invert`` jobs through the plant (relocate.plant), writing
+    the time series, the errors and their plot into the job's folder."""
+    from relocate.tasks import run_task, validate_request
 
-    out = run_inversion_request({"system": "serial", "output": "rigid", "method": "stable"},
-                                tmp_path)
+    out = run_task({"kind": "invert", "system": "serial", "output": "rigid",
+                    "method": "stable"}, tmp_path)
     assert out["status"] == "ok" and out["verdict"] == "minimum_phase"
-    assert out["artifacts"] == ["inversion.csv", "error.png"]
+    assert out["artifacts"] == ["inversion.csv", "error.png", "errors.csv"]
+    e_names, e_data = read_csv(tmp_path / "errors.csv")
+    assert e_names == ["t", "e_ip", "e_op", "e_abs"]
+    # the CSV carries 10 significant digits (relocate.report.write_csv)
+    assert np.max(e_data[:, 3]) == pytest.approx(out["max_e_inverse_m"], rel=1e-9)
     names, data = read_csv(tmp_path / "inversion.csv")
     assert names[:9] == HEAD and data.shape[0] == 1601
     json.dumps(out)  # JSON-able
     with pytest.raises(ValueError, match="not a linearly combined output"):
-        run_inversion_request({"output": "exact"}, tmp_path)
+        validate_request({"kind": "invert", "system": "serial", "output": "exact"})

@@ -22,18 +22,14 @@ import numpy as np
 import pytest
 from readme_tables import README, assert_printed, numbers, table_after
 
+from relocate.cases import TABLE_KEYS, cases_for, solve_case
 from relocate.cli import main
 from relocate.inversion.normal_form import inverse_model
+from relocate.inversion.servo_setup import linear_servo
 from relocate.kinematics import start_configuration
-from relocate.parallel_cases import (
-    CSV_HEAD,
-    PARALLEL_CASES,
-    TABLE_KEYS,
-    ParallelProblem,
-    linear_servo,
-    parallel_gamma,
-    solve_parallel_case,
-)
+from relocate.outputs import parallel_gamma
+from relocate.plant import LoopPlant
+from relocate.plant.loops import CSV_HEAD
 from relocate.relocation.criterion import DEFAULT_COST, REASONS
 from relocate.relocation.weights import WeightsObjective, evaluate_weights
 from relocate.systems import preset
@@ -46,27 +42,27 @@ RESIDUAL = 1e-9
 
 @pytest.fixture(scope="module")
 def problem():
-    return ParallelProblem.build()
+    return LoopPlant()
 
 
 @pytest.fixture(scope="module")
 def p1(problem):
-    return solve_parallel_case("P1", problem)
+    return solve_case("P1", problem)
 
 
 @pytest.fixture(scope="module")
 def p2(problem):
-    return solve_parallel_case("P2", problem)  # P2_SWARM: the README's case
+    return solve_case("P2", problem)  # P2_SWARM: the README's case
 
 
 @pytest.fixture(scope="module")
 def p3(problem):
-    return solve_parallel_case("P3", problem)
+    return solve_case("P3", problem)
 
 
 @pytest.fixture(scope="module")
 def p4(problem):
-    return solve_parallel_case("P4", problem)
+    return solve_case("P4", problem)
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +81,7 @@ def test_parallel_case_table(runs):
     (2.9e-8 mm, printed to 2 digits), and the constraint residuals are rounding (3e-16 m):
     those are checked to be below 1e-9 m and within a factor 10 of what is printed."""
     printed = {row["case"]: row for row in table_after("### Parallel manipulator: cases P1-P4")}
-    assert list(printed) == ["P1", "P2", "P3", "P4"] == list(PARALLEL_CASES)
+    assert list(printed) == ["P1", "P2", "P3", "P4"] == cases_for("loops")
     verdicts = {"minimum phase": "minimum_phase", "non-minimum phase": "non_minimum_phase"}
     for name, row in printed.items():
         s = runs[name].summary
@@ -177,9 +173,7 @@ def test_exact_output_forward_integration_diverges(problem, p4):
     of Eq. (54) for the exact output runs away soon after the motion starts, within 50
     time constants 1 / Re(lambda) of the largest unstable eigenvalue (measured: 17), and
     says so (``diverged``)."""
-    from relocate.parallel_cases import invert_parallel
-
-    r = invert_parallel(problem, "exact", "classical", approach="servo")
+    r = problem.invert("exact", "classical", approach="servo")
     assert r.status == "diverged", r.message
     t_stop = r.info["t_stop"]
     t0, rate = problem.trajectory.t0, p4.summary["margin"]
@@ -190,11 +184,9 @@ def test_p4_stable_inversion_converges_under_mode_refinement(p4):
     """The servo BVP with 14 long-arm shape functions (zero-dynamics eigenvalues down to
     about -8e4 1/s on the 1 ms mesh) still solves, and its u_d agrees with the default
     6 shape functions' to 1e-4 of the peak force (measured: 6e-5 N of 6.6 N)."""
-    from relocate.parallel_cases import invert_parallel
     from relocate.systems.parallel import parallel_spec
 
-    fine = invert_parallel(ParallelProblem.build(parallel_spec(14, 3)), "exact", "stable",
-                           approach="servo")
+    fine = LoopPlant(parallel_spec(14, 3)).invert("exact", "stable", approach="servo")
     assert fine.ok, fine.message
     assert np.max(fine.e_abs) < 1e-9
     coarse = p4.inverse
@@ -239,11 +231,9 @@ def test_forward_integration_of_both_approaches_agrees(problem):
     minimal model (Eq. (9), DOP853), both at rtol 1e-8. The feedforward agrees to 1e-6 of
     the peak force (measured 7e-8), the motion to 1e-8 (measured 8e-11), and the loop
     stays closed along the minimal model's trajectory."""
-    from relocate.parallel_cases import invert_parallel
-
     out = {"gamma": parallel_gamma(problem.system, 0.0).tolist()}
-    tr = invert_parallel(problem, out, "classical", approach="transform")
-    servo = invert_parallel(problem, out, "classical", approach="servo")
+    tr = problem.invert(out, "classical", approach="transform")
+    servo = problem.invert(out, "classical", approach="servo")
     assert tr.ok and servo.ok, (tr.message, servo.message)
     assert np.array_equal(tr.t, servo.t)
     np.testing.assert_allclose(tr.u, servo.u, rtol=0, atol=1e-6 * np.abs(servo.u).max())
@@ -408,13 +398,13 @@ def test_cli_invert_parallel_bad_output_file(tmp_path, capsys):
 def test_cli_cases_parallel_json_keys(runs, monkeypatch, capsys):
     """``relocate cases parallel --json`` rows: the serial table's keys plus
     max_constraint_residual (the computed case summaries, not recomputed here)."""
-    import relocate.parallel_cases as pc
+    import relocate.commands.cases as cmd
 
-    monkeypatch.setattr(pc, "run_parallel_cases",
-                        lambda names, problem, **kw: [runs[n].summary for n in names])
+    monkeypatch.setattr(cmd, "run_cases",
+                        lambda plant, names, **kw: [runs[n].summary for n in names])
     assert main(["cases", "parallel", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert [r["case"] for r in rows] == list(PARALLEL_CASES)
+    assert [r["case"] for r in rows] == cases_for("loops")
     for r in rows:
         assert set(r) == {"case", "verdict", "max_e_abs_m", "peak_input", "seconds",
                           "max_constraint_residual", "status", "message"}

@@ -2,7 +2,7 @@
 
 Everything here reads: the store's rows, a job's ``result.json`` (through the store) and
 fixed file names of the job's own folder (``checkpoint.json`` while a job runs,
-``inversion.csv`` of an inversion). No path comes from the client; job ids are looked
+``errors.csv`` of a finished job). No path comes from the client; job ids are looked
 up in the store first (JobNotFound otherwise).
 """
 
@@ -207,72 +207,23 @@ def _thin(columns: dict[str, list[float]], n: int = MAX_POINTS) -> dict[str, lis
     return {name: [values[i] for i in idx] for name, values in columns.items()}
 
 
-def _from_csv(path: Path) -> tuple[dict[str, list[float]], str]:
+def _from_csv(path: Path) -> dict[str, list[float]]:
+    """The columns t, e_ip, e_op, e_abs of a job's errors.csv (relocate.tasks)."""
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
-    if not rows:
-        raise ErrorsUnavailable("inversion.csv is empty")
-    col = {name: [float(r[name]) for r in rows] for name in rows[0]}
-    if {"e_ip", "e_op", "e_abs"} <= set(col):
-        return ({"t": col["t"], "e_ip": col["e_ip"], "e_op": col["e_op"],
-                 "e_abs": col["e_abs"]}, "verification simulation (inversion.csv)")
-    if not {"x_d", "y_d", "x", "y"} <= set(col):
-        raise ErrorsUnavailable("inversion.csv has no end-effector columns")
-    # the errors of the inverse model itself, as relocate.tasks computes them: e = r_d - r,
-    # in-path along the straight path's direction, out-of-path along its normal
-    dx, dy = col["x_d"][-1] - col["x_d"][0], col["y_d"][-1] - col["y_d"][0]
-    norm = math.hypot(dx, dy) or 1.0
-    dx, dy = dx / norm, dy / norm
-    ex = [a - b for a, b in zip(col["x_d"], col["x"], strict=True)]
-    ey = [a - b for a, b in zip(col["y_d"], col["y"], strict=True)]
-    return ({"t": col["t"], "e_ip": [x * dx + y * dy for x, y in zip(ex, ey, strict=True)],
-             "e_op": [-x * dy + y * dx for x, y in zip(ex, ey, strict=True)],
-             "e_abs": [math.hypot(x, y) for x, y in zip(ex, ey, strict=True)]},
-            "inverse model (inversion.csv)")
-
-
-def _recompute(request: dict[str, Any], result: dict[str, Any]) -> tuple[dict, str]:
-    """The inverse model of an optimization's best output, as the task drew error.png."""
-    import numpy as np
-
-    from relocate.tasks import _errors_along_path, build_problem
-
-    objective, _, _, _ = build_problem(request)
-    if hasattr(objective, "optimize_result"):  # weights of a closed-loop system
-        from relocate.inversion.servo_setup import parallel_servo
-        from relocate.simulation import path_errors
-
-        w = np.asarray(result["best_parameters"], float)
-        r = parallel_servo(objective.system, objective.trajectory, w,
-                           frame=objective.frame).classical()
-        if not r.ok:
-            raise ErrorsUnavailable("the inverse model of the best weights did not solve")
-        e_ip, e_op, e_abs = path_errors(r.r_d, r.r_ee, objective.trajectory.path.direction)
-        t = r.t
-        source = "inverse model of the best weights (servo-constraints, classical)"
-    else:
-        from relocate.inversion.classical import classical_inversion
-
-        G = np.asarray(result["gamma"], float)
-        inv = classical_inversion(objective.system, G, objective.trajectory)
-        if not inv.ok:
-            raise ErrorsUnavailable("the inverse model of the best output did not solve")
-        e_ip, e_op, e_abs = _errors_along_path(objective.trajectory, inv.t,
-                                               inv.end_effector(objective.system))
-        t = inv.t
-        source = "inverse model of the best output (classical inversion)"
-    cols = {"t": t, "e_ip": e_ip, "e_op": e_op, "e_abs": e_abs}
-    return {k: np.asarray(v, float).tolist() for k, v in cols.items()}, source
+    if not rows or not {"t", "e_ip", "e_op", "e_abs"} <= set(rows[0]):
+        raise ErrorsUnavailable("errors.csv has no error columns")
+    return {name: [float(r[name]) for r in rows] for name in ("t", "e_ip", "e_op", "e_abs")}
 
 
 def end_effector_errors(store: JobStore, job_id: str) -> dict[str, Any]:
     """The end-effector errors e_ip, e_op, e_abs (m) against time t (s) of a succeeded
     job, thinned to at most MAX_POINTS points (each column's extreme kept).
 
-    An inversion's come from its ``inversion.csv`` (the simulation's when it was
-    verified, else the inverse model's); an optimization's are the inverse model of
-    its best output recomputed from the stored result, as the task drew ``error.png``
-    (kept in memory for the last few jobs). Raises ErrorsUnavailable with the reason."""
+    They come from the job's ``errors.csv`` (relocate.tasks writes it beside
+    ``error.png``: an inversion's simulation when it was verified, else its inverse
+    model; an optimization's best output by classical inversion), kept in memory for the
+    last few jobs. Raises ErrorsUnavailable with the reason."""
     info = store.get(job_id)
     if info.status != JobStatus.succeeded:
         raise ErrorsUnavailable(f"job {job_id} is {info.status.value}: no errors yet"
@@ -284,19 +235,12 @@ def end_effector_errors(store: JobStore, job_id: str) -> dict[str, Any]:
             _cache.move_to_end(key)
             return _cache[key]
     result = store.result(job_id)
-    csv_path = store.folder(job_id) / "inversion.csv"
-    if csv_path.is_file() and not csv_path.is_symlink():
-        cols, source = _from_csv(csv_path)
-    elif result.get("best_parameters") is not None and info.kind == "optimize":
-        try:
-            cols, source = _recompute(info.request, result)
-        except ErrorsUnavailable:
-            raise
-        except Exception as exc:  # noqa: BLE001 - the page shows the reason
-            raise ErrorsUnavailable(f"the inverse model could not be recomputed: "
-                                    f"{type(exc).__name__}: {exc}") from exc
-    else:
-        raise ErrorsUnavailable("this job has no end-effector error history")
+    csv_path = store.folder(job_id) / "errors.csv"
+    if not csv_path.is_file() or csv_path.is_symlink():
+        raise ErrorsUnavailable("this job has no end-effector error history (errors.csv)")
+    cols = _from_csv(csv_path)
+    source = (f"{result['errors_source']} (errors.csv)" if "errors_source" in result else
+              "inverse model of the best output, classical inversion (errors.csv)")
     data = jsonable({"source": source, **_thin(cols),
                      "max": {k: max(abs(v) for v in cols[k]) for k in
                              ("e_ip", "e_op", "e_abs")}})

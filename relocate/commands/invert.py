@@ -9,20 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cases import inversion_columns
-from ..inversion.classical import classical_inversion
-from ..inversion.normal_form import check_gamma
-from ..inversion.stable import STABLE_TOL, stable_inversion
-from ..kinematics import KinematicTrajectory
-from ..outputs import geometric_gamma, read_output_file
-from ..report import plot_errors, write_csv, write_json
-from ..simulation import path_errors
-from ..simulation.tree import PID_BANDWIDTH_HZ, simulate
-from ..systems import resolve
-from ..zero_dynamics import analyze
+from ..inversion.stable import STABLE_TOL
+from ..outputs import read_output_file
+from ..report import write_json
+from ..simulation.tree import PID_BANDWIDTH_HZ
 from ._args import positive_int
 
-__all__ = ["register", "run", "load_gamma"]
+__all__ = ["register", "run", "output_choice", "format_inversion"]
 
 #: exit code for a computation that ran but failed (diverged, solver gave up)
 EXIT_FAILED = 1
@@ -62,11 +55,13 @@ def register(subparsers) -> None:
     p.add_argument("--dt", type=float, default=1e-3,
                    help="output grid of the inverse model (s, default 0.001)")
     p.add_argument("--simulate", action="store_true",
-                   help="run the verification simulation (full model, u_d + joint PID)")
+                   help="run the verification simulation (full model, u_d + joint or car "
+                   "PID)")
     p.add_argument("--no-feedback", action="store_true",
                    help="with --simulate: feedforward only, no PID")
-    p.add_argument("--bandwidth", type=float, default=PID_BANDWIDTH_HZ,
-                   help=f"PID bandwidth in Hz (default {PID_BANDWIDTH_HZ:g})")
+    p.add_argument("--bandwidth", type=float, default=None,
+                   help=f"joint PID bandwidth in Hz (default {PID_BANDWIDTH_HZ:g}; the "
+                   "parallel machine's car PID has fixed gains)")
     p.add_argument("--csv", type=Path, default=None, help="write the time series as CSV")
     p.add_argument("--json", type=Path, default=None, help="write the summary as JSON")
     p.add_argument("--plot", type=Path, default=None,
@@ -74,132 +69,122 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def load_gamma(choice: str, system) -> tuple[np.ndarray, str]:
-    """Gamma for ``--output``: ``rigid``, ``geometric`` or a JSON file with a ``gamma``
-    entry; ValueError (wrong shape, unreadable file) with a one-line message."""
-    if choice == "rigid":
-        return np.zeros((system.n_r, system.n_e)), "rigid (Gamma = 0)"
-    if choice == "geometric":
-        return geometric_gamma(system), "geometric (Eq. (13)-(16))"
+def output_choice(choice: str):
+    """``--output``: ``rigid``, ``exact``, ``geometric`` or a JSON file with a ``gamma``
+    or a ``weights`` entry; ValueError (unreadable file, neither entry) with a one-line
+    message. The plant checks the shape."""
+    if choice in ("rigid", "exact", "geometric"):
+        return choice
     path = Path(choice)
     if path.suffix != ".json":
-        raise ValueError(f"--output must be rigid, geometric or a .json file, not {choice!r}")
+        raise ValueError(f"--output must be rigid, exact, geometric or a .json file, not "
+                         f"{choice!r}")
     data = read_output_file(path)
-    if not isinstance(data, dict) or "gamma" not in data:
-        raise ValueError(f'{choice}: expected an object {{"gamma": [[...], [...]]}}')
+    if not isinstance(data, dict) or len({"weights", "gamma"} & set(data)) != 1:
+        raise ValueError(f'{choice}: expected an object {{"gamma": [[...], [...]]}} or '
+                         '{"weights": [...]}')
+    key = "gamma" if "gamma" in data else "weights"
     try:
-        G = np.array(data["gamma"], dtype=float)
+        value = np.array(data[key], dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{choice}: gamma must be a matrix of numbers") from None
-    return check_gamma(system, G), f"{choice}"
+        raise ValueError(f"{choice}: {key} must be numbers") from None
+    return {key: value.tolist(), "label": choice}
 
 
-def _fmt_mm(x) -> str:
+def _mm(x) -> str:
     return "-" if x is None or not np.isfinite(x) else f"{1e3 * x:.4g} mm"
+
+
+def _peaks(values, unit) -> str:
+    return ", ".join(f"{unit[0]}{i + 1} {v:.4g} {unit[1]}" for i, v in enumerate(values))
+
+
+def format_inversion(s: dict) -> str:
+    """The text ``relocate invert`` prints for a summary of
+    relocate.plant.Plant.invert_with_artifacts (either machine)."""
+    loops = s.get("approach") is not None
+    unit = ("F", "N") if loops else ("T", "N m")
+    out = s["output"]
+    label = (f"weights {', '.join(f'{w:.4g}' for w in out['weights'])} ({out['frame']})"
+             if isinstance(out, dict) and "weights" in out else
+             "Gamma (Eq. (34))" if isinstance(out, dict) else out)
+    head = (f"{s['system']}: output {label}, {s['approach']} approach, {s['method']} "
+            "inversion" if loops else
+            f"{s['system']} (modes {s['modes']}, {s['reduction']}), output {label}, "
+            f"{s['method']} inversion")
+    lines = [head, f"zero dynamics: {s['verdict']} (largest Re = {s['margin']:.4g} 1/s)"]
+    if s.get("max_e_inverse_m") is None:
+        return "\n".join(lines)
+    pf = s.get("peak_feedforward", s["peak_input"]) if loops else s["peak_input"]
+    if "simulation" in s and not loops:  # the serial summary's peak is the simulation's
+        pf = None
+    line = f"inverse model: max e (Eq. 20) = {_mm(s['max_e_inverse_m'])}"
+    if pf is not None:
+        line += f", peak u_d = {_peaks(pf, unit)}"
+    if loops:
+        line += f", max constraint residual {s['max_constraint_residual_inverse']:.2g} m"
+    lines.append(line)
+    info = s.get("inversion") or {}
+    if s["method"] == "stable":
+        b = s.get("bvp", info)
+        nodes = b.get("nodes", b.get("mesh_nodes"))
+        lines.append(f"BVP: residual {b.get('residual', float('nan')):.2g} (tol "
+                     f"{b.get('tol')}), {nodes} mesh nodes")
+    else:
+        lines.append(f"integration: {info.get('integrator', 'Radau')} rtol "
+                     f"{info.get('rtol')}, {info.get('nfev')} evaluations")
+    if s.get("max_e_abs_m") is not None:
+        sim = s.get("simulation", {})
+        pid = "u_d + PID" if sim.get("feedback", True) else "u_d only"
+        line = (f"simulation ({pid}): max e_abs {_mm(s['max_e_abs_m'])}, e_ip "
+                f"{_mm(s['max_e_ip_m'])}, e_op {_mm(s['max_e_op_m'])}, peak inputs "
+                f"{_peaks(s['peak_input'], unit)}")
+        if loops:
+            line += f", max |c| {s['max_constraint_residual_simulation']:.2g} m"
+        elif s.get("feedback_share"):
+            line += f", feedback share {max(s['feedback_share']):.2g}"
+        lines.append(line)
+    return "\n".join(lines)
 
 
 def run(args) -> int:
     """Run ``relocate invert``; returns the exit code (0 ok, 1 the computation failed, 2
-    bad input: Gamma of the wrong shape, singular decoupling, trajectory outside the
-    workspace; relocate.cli.main prints ValueError/KeyError/FileNotFoundError raised here
-    as a one-line error with exit code 2)."""
-    spec = resolve(args.system, modes=args.modes, reduction=args.reduction)
-    if spec.loops:  # the parallel manipulator (relocate.parallel_cases)
-        return _run_parallel(args, spec)
-    if args.approach is not None:
-        raise ValueError("--approach applies to systems with a kinematic loop (parallel)")
-    system = spec.build()
-    trajectory = KinematicTrajectory.from_spec(spec, system)
-    G, label = load_gamma(args.output, system)
+    bad input: an output of the wrong shape, singular decoupling, a trajectory outside
+    the workspace; relocate.cli.main prints ValueError/KeyError/FileNotFoundError raised
+    here as a one-line error with exit code 2)."""
+    from ..plant import make_plant
+
     if args.dt <= 0 or args.tol <= 0:
         raise ValueError("--dt and --tol must be positive")
-    T = trajectory.horizon
-    t_eval = np.linspace(0.0, T, int(round(T / args.dt)) + 1)
-    trajectory(t_eval)  # WorkspaceError (ValueError) before any work
-    zd = analyze(system, G, [trajectory.rest("start"), trajectory.rest("end")])
-    if args.method == "stable":
-        inv = stable_inversion(system, G, trajectory, tol=args.tol, t_eval=t_eval)
-    else:
-        inv = classical_inversion(system, G, trajectory, t_eval=t_eval)
-    summary = {
-        "system": spec.name, "modes": spec.modes, "reduction": spec.reduction,
-        "output": label, "Gamma": G, "method": args.method, "verdict": zd.verdict,
-        "margin": zd.margin, "eigenvalues": zd.eigenvalues, "status": inv.status,
-        "message": inv.message, "inversion": inv.info,
-    }
-    print(f"{spec.name} (modes {spec.modes}, {spec.reduction}), output {label}, "
-          f"{args.method} inversion")
-    print(f"zero dynamics: {zd.verdict} (largest Re = {zd.margin:.4g} 1/s)")
+    plant = make_plant(args.system, args.modes, args.reduction)
+    output = output_choice(args.output)
+    plant.check_inversion(output, args.method, args.approach, args.dt)
+    inv = plant.invert(output, args.method, args.approach, tol=args.tol, grid_dt=args.dt)
+    sim = None
+    if args.simulate and inv.ok:
+        sim = plant.simulate(inv, feedback=not args.no_feedback,
+                             bandwidth_hz=args.bandwidth)
+    summary = {"system": plant.name, **plant.summary(inv, sim)}
+    print(format_inversion(summary))
+    if inv.ok and (sim is None or sim.ok):
+        good = sim if sim is not None and sim.ok else None
+        if args.csv:
+            from ..report import write_csv
+
+            write_csv(args.csv, plant.columns(inv, good))
+        if args.plot:
+            from ..report import plot_errors
+
+            e_ip, e_op, e_abs, what = plant.errors(inv, good)
+            plot_errors(inv.t, e_ip, e_op, e_abs, args.plot,
+                        title=f"{plant.name}, {inv.label}, {args.method}: {what}")
+    if args.json:
+        write_json(args.json, summary)
     if not inv.ok:
-        if args.json:
-            write_json(args.json, summary)
         print(f"relocate: error: {args.method} inversion {inv.status}: {inv.message}",
               file=sys.stderr)
         return EXIT_BAD_INPUT if inv.status == "singular_decoupling" else EXIT_FAILED
-    e_inv = inv.end_effector_error(system, trajectory)
-    peak = np.abs(inv.u).max(axis=0)
-    summary.update(max_e_inverse_m=float(e_inv.max()), peak_input=peak)
-    print(f"inverse model: max e (Eq. 20) = {_fmt_mm(e_inv.max())}, peak u_d = "
-          + ", ".join(f"T{i + 1} {v:.4g} N m" for i, v in enumerate(peak)))
-    info = inv.info
-    if args.method == "stable":
-        print(f"BVP: residual {info['residual']:.2g} (tol {info['tol']:g}), "
-              f"{info['mesh_nodes']} mesh nodes, {info['continuation_steps']} continuation "
-              f"steps, {info['seconds']:.2f} s")
-    else:
-        print(f"integration: {info.get('integrator')} rtol {info.get('rtol'):g}, "
-              f"{info.get('nfev')} evaluations")
-    sim = None
-    if args.simulate:
-        sim = simulate(system, inv, trajectory, feedback=not args.no_feedback,
-                       bandwidth_hz=args.bandwidth)
-        summary["simulation"] = sim.summary()
-        if not sim.ok:
-            if args.json:
-                write_json(args.json, summary)
-            print(f"relocate: error: simulation failed: {sim.message}", file=sys.stderr)
-            return EXIT_FAILED
-        print(f"simulation ({'u_d + PID' if sim.feedback else 'u_d only'}): max e_abs "
-              f"{_fmt_mm(sim.max_e_abs)}, e_ip {_fmt_mm(np.abs(sim.e_ip).max())}, e_op "
-              f"{_fmt_mm(np.abs(sim.e_op).max())}, peak torques "
-              + ", ".join(f"T{i + 1} {v:.4g} N m" for i, v in
-                          enumerate(np.abs(sim.u).max(axis=0)))
-              + f", feedback share {np.max(sim.feedback_share):.2g}")
-    if args.csv:
-        write_csv(args.csv, inversion_columns(system, inv, trajectory, sim))
-    if args.json:
-        write_json(args.json, summary)
-    if args.plot:
-        if sim is not None:
-            e = (sim.e_ip, sim.e_op, sim.e_abs)
-            title = f"{spec.name}, {label}, {args.method}: verification simulation"
-        else:
-            e = path_errors(trajectory.end_effector(inv.t), inv.end_effector(system),
-                            trajectory.path.direction)
-            title = f"{spec.name}, {label}, {args.method}: inverse model"
-        plot_errors(inv.t, *e, args.plot, title=title)
-    return 0
-
-
-def _run_parallel(args, spec) -> int:
-    """``relocate invert parallel``: servo-constraints (Eq. (35)-(57)) or coordinate
-    transformation (Eq. (33), (34)) by relocate.parallel_cases; the same exit codes.
-    ``--dt``, ``--no-feedback`` and ``--bandwidth`` do not apply (1 ms grid, car PID)."""
-    from ..parallel_cases import (
-        format_parallel_inversion,
-        parallel_output_choice,
-        run_parallel_inversion,
-    )
-
-    if args.tol <= 0:
-        raise ValueError("--tol must be positive")
-    summary = run_parallel_inversion(
-        parallel_output_choice(args.output), args.method, args.approach, spec=spec,
-        simulate=args.simulate, csv_path=args.csv, json_path=args.json,
-        plot_path=args.plot, tol=args.tol)
-    print(format_parallel_inversion(summary))
-    if summary["status"] != "ok":
-        print(f"relocate: error: {args.method} inversion {summary['status']}: "
-              f"{summary['message']}", file=sys.stderr)
+    if sim is not None and not sim.ok:
+        print(f"relocate: error: simulation failed: {sim.message}", file=sys.stderr)
         return EXIT_FAILED
     return 0

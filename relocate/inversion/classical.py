@@ -110,7 +110,8 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
                         atol: float = 1e-11, method: str = "DOP853",
                         first_step: float | None = None,
                         bound: float = DIVERGENCE_BOUND) -> InversionResult:
-    """Classical inversion along ``trajectory`` on [0, horizon] from rest (q_e = 0).
+    """Classical inversion along ``trajectory`` on [0, horizon] from rest (q_e = 0): the
+    internal dynamics Eq. (9) integrated forward, u_d from Eq. (8).
 
     Parameters
     ----------

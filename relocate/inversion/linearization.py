@@ -33,7 +33,8 @@ MARGINAL_TOL = 1e-9
 
 
 def zero_dynamics_matrix(system, Gamma, y0) -> np.ndarray:
-    """A(p) of the zero dynamics at the rest configuration with output y0.
+    """A(p) of the zero dynamics Eq. (18) of the output Eq. (17), linearized at the rest
+    configuration with output y0.
 
     Parameters
     ----------
@@ -74,7 +75,8 @@ def zero_dynamics_matrix(system, Gamma, y0) -> np.ndarray:
 
 def servo_zero_dynamics_matrix(inv: ServoConstraintInversion, weights, q_rest) -> np.ndarray:
     """System matrix A(w) of the linearized zero dynamics of the servo-constraint problem
-    at a rest configuration q_rest (f,) (q_e = 0, consistent), in x = [q_e, qd_e].
+    with the weighted output Eq. (57), for step 1 (Eq. (19)), at a rest configuration
+    q_rest (f,) (q_e = 0, consistent), in x = [q_e, qd_e].
 
     With y_d constant, Eq. (35) linearized about the rest equilibrium is exactly
     M0 dqdd + D dqd + K dq = Theta0 d[u; lambda], Xi0(w) dq = 0 (k is quadratic in qd;

@@ -93,7 +93,8 @@ SERVO_ATOL = 1e-9
 
 
 class ServoConstraintInversion:
-    """The servo-constraint inverse model of a ConstrainedSystem (Sec. 6).
+    """The servo-constraint inverse model of a ConstrainedSystem (Sec. 6): the DAE of
+    Eq. (35).
 
     Parameters
     ----------
@@ -143,7 +144,8 @@ class ServoConstraintInversion:
         return self.trajectory(np.atleast_1d(np.asarray(t, float)))
 
     def kinematics(self, q, qd, t, target=None) -> ServoKinematics:
-        """xi, Xi, xi', xi'' and xi_dot at batched states q, qd (B, f) and times t (B,);
+        """xi, Xi, xi', xi'' and xi_dot of Eq. (36)-(38) at batched states q, qd (B, f) and
+        times t (B,);
         ``target`` = (y_d, yd_d, ydd_d) overrides the trajectory at those times."""
         q, qd = np.atleast_2d(q), np.atleast_2d(qd)
         t = np.broadcast_to(np.atleast_1d(np.asarray(t, float)), (q.shape[0],))

@@ -319,7 +319,8 @@ def stable_inversion(system, Gamma, trajectory, *, tol: float = STABLE_TOL,
                      continuation: bool = True,
                      first_step: float = 1.0 / 128, min_step: float = 1e-3,
                      max_attempts: int = 30) -> InversionResult:
-    """Stable inversion along ``trajectory`` on [0, horizon] (paper Sec. 2.2).
+    """Stable inversion along ``trajectory`` on [0, horizon] (paper Sec. 2.2): the
+    bounded solution of the internal dynamics Eq. (9) as a two-point BVP.
 
     Parameters
     ----------

@@ -145,7 +145,8 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
                     grid_dt: float = GRID_DT, max_steps: int = MAX_STEPS,
                     default: float = DEFAULT_COST,
                     bound: float = DIVERGENCE_BOUND) -> Criterion:
-    """The two-step criterion for a batch of candidate Gammas (P, m, f_e).
+    """The two-step criterion for a batch of candidate Gammas (P, m, f_e): step 1
+    Eq. (19), step 2 e(t) and f(p) = max e(t) of Eq. (20), (21).
 
     Step 2 integrates the internal dynamics Eq. (9) of all step-1-feasible candidates
     together from rest at the trajectory's t0 (before t0 the output is at rest and q_e = 0

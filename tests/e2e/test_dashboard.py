@@ -149,7 +149,7 @@ def test_upload_a_spec_and_invert(server, api, browser, tmp_path):
     job_id = page.url.rsplit("/", 1)[1]
     page.wait_for_selector("#job-status .st-succeeded", timeout=60_000)
     page.wait_for_selector("#errors svg", timeout=30_000)
-    assert "inversion.csv" in page.text_content("#errors")
+    assert "errors.csv" in page.text_content("#errors")
     result = api.get(f"/jobs/{job_id}/result").json()
     errors = api.get(f"/ui/api/jobs/{job_id}/errors").json()
     # e_abs from the CSV's end-effector columns is the task's own largest error

@@ -1,0 +1,176 @@
+"""Run a reference case (relocate.cases) on a plant: the output (the swarm's optimum for
+``optimized`` cases), the inverse model, the verification simulation and the summary of
+their numbers; the same code for every machine type (relocate.plant)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..plant import Plant, TreePlant, make_plant
+from ..plant.base import INVERSE_DT
+from ..relocation.swarm import ParallelConfig, SwarmOptions, particle_swarm
+from ..trajectory import StraightLine
+from . import CASES, cases_for, get_case
+
+__all__ = ["CaseRun", "solve_case", "run_case", "run_cases", "scaled_path", "format_table",
+           "TABLE_KEYS"]
+
+#: keys of every row of ``relocate cases --json`` (a machine with loops adds
+#: ``max_constraint_residual``)
+TABLE_KEYS = ("case", "verdict", "max_e_abs_m", "peak_input", "seconds")
+
+_DEFAULT_SYSTEM = {"tree": "serial", "loops": "parallel"}
+
+
+@dataclass
+class CaseRun:
+    """A case's inverse model (relocate.plant.Inverse), verification simulation, summary
+    (what run_case returns) and, for an ``optimized`` case, the swarm's result."""
+
+    name: str
+    inverse: object
+    simulation: object
+    summary: dict
+    optimization: object = None
+
+
+def scaled_path(trajectory, scale: float):
+    """The trajectory along the first ``scale`` of its straight path (same start, timing
+    and horizon); the inverse kinematics is solved again along the shorter path."""
+    if scale == 1.0:
+        return trajectory
+    p = trajectory.path
+    start = np.asarray(p.start, float)
+    end = start + scale * (np.asarray(p.end, float) - start)
+    return dataclasses.replace(trajectory, path=StraightLine(tuple(start), tuple(end), p.t0,
+                                                             p.tf))
+
+
+def _scaled(output: dict, scale: float) -> dict:
+    """The output with its elastic part (Gamma or the weights) scaled by ``scale``."""
+    if scale == 1.0:
+        return output
+    return {k: (np.asarray(v, float) * scale).tolist() if k in ("gamma", "weights") else v
+            for k, v in output.items()}
+
+
+def _optimize(plant: Plant, case, swarm: dict | None, callback):
+    """The swarm of an ``optimized`` case: the best output and the swarm's result."""
+    o = dict(case.swarm if swarm is None else swarm)
+    par = ParallelConfig(workers=int(o.pop("workers", 1) or 1),
+                         backend=o.pop("backend", "loky") or "loky")
+    objective, lower, upper, meta = plant.objective(case.parameters)
+    res = particle_swarm(objective, lower, upper, SwarmOptions(**o), parallel=par,
+                         callback=callback, meta=meta)
+    info = {"best_cost_m": float(res.best_cost), "iterations_run": res.iterations_run,
+            "seconds": res.seconds, "swarm": dict(case.swarm if swarm is None else swarm),
+            "history": [{k: h[k] for k in ("iteration", "best_cost", "feasible_fraction",
+                                            "seconds")} for h in res.history]}
+    return plant.best_output(objective, res.best_parameters), res, info
+
+
+def solve_case(name: str, plant: Plant | None = None, *, simulate: bool = True,
+               swarm: dict | None = None, output=None, callback=None, tol: float | None = None,
+               grid_dt: float = INVERSE_DT, sim_rtol: float | None = None,
+               bandwidth_hz: float | None = None, feedback: bool = True) -> CaseRun:
+    """Run case ``name`` on ``plant`` (default: the preset of the case's machine type).
+
+    Parameters
+    ----------
+    name : a registered case (relocate.cases.CASES)
+    plant : relocate.plant.Plant of the case's machine type
+    simulate : run the verification simulation
+    swarm : options of an ``optimized`` case's swarm (default the case's own)
+    output : an ``optimized`` case only: skip the swarm and use this output
+    callback : the swarm's per-iteration callback (relocate.relocation.swarm.IterationInfo)
+    tol, grid_dt : BVP tolerance and output grid of the inverse model
+    sim_rtol, bandwidth_hz, feedback : the verification simulation (None: the plant's
+        defaults)
+
+    Returns
+    -------
+    CaseRun; its ``summary`` has TABLE_KEYS (``case``, ``verdict``, ``max_e_abs_m`` of the
+    verification simulation, ``peak_input``, ``seconds`` of the whole case including the
+    swarm), ``status``, ``message``, the plant's summary keys and ``output`` (the case's
+    label), ``title``, ``paper``; an ``optimized`` case adds ``optimization`` and, for
+    weights, ``weights``.
+    """
+    t_start = time.perf_counter()
+    case = get_case(name)
+    if plant is None:
+        plant = make_plant(_DEFAULT_SYSTEM[case.machine])
+    if plant.kind != case.machine:
+        raise ValueError(f"case {name!r} is a case of a {case.machine} machine; system "
+                         f"{plant.name!r} is a {plant.kind} machine (cases: "
+                         f"{', '.join(cases_for(plant.kind))})")
+    if case.path_scale != 1.0:
+        plant = TreePlant(plant.spec, scaled_path(plant.trajectory, case.path_scale))
+    opt, extra = None, {}
+    if case.output == "optimized":
+        if output is None:
+            output, opt, extra["optimization"] = _optimize(plant, case, swarm, callback)
+        if "weights" in output:
+            extra["weights"] = list(output["weights"])
+    else:
+        output = plant.output(case.output)[0]
+    inv = plant.invert(_scaled(output, case.scale), case.method, case.approach, tol=tol,
+                       grid_dt=grid_dt)
+    sim = None
+    if simulate and inv.ok:
+        sim = plant.simulate(inv, feedback=feedback, bandwidth_hz=bandwidth_hz, rtol=sim_rtol)
+    summary = {"case": name, **plant.summary(inv, sim), "output": case.label or case.output,
+               "title": case.title, "paper": case.paper, **extra}
+    summary["seconds"] = time.perf_counter() - t_start
+    return CaseRun(name, inv, sim, summary, opt)
+
+
+def run_case(name: str, system=None, modes: int | None = None,
+             reduction: str | None = None, **kwargs) -> dict:
+    """The summary of case ``name`` (see solve_case) on ``system`` (a preset name, spec
+    file, spec dict or ManipulatorSpec; default the case's preset) with the shape
+    functions and reduction overridden if given."""
+    case = get_case(name)
+    plant = make_plant(_DEFAULT_SYSTEM[case.machine] if system is None else system, modes,
+                       reduction)
+    return solve_case(name, plant, **kwargs).summary
+
+
+def run_cases(plant: Plant, names=None, **kwargs) -> list[dict]:
+    """Summaries of several cases (default every registered case of the plant's machine
+    type) on one plant."""
+    names = list(names or cases_for(plant.kind))
+    for n in names:
+        if n not in CASES:
+            raise KeyError(f"unknown case {n!r}; cases: {', '.join(CASES)}")
+    return [solve_case(n, plant, **kwargs).summary for n in names]
+
+
+def format_table(rows: list[dict]) -> str:
+    """A plain-text table of case summaries (one line per case, then the notes): verdict,
+    max e_abs, peak inputs, the largest constraint residual (machines with loops),
+    seconds and status."""
+    with_c = any("max_constraint_residual" in r for r in rows)
+    head = ("case", "verdict", "max e_abs [mm]", "peak input", *(("max |c| [m]",) if with_c
+                                                                else ()), "seconds", "status")
+    lines = []
+    for r in rows:
+        peak = ("-" if r.get("peak_input") is None
+                else ", ".join(f"{v:.3g}" for v in r["peak_input"]))
+        e = r.get("max_e_abs_m")
+        cells = [r["case"], r["verdict"], "-" if e is None else f"{1e3 * e:.4g}", peak]
+        if with_c:
+            res = r.get("max_constraint_residual")
+            cells.append("-" if res is None else f"{res:.2g}")
+        lines.append((*cells, f"{r['seconds']:.1f}", r["status"]))
+    widths = [max(len(h), *(len(x[i]) for x in lines)) for i, h in enumerate(head)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    out = [fmt.format(*head), fmt.format(*("-" * w for w in widths))]
+    out += [fmt.format(*x) for x in lines]
+    notes = [f"{r['case']}: {r['message']}" for r in rows if r.get("message")]
+    notes += [f"{r['case']}: weights {', '.join(f'{w:.4g}' for w in r['weights'])}"
+              for r in rows if r.get("weights")]
+    return "\n".join(out + ([""] + notes if notes else []))
