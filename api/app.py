@@ -29,7 +29,7 @@ import relocate
 from relocate.jobs import JobNotFound, JobStateError, JobStore, Runner
 from relocate.jobs.runner import TaskFunction
 from relocate.systems import SpecError
-from relocate.systems.schema import input_path, split_cross_ref
+from relocate.systems.loading import input_path, split_cross_ref
 
 from . import ui
 from .routes import health, jobs, systems

@@ -129,8 +129,8 @@ def rng():
 
 @pytest.fixture(scope="session")
 def fidelity_rows():
-    """``relocate fidelity serial`` as data (relocate.describe.fidelity_table)."""
-    from relocate.describe import fidelity_table
+    """``relocate fidelity serial`` as data (relocate.fidelity.fidelity_table)."""
+    from relocate.fidelity import fidelity_table
 
     return fidelity_table("serial")
 

@@ -17,13 +17,11 @@ from relocate import cli
 from relocate.describe import (
     decoupling_ratio,
     describe,
-    fidelity_markdown,
-    fidelity_summary,
-    fidelity_table,
     free_frequencies,
     locked_frequencies,
     start_configuration,
 )
+from relocate.fidelity import fidelity_markdown, fidelity_summary, fidelity_table
 from relocate.kinematics import two_link_fk
 from relocate.outputs import geometric_gamma
 from relocate.systems import load_spec, resolve

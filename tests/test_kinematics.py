@@ -21,11 +21,11 @@ from relocate.kinematics import (
     RigidKinematics,
     chain_coordinates,
     long_arm_ik,
+    rigid_closure,
     start_configuration,
     two_link_ik,
 )
 from relocate.systems import load_spec, preset
-from relocate.systems.parallel import rigid_closure
 from relocate.trajectory import StraightLine, WorkspaceError
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -12,7 +12,7 @@ from pydantic import BaseModel, Field, ValidationError
 from relocate.describe import describe
 from relocate.jobs.models import jsonable
 from relocate.systems import PRESETS, ManipulatorSpec, SpecError, preset
-from relocate.systems.schema import format_validation_error
+from relocate.systems.loading import format_validation_error
 
 from ..deps import SettingsDep, TokenDep
 from . import error_responses

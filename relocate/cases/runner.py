@@ -60,14 +60,15 @@ def _scaled(output: dict, scale: float) -> dict:
 
 def _optimize(plant: Plant, case, swarm: dict | None, callback):
     """The swarm of an ``optimized`` case: the best output and the swarm's result."""
-    o = dict(case.swarm if swarm is None else swarm)
+    o = dict(case.swarm) | dict(swarm or {})
+    chosen = dict(o)
     par = ParallelConfig(workers=int(o.pop("workers", 1) or 1),
                          backend=o.pop("backend", "loky") or "loky")
     objective, lower, upper, meta = plant.objective(case.parameters)
     res = particle_swarm(objective, lower, upper, SwarmOptions(**o), parallel=par,
                          callback=callback, meta=meta)
     info = {"best_cost_m": float(res.best_cost), "iterations_run": res.iterations_run,
-            "seconds": res.seconds, "swarm": dict(case.swarm if swarm is None else swarm),
+            "seconds": res.seconds, "swarm": chosen,
             "history": [{k: h[k] for k in ("iteration", "best_cost", "feasible_fraction",
                                             "seconds")} for h in res.history]}
     return plant.best_output(objective, res.best_parameters), res, info
@@ -84,7 +85,8 @@ def solve_case(name: str, plant: Plant | None = None, *, simulate: bool = True,
     name : a registered case (relocate.cases.CASES)
     plant : relocate.plant.Plant of the case's machine type
     simulate : run the verification simulation
-    swarm : options of an ``optimized`` case's swarm (default the case's own)
+    swarm : options of an ``optimized`` case's swarm that override the case's own
+        (particles, iterations, seed, workers, ...)
     output : an ``optimized`` case only: skip the swarm and use this output
     callback : the swarm's per-iteration callback (relocate.relocation.swarm.IterationInfo)
     tol, grid_dt : BVP tolerance and output grid of the inverse model

@@ -33,6 +33,13 @@ def register(subparsers) -> None:
                    help="shape functions per elastic part (default: the spec's)")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None,
                    help="bare or arm reduction (default: the spec's)")
+    p.add_argument("--particles", type=positive_int, default=None,
+                   help="swarm size of the optimised cases (default: each case's own, "
+                   "S3 100, P2 24)")
+    p.add_argument("--iters", type=positive_int, default=None,
+                   help="swarm iterations of the optimised cases (default: S3 50, P2 8)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the optimised cases' swarm (default: S3 1, P2 0)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON list of objects with keys " + ", ".join(TABLE_KEYS)
                    + " (plus max_constraint_residual for a machine with loops, status and "
@@ -66,7 +73,10 @@ def run(args) -> int:
             bar.close()
 
     try:
-        rows = run_cases(plant, names, callback=progress)
+        swarm = {k: v for k, v in (("particles", args.particles),
+                                   ("iterations", args.iters), ("seed", args.seed))
+                 if v is not None}
+        rows = run_cases(plant, names, callback=progress, swarm=swarm or None)
     finally:
         if bar is not None:
             bar.close()

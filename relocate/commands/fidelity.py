@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 
-from ..describe import fidelity_markdown, fidelity_summary, fidelity_table
+from ..fidelity import fidelity_markdown, fidelity_summary, fidelity_table
 from ._args import positive_int
 
 __all__ = ["register", "run"]
@@ -39,7 +39,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    """Run ``relocate fidelity``: print the table of relocate.describe.fidelity_table.
+    """Run ``relocate fidelity``: print the table of relocate.fidelity.fidelity_table.
 
     Parameters
     ----------

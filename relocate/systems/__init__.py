@@ -2,8 +2,9 @@
 
 from pathlib import Path
 
+from .loading import SpecError, load_spec
 from .presets import PRESETS, preset, serial_spec
-from .schema import ManipulatorSpec, SpecError, load_spec
+from .schema import ManipulatorSpec
 
 __all__ = ["PRESETS", "preset", "serial_spec", "ManipulatorSpec", "SpecError", "load_spec",
            "resolve"]

@@ -35,8 +35,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from .schema import ManipulatorSpec
 
 __all__ = [
@@ -131,20 +129,3 @@ def parallel_spec(modes_long: int = 6, modes_short: int = 3, elements: int = 16,
         "trajectory": {"start": list(p0), "end": list(p1), "t0": 0.2, "tf": 1.2,
                        "horizon": 1.6},
     })
-
-
-def rigid_closure(s1, alpha, x_loop: float = X_LOOP_LONG, l_short: float = L_SHORT):
-    """Closed-form loop closure of the rigid model: s2 and beta (branch 90-180 deg) such
-    that the short arm's end meets the long arm at ``x_loop``; arrays broadcast.
-
-    Raises ValueError where the short arm cannot reach (|y| of the loop point > l_short).
-    """
-    s1, alpha = np.asarray(s1, float), np.asarray(alpha, float)
-    px = s1 + x_loop * np.cos(alpha)
-    py = x_loop * np.sin(alpha)
-    ratio = py / l_short
-    if np.any(np.abs(ratio) > 1.0):
-        raise ValueError("the short arm cannot reach the loop point (|y| > l_short)")
-    beta = np.pi - np.arcsin(ratio)
-    s2 = px - l_short * np.cos(beta)
-    return s2, beta

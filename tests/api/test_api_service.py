@@ -146,7 +146,7 @@ def test_bad_input_gets_a_4xx_naming_the_problem(real_tasks, server_factory):
          ["particles x iterations", "limit"]),
         (post(None, json={"modes": 99}), ["modes"]),
         (post(None, json={"kind": "invert", "system": _three_arm_chain()}),
-         ["two-arm manipulator", "3 arms"]),
+         ["as many joint coordinates as equations", "n_r = 3"]),
         (post(None, json={"kind": "invert", "system": _serial_with(trajectory=None)}),
          ["has no trajectory"]),
         (post(None, json={"kind": "invert", "system": _serial_with(trajectory={

@@ -209,6 +209,6 @@ def test_results_name_artifacts_relative_to_the_job_folder(real_tasks, tmp_path)
     result = real_tasks.run_task({"kind": "invert", "system": "parallel",
                                   "output": "rigid", "method": "classical"}, workdir)
     assert result["status"] == "ok"
-    assert result["artifacts"] == ["inversion.csv", "error.png"]
+    assert result["artifacts"] == ["inversion.csv", "error.png", "errors.csv"]
     assert all((workdir / name).is_file() for name in result["artifacts"])
     assert str(tmp_path) not in json.dumps(result)
