@@ -779,7 +779,7 @@ class EngineModel:
         sim.displayComputationTime = False
         sim.displayStatistics = False
         status, message = "ok", ""
-        exu.SuppressWarnings(True)  # the per-step allocation note of Python user functions
+        exu.SetWriteToConsole(False)  # the per-step allocation note of Python user functions
         try:
             ok = exu.SolveDynamic(mbs, sim, solverType=exu.DynamicSolverType.GeneralizedAlpha,
                                   showHints=False, showCausingItems=False)
@@ -787,6 +787,8 @@ class EngineModel:
                 status, message = "failed", f"Exudyn stopped at t = {state['t']:.6g} s"
         except Exception as exc:  # noqa: BLE001 - Exudyn raises plain RuntimeError/ValueError
             status, message = "failed", f"Exudyn failed at t = {state['t']:.6g} s: {exc}"
+        finally:
+            exu.SetWriteToConsole(True)
         if status == "ok":
             if last["k"] % every == 0:
                 pass
