@@ -605,7 +605,7 @@ class EngineModel:
                  references=None, gains: PIDGains | None = None,
                  loads=None, output_dt: float | None = None,
                  spectral_radius: float = SPECTRAL_RADIUS,
-                 newton_tol: float = 1e-8, newton_atol: float = NEWTON_ATOL) -> EngineRun:
+                 newton_tol: float = 1e-8, newton_atol: float | None = None) -> EngineRun:
         """Integrate the model over [0, horizon] with the inputs ``u_ff(t)`` (+ PID).
 
         Parameters
@@ -621,7 +621,8 @@ class EngineModel:
         output_dt : sampling of the result (s; default ``step``)
         spectral_radius : of the generalized-alpha method
         newton_tol : relative tolerance of Newton's method per step (Exudyn's default)
-        newton_atol : its absolute tolerance on the residual (N, N m; see NEWTON_ATOL)
+        newton_atol : its absolute tolerance on the residual (N, N m; default NEWTON_ATOL
+            times ``stiffness_factor`` when above 1: the round-off floor scales with it)
 
         Returns
         -------
@@ -731,27 +732,25 @@ class EngineModel:
             rec_u.append(u_now.copy())
             rec_c.append(self.loop_residual())
 
-        def prestep(mbs_, t):
-            # t: the time at the start of the step
+        def prestep(mbs_, t_end):
+            # Exudyn calls this before each step with the step's END time; the state is
+            # still the one at the step's start
+            t = t_end - step
             q, qd = self._joint_coordinates()
             qa, qda = q[self.actuated], qd[self.actuated]
             if use_fb:
                 if last["t"] is not None:
                     integral[:] += (t - last["t"]) * e_prev[0]
-                t1 = t + step
-                q_ref, qd_ref = references(t1)
-                q_ref0, _ = references(t)
-                e = q_ref0 - qa
-                ed_now = qd_ref - qda
-                e_prev[0] = e
-                u_explicit[:] = ki @ integral + kp_off @ (q_ref - qa) + kd_off @ ed_now
-                for kind, c, oc in pd_connectors:
-                    if kind == "revolute":
-                        mbs_.SetObjectParameter(oc, "offset", float(q_ref[c] - conn_offset[c]))
-                    else:
-                        mbs_.SetObjectParameter(oc, "offset", float(q_ref[c] - conn_offset[c]))
+                q_ref, qd_ref = references(t_end)
+                q_ref0, qd_ref0 = references(t)
+                e_prev[0] = q_ref0 - qa
+                u_explicit[:] = (ki @ integral + kp_off @ (q_ref0 - qa)
+                                 + kd_off @ (qd_ref0 - qda))
+                for _kind, c, oc in pd_connectors:
+                    # implicit P and D: the spring's offset is the reference at the step's end
+                    mbs_.SetObjectParameter(oc, "offset", float(q_ref[c] - conn_offset[c]))
                     mbs_.SetObjectParameter(oc, "velocityOffset", float(qd_ref[c]))
-                fb_pd = kp.diagonal() * (q_ref - qa) + kd.diagonal() * (qd_ref - qda)
+                fb_pd = kp.diagonal() * (q_ref0 - qa) + kd.diagonal() * (qd_ref0 - qda)
                 u_now[:] = u_ff(t) + u_explicit + fb_pd
             else:
                 u_now[:] = u_ff(t)
@@ -772,14 +771,12 @@ class EngineModel:
         ti.adaptiveStep = False
         ti.generalizedAlpha.spectralRadius = spectral_radius
         ti.newton.relativeTolerance = newton_tol
-        ti.newton.absoluteTolerance = newton_atol
+        ti.newton.absoluteTolerance = (NEWTON_ATOL * max(1.0, self.stiffness_factor)
+                                       if newton_atol is None else newton_atol)
         ti.newton.useModifiedNewton = True
-        sim.solutionSettings.writeSolutionToFile = False
-        sim.solutionSettings.sensorsWritePeriod = 1e9
-        sim.displayComputationTime = False
-        sim.displayStatistics = False
+        sim.solution.file.write = False
         status, message = "ok", ""
-        exu.SetWriteToConsole(False)  # the per-step allocation note of Python user functions
+        exu.config.printToConsole = False  # the per-step allocation note of user functions
         try:
             ok = exu.SolveDynamic(mbs, sim, solverType=exu.DynamicSolverType.GeneralizedAlpha,
                                   showHints=False, showCausingItems=False)
@@ -788,10 +785,8 @@ class EngineModel:
         except Exception as exc:  # noqa: BLE001 - Exudyn raises plain RuntimeError/ValueError
             status, message = "failed", f"Exudyn failed at t = {state['t']:.6g} s: {exc}"
         finally:
-            exu.SetWriteToConsole(True)
-        if status == "ok":
-            if last["k"] % every == 0:
-                pass
+            exu.config.printToConsole = True
+        if status == "ok" and last["k"] % every == 0:
             record(nsteps * step)
         info = {"engine": "exudyn", "engine_version": self.exu.__version__,
                 "integrator": "generalized-alpha (index 3)", "spectral_radius": spectral_radius,
