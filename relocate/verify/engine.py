@@ -116,7 +116,7 @@ class EngineRun:
     """A time integration of the engine model.
 
     ``t`` (T,) output times; ``r_ee`` (T, 2) end-effector (far end of the end-effector
-    point, exact kinematics); ``q_r`` (T, n_r) joint coordinates; ``u`` (T, m) the total
+    point, exact kinematics); ``q_r``, ``qd_r`` (T, n_r) joint coordinates and rates; ``u`` (T, m) the total
     inputs at the start of each step (feedforward + feedback); ``loop_residual`` (T,) the
     largest distance of the two points of a cut loop joint (m, 0 without loops);
     ``status`` ``ok`` or ``failed`` (``message``); ``info`` solver data.
@@ -125,6 +125,7 @@ class EngineRun:
     t: np.ndarray
     r_ee: np.ndarray
     q_r: np.ndarray
+    qd_r: np.ndarray
     u: np.ndarray
     loop_residual: np.ndarray
     status: str = "ok"
@@ -717,18 +718,25 @@ class EngineModel:
                 else:
                     # marker coordinate = displacement of the car node from its reference
                     conn_offset[c] = q_now[i]
+            # the offsets before the first step: the initial accelerations are computed
+            # with them (a zero offset would kick the joints at t = 0)
+            q_ref, qd_ref = references(0.0)
+            for _kind, c, oc in pd_connectors:
+                mbs.SetObjectParameter(oc, "offset", float(q_ref[c] - conn_offset[c]))
+                mbs.SetObjectParameter(oc, "velocityOffset", float(qd_ref[c]))
         nsteps = int(round(horizon / step))
         dt_out = step if output_dt is None else output_dt
         every = max(1, int(round(dt_out / step)))
-        rec_t, rec_r, rec_q, rec_u, rec_c = [], [], [], [], []
+        rec_t, rec_r, rec_q, rec_qd, rec_u, rec_c = [], [], [], [], [], []
         integral = np.zeros(m)
         last = {"t": None, "k": 0}
 
         def record(t):
-            q, _ = self._joint_coordinates()
+            q, qd = self._joint_coordinates()
             rec_t.append(t)
             rec_r.append(self.end_effector())
             rec_q.append(q)
+            rec_qd.append(qd)
             rec_u.append(u_now.copy())
             rec_c.append(self.loop_residual())
 
@@ -795,4 +803,4 @@ class EngineModel:
         if use_fb:
             info["gains"] = gains.to_dict()
         return EngineRun(np.asarray(rec_t), np.asarray(rec_r), np.asarray(rec_q),
-                         np.asarray(rec_u), np.asarray(rec_c), status, message, info)
+                         np.asarray(rec_qd), np.asarray(rec_u), np.asarray(rec_c), status, message, info)
