@@ -35,6 +35,19 @@ def register(subparsers) -> None:
                    "reference (default 16 32 64)")
     p.add_argument("--frequencies", type=positive_int, default=4,
                    help="number of lowest locked and free frequencies compared (default 4)")
+    p.add_argument("--engine", choices=("exudyn",), default=None,
+                   help="also compare bare x 2, arm x MODES and the unreduced model with an "
+                   "independent, geometrically exact engine: frequencies up to --f-max and "
+                   "the open-loop response to the --feedforward inputs (relocate.verify)")
+    p.add_argument("--feedforward", nargs="+", default=[], metavar="LABEL=FILE.csv",
+                   help="with --engine: CSVs of `relocate invert --csv` whose inputs drive "
+                   "both models")
+    p.add_argument("--engine-elements", type=positive_int, default=8,
+                   help="with --engine: ANCF elements per elastic part (default 8)")
+    p.add_argument("--step", type=float, default=1e-4,
+                   help="with --engine: its time step (s, default 1e-4)")
+    p.add_argument("--f-max", type=float, default=100.0,
+                   help="with --engine: compare frequencies up to this (Hz, default 100)")
     p.set_defaults(func=run)
 
 
@@ -53,8 +66,20 @@ def run(args) -> int:
     rows = fidelity_table(args.system, modes_list=tuple(args.modes),
                           reference_elements=tuple(args.reference_elements),
                           n_frequencies=args.frequencies)
+    engine = None
+    if getattr(args, "engine", None):
+        from ..verify.fidelity import engine_fidelity_markdown, run_engine_fidelity
+        from ..verify.output import jsonable
+
+        engine = run_engine_fidelity(args.system, args.feedforward, args.modes,
+                                     args.engine_elements, args.step, args.f_max)
     if args.json:
-        print(json.dumps({"rows": rows, "summary": fidelity_summary(rows)}, indent=2))
+        out = {"rows": rows, "summary": fidelity_summary(rows)}
+        if engine is not None:
+            out["engine"] = jsonable(engine)
+        print(json.dumps(out, indent=2))
     else:
         print(fidelity_markdown(rows))
+        if engine is not None:
+            print("\n" + engine_fidelity_markdown(engine))
     return 0

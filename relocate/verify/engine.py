@@ -116,10 +116,10 @@ class EngineRun:
     """A time integration of the engine model.
 
     ``t`` (T,) output times; ``r_ee`` (T, 2) end-effector (far end of the end-effector
-    point, exact kinematics); ``q_r``, ``qd_r`` (T, n_r) joint coordinates and rates; ``u`` (T, m) the total
-    inputs at the start of each step (feedforward + feedback); ``loop_residual`` (T,) the
-    largest distance of the two points of a cut loop joint (m, 0 without loops);
-    ``status`` ``ok`` or ``failed`` (``message``); ``info`` solver data.
+    point, exact kinematics); ``q_r``, ``qd_r`` (T, n_r) joint coordinates and rates;
+    ``u`` (T, m) the total inputs at the start of each step (feedforward + feedback);
+    ``loop_residual`` (T,) the largest distance of the two points of a cut loop joint
+    (m, 0 without loops); ``status`` ``ok`` or ``failed`` (``message``); ``info`` solver data.
     """
 
     t: np.ndarray
@@ -803,4 +803,5 @@ class EngineModel:
         if use_fb:
             info["gains"] = gains.to_dict()
         return EngineRun(np.asarray(rec_t), np.asarray(rec_r), np.asarray(rec_q),
-                         np.asarray(rec_qd), np.asarray(rec_u), np.asarray(rec_c), status, message, info)
+                         np.asarray(rec_qd), np.asarray(rec_u), np.asarray(rec_c), status,
+                         message, info)

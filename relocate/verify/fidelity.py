@@ -27,6 +27,7 @@ from .engine import DEFAULT_ELEMENTS, DEFAULT_STEP, EngineModel
 from .replay import path_errors
 
 __all__ = [
+    "run_engine_fidelity",
     "FIDELITY_TOLERANCE",
     "REDUCTIONS",
     "project_frequencies",
@@ -226,6 +227,11 @@ def engine_fidelity(spec, q_r0, feedforwards=(), reductions=REDUCTIONS,
         row["responses"] = {}
         for label, ff in feedforwards:
             er = eng_runs[label]
+            if red == "full":
+                # every FE DOF, axial ones included (1e5-1e6 rad/s): too stiff for the
+                # implicit scipy integrator within minutes; arm x 6 stands for it
+                row["responses"][label] = {"status": "not run"}
+                continue
             if er["series"] is None:
                 row["responses"][label] = {"status": "engine failed"}
                 continue
@@ -313,3 +319,43 @@ def engine_fidelity_markdown(result: dict) -> str:
     lines += ["", "Smallest reduction with every compared frequency within 1 % of the "
               "engine: " + ("none" if s is None else f"{s['reduction']} x {s['modes']}") + "."]
     return "\n".join(lines)
+
+
+def run_engine_fidelity(system, feedforwards=(), modes=(2, 3, 4, 6), elements=DEFAULT_ELEMENTS,
+                        step=DEFAULT_STEP, f_max=100.0, full_elements=16, progress=None):
+    """``relocate fidelity SYSTEM --engine exudyn``: the settings bare x 2 (the paper's),
+    arm x each of ``modes`` and the unreduced model against the engine.
+
+    Parameters
+    ----------
+    system : preset name, spec file or ManipulatorSpec (a tree)
+    feedforwards : ``LABEL=FILE.csv`` strings (or (label, path) pairs) whose inputs drive
+        both models
+    modes : shape functions per part of the ``arm`` rows
+    elements, step : the engine's elements per elastic part and time step (s)
+    f_max : frequencies compared up to this (Hz)
+    full_elements : element count of the unreduced model's row
+    progress : optional callable(str)
+
+    Returns
+    -------
+    dict of engine_fidelity, plus ``system``
+    """
+    from ..systems import resolve
+    from ..trajectory import serial_output_trajectory
+    from .feedforward import read_feedforward
+
+    spec = resolve(system)
+    if spec.loops:
+        raise ValueError(f"{spec.name!r} has kinematic loops; fidelity compares tree systems")
+    q0 = np.asarray(serial_output_trajectory(spec.build(), spec).rest("start"), float)
+    ffs = []
+    for item in feedforwards:
+        label, path = item if isinstance(item, tuple) else (
+            item.split("=", 1) if "=" in item else (str(item), item))
+        ffs.append((label, read_feedforward(path, spec)))
+    reductions = [("bare", 2)] + [("arm", int(m)) for m in modes] + [("full", None)]
+    out = engine_fidelity(spec, q0, ffs, reductions, elements=elements, step=step,
+                          f_max=f_max, full_elements=full_elements, progress=progress)
+    out["system"] = spec.name
+    return out

@@ -142,7 +142,7 @@ def _rigid_two_link(spec, q0, ff):
             m, s, J = m + mp, s + mp * xc, J + jp + mp * xc**2
         return m, s, J
 
-    (m1, s1, J1), (m2, s2, J2) = arm(spec.bodies[0]), arm(spec.bodies[1])
+    (_, _, J1), (m2, s2, J2) = arm(spec.bodies[0]), arm(spec.bodies[1])
     l1, l2 = spec.bodies[0].length, spec.bodies[1].length
     u = CubicSpline(ff.t, ff.u, axis=0)
 
