@@ -126,7 +126,8 @@ def model_response(spec, ff, horizon: float | None = None, rtol: float = 1e-8) -
 
     Returns
     -------
-    dict ``t``, ``r`` (T, 2) end-effector on the CSV grid, ``status``, ``seconds``
+    dict ``t``, ``r`` (T, 2) end-effector and ``q_r`` (T, n_r) joint coordinates on the
+    CSV grid, ``status``, ``seconds``
     """
     from scipy.interpolate import CubicSpline
 
@@ -154,7 +155,8 @@ def model_response(spec, ff, horizon: float | None = None, rtol: float = 1e-8) -
                     atol=rtol * 1e-2, vectorized=True)
     ok = sol.status == 0
     r = np.asarray(system.point(sol.y[:f].T, sol.y[f:].T).r) if ok else None
-    return {"t": t_eval, "r": r, "status": "ok" if ok else "failed",
+    q_r = sol.y[: system.n_r].T if ok else None
+    return {"t": t_eval, "r": r, "q_r": q_r, "status": "ok" if ok else "failed",
             "message": "" if ok else sol.message, "seconds": time.perf_counter() - t_wall,
             "coordinates": int(system.n_e)}
 

@@ -164,7 +164,9 @@ def replay(spec, ff: Feedforward, *, gains: PIDGains | None = None,
     Returns
     -------
     dict with ``status``, ``message``, ``max_e_abs_m``, ``max_e_ip_m``, ``max_e_op_m``
-    (None if failed), ``max_loop_residual_m``, ``seconds``, ``gains`` (or None) and the
+    (None if failed), ``max_loop_residual_m``, ``max_joint_deviation`` and
+    ``final_joint_deviation`` (engine minus the CSV's joint coordinates, per joint, rad or
+    m), ``seconds``, ``gains`` (or None) and the
     time series ``series`` (``t``, ``x``, ``y``, ``e_ip``, ``e_op``, ``e_abs`` on the CSV
     grid, ``u`` the engine's total inputs).
     """
@@ -192,7 +194,10 @@ def replay(spec, ff: Feedforward, *, gains: PIDGains | None = None,
     e_ip, e_op, e_abs = path_errors(ff.r_d[: t.size], r, ff.direction)
     out.update(error_summary(e_ip, e_op, e_abs))
     out["max_loop_residual_m"] = float(np.max(run.loop_residual))
-    out["final_joint_error"] = (run.q_r[-1] - ff.q[t.size - 1]).tolist()
+    q_eng = np.stack([np.interp(t, run.t, run.q_r[:, k]) for k in range(run.q_r.shape[1])], 1)
+    dq = q_eng - ff.q[: t.size]
+    out["max_joint_deviation"] = np.abs(dq).max(axis=0).tolist()
+    out["final_joint_deviation"] = dq[-1].tolist()
     out["seconds"] = time.perf_counter() - t_wall
     out["series"] = {"t": t, "x": r[:, 0], "y": r[:, 1], "e_ip": e_ip, "e_op": e_op,
                      "e_abs": e_abs}
