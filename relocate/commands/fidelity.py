@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 from ..describe import fidelity_markdown, fidelity_summary, fidelity_table
+from ..systems import resolve
 from ._args import positive_int
 
 __all__ = ["register", "run"]
@@ -63,23 +64,27 @@ def run(args) -> int:
     -------
     int, the exit code (0); errors go through relocate.cli.main (exit code 2).
     """
-    rows = fidelity_table(args.system, modes_list=tuple(args.modes),
-                          reference_elements=tuple(args.reference_elements),
-                          n_frequencies=args.frequencies)
     engine = None
-    if getattr(args, "engine", None):
+    with_engine = bool(getattr(args, "engine", None))
+    rows = None
+    if not (with_engine and resolve(args.system).loops):  # today's table: trees only
+        rows = fidelity_table(args.system, modes_list=tuple(args.modes),
+                              reference_elements=tuple(args.reference_elements),
+                              n_frequencies=args.frequencies)
+    if with_engine:
         from ..verify.fidelity import engine_fidelity_markdown, run_engine_fidelity
         from ..verify.output import jsonable
 
         engine = run_engine_fidelity(args.system, args.feedforward, args.modes,
                                      args.engine_elements, args.step, args.f_max)
     if args.json:
-        out = {"rows": rows, "summary": fidelity_summary(rows)}
+        out = {} if rows is None else {"rows": rows, "summary": fidelity_summary(rows)}
         if engine is not None:
             out["engine"] = jsonable(engine)
         print(json.dumps(out, indent=2))
     else:
-        print(fidelity_markdown(rows))
+        if rows is not None:
+            print(fidelity_markdown(rows) + ("\n" if engine is not None else ""))
         if engine is not None:
-            print("\n" + engine_fidelity_markdown(engine))
+            print(engine_fidelity_markdown(engine))
     return 0

@@ -51,14 +51,22 @@ def _eig_hz(K, M, n):
     return np.sort(np.sqrt(1.0 / mu) / (2 * np.pi))
 
 
+def _null_space(C, tol=1e-10):
+    u, sv, vt = np.linalg.svd(C)
+    rank = int(np.sum(sv > tol * max(sv.max(), 1e-300))) if sv.size else 0
+    return vt[rank:].T
+
+
 def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None) -> dict:
     """Locked- and free-joint natural frequencies (Hz) of the project's model of ``spec``
     (its own reduction) about the rest state at ``q_r0``.
 
     Parameters
     ----------
-    spec : ManipulatorSpec of a tree (no loops)
-    q_r0 : joint coordinates (n_r,)
+    spec : ManipulatorSpec (with loops: the linearized constraints C v = 0 are eliminated
+        by a null-space basis; locked joints leave C_e q_e = 0 on the elastic coordinates,
+        free joints C [q_r; q_e] = 0 and the mechanism's n_r - n_c rigid modes dropped)
+    q_r0 : joint coordinates (n_r,), a closed configuration for a spec with loops
     n : how many of the lowest frequencies
     f_max : keep only those below f_max (Hz)
 
@@ -66,21 +74,32 @@ def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None) -> d
     -------
     dict ``locked_hz``, ``free_hz`` (lists), ``coordinates`` (elastic coordinates)
     """
-    if spec.loops:
-        raise ValueError("project_frequencies handles tree systems (no kinematic loops)")
     system = spec.build()
-    q = np.zeros(system.f)
-    q[: system.n_r] = q_r0
-    M = np.asarray(system.mass_matrix(q[None]))[0]
-    K = system.stiffness
-    r, e = system.r_slice, system.e_slice
-    locked = _eig_hz(K[e, e], M[e, e], n)
-    Mc = M[e, e] - M[e, r] @ np.linalg.solve(M[r, r], M[r, e])
-    free = _eig_hz(K[e, e], 0.5 * (Mc + Mc.T), n)
+    tree = system.tree if spec.loops else system
+    q = np.zeros(tree.f)
+    q[: tree.n_r] = q_r0
+    M = np.asarray(tree.mass_matrix(q[None]))[0]
+    K = tree.stiffness
+    r, e = tree.r_slice, tree.e_slice
+    if not spec.loops:
+        locked = _eig_hz(K[e, e], M[e, e], n)
+        Mc = M[e, e] - M[e, r] @ np.linalg.solve(M[r, r], M[r, e])
+        free = _eig_hz(K[e, e], 0.5 * (Mc + Mc.T), n)
+    else:
+        C = np.asarray(system.constraints(q).C)
+        Ne = _null_space(C[:, e])
+        locked = _eig_hz(Ne.T @ K[e, e] @ Ne, Ne.T @ M[e, e] @ Ne, n)
+        N = _null_space(C)
+        Kn, Mn = N.T @ K @ N, N.T @ M @ N
+        # K vanishes on the joint coordinates and is definite on the elastic ones, so its
+        # null space on C v = 0 is the rigid mechanism's: n_r - rank(C_r) modes
+        rigid = tree.n_r - np.linalg.matrix_rank(C[:, r])
+        w2 = scipy.linalg.eigh(0.5 * (Kn + Kn.T), 0.5 * (Mn + Mn.T), eigvals_only=True)
+        free = np.sqrt(np.maximum(np.sort(w2)[rigid:rigid + n], 0.0)) / (2 * np.pi)
     if f_max is not None:
         locked, free = locked[locked <= f_max], free[free <= f_max]
     return {"locked_hz": locked.tolist(), "free_hz": free.tolist(),
-            "coordinates": int(system.n_e)}
+            "coordinates": int(tree.n_e)}
 
 
 def engine_frequencies(spec, q_r0, n: int = 6, elements: int = DEFAULT_ELEMENTS,
@@ -219,7 +238,7 @@ def engine_fidelity(spec, q_r0, feedforwards=(), reductions=REDUCTIONS,
         nl, nf = len(eng["locked_hz"]), len(eng["free_hz"])
         row = {"reduction": red, "modes": m, "coordinates": pf["coordinates"],
                "elements": full_elements if red == "full" else None,
-               "paper": red == "bare" and m == 2,
+               "paper": red == "bare" and m == 2 and not spec.loops,
                "locked_hz": pf["locked_hz"][:nl], "free_hz": pf["free_hz"][:nf]}
         row["locked_rel_err"] = _rel(row["locked_hz"], eng["locked_hz"])
         row["free_rel_err"] = _rel(row["free_hz"], eng["free_hz"])
@@ -229,6 +248,9 @@ def engine_fidelity(spec, q_r0, feedforwards=(), reductions=REDUCTIONS,
         row["responses"] = {}
         for label, ff in feedforwards:
             er = eng_runs[label]
+            if spec.loops:
+                row["responses"][label] = {"status": "not run (loop)"}
+                continue
             if red == "full":
                 # every FE DOF, axial ones included (1e5-1e6 rad/s): too stiff for the
                 # implicit scipy integrator within minutes; arm x 6 stands for it
@@ -330,9 +352,11 @@ def run_engine_fidelity(system, feedforwards=(), modes=(2, 3, 4, 6), elements=DE
 
     Parameters
     ----------
-    system : preset name, spec file or ManipulatorSpec (a tree)
+    system : preset name, spec file or ManipulatorSpec. The start configuration is the
+        rigid inverse kinematics of the trajectory's start (tree), or, with loops, the
+        first feedforward's first row (else the parallel preset's initial configuration)
     feedforwards : ``LABEL=FILE.csv`` strings (or (label, path) pairs) whose inputs drive
-        both models
+        both models (tree systems only: the responses of a spec with loops are not run)
     modes : shape functions per part of the ``arm`` rows
     elements, step : the engine's elements per elastic part and time step (s)
     f_max : frequencies compared up to this (Hz)
@@ -348,14 +372,19 @@ def run_engine_fidelity(system, feedforwards=(), modes=(2, 3, 4, 6), elements=DE
     from .feedforward import read_feedforward
 
     spec = resolve(system)
-    if spec.loops:
-        raise ValueError(f"{spec.name!r} has kinematic loops; fidelity compares tree systems")
-    q0 = np.asarray(serial_output_trajectory(spec.build(), spec).rest("start"), float)
     ffs = []
     for item in feedforwards:
         label, path = item if isinstance(item, tuple) else (
             item.split("=", 1) if "=" in item else (str(item), item))
         ffs.append((label, read_feedforward(path, spec)))
+    if not spec.loops:
+        q0 = np.asarray(serial_output_trajectory(spec.build(), spec).rest("start"), float)
+    elif ffs:
+        q0 = ffs[0][1].q[0]
+    else:
+        from ..systems.parallel import initial_configuration
+
+        q0 = initial_configuration(spec.build())[: len(spec.bodies)]
     reductions = [("bare", 2)] + [("arm", int(m)) for m in modes] + [("full", None)]
     out = engine_fidelity(spec, q0, ffs, reductions, elements=elements, step=step,
                           f_max=f_max, full_elements=full_elements, progress=progress)

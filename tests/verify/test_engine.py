@@ -198,3 +198,19 @@ def test_parallel_loop_stays_closed():
     assert np.max(run.loop_residual) < 1e-9
     # and the machine moved: the end-effector travelled centimetres
     assert np.linalg.norm(run.r_ee - run.r_ee[0], axis=1).max() > 0.01
+
+
+def test_parallel_frequencies_match_the_projects_unreduced_fe_model():
+    # the closed loop linearized in both models (the project's: null space of the loop
+    # Jacobian; the engine's: Exudyn's projection), the project's full FE model with 64
+    # elements per link against the engine with 8: measured largest difference 1.8e-4 up
+    # to 105 Hz (locked 4.0-105 Hz, free 3.8-66 Hz), 6.8e-4 at 201 Hz
+    from relocate.systems.parallel import initial_configuration
+
+    spec = resolve("parallel")
+    q0 = initial_configuration()[:4]
+    ref = project_frequencies(spec.with_options(reduction="full", elements=64), q0, 6)
+    eng = engine_frequencies(spec, q0, 6, elements=8)
+    for key in ("locked_hz", "free_hz"):
+        rel = np.array(eng[key]) / np.array(ref[key]) - 1.0
+        assert np.all(np.abs(rel) < 5e-4), (key, rel)
