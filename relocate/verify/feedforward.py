@@ -127,8 +127,12 @@ def read_feedforward(path, spec) -> Feedforward:
     n_act = sum(1 for b in spec.bodies if b.joint.actuated)
     inputs = [h for h in head[1:1 + n_act]]
     missing = [c for c in ["t", "x_d", "y_d", *names] if c not in col]
-    if missing or len(inputs) != n_act or not all(h[:1] in ("T", "F") for h in inputs):
-        raise ValueError(f"{path}: not a feedforward CSV of {spec.name!r} (missing columns "
+    kinds = [b.joint.kind for b in spec.bodies if b.joint.actuated]
+    prefix = ["T" if k == "revolute" else "F" for k in kinds]
+    if missing or len(inputs) != n_act or [h[:1] for h in inputs] != prefix:
+        raise ValueError(f"{path}: not a feedforward CSV of {spec.name!r} (needs the inputs "
+                         f"{', '.join(f'{c}{i + 1}' for i, c in enumerate(prefix))} and the "
+                         f"columns {', '.join(['t', 'x_d', 'y_d', *names])}; missing "
                          f"{missing or inputs}); write it with relocate invert ... --csv")
     t = col["t"]
     if np.any(np.diff(t) <= 0):

@@ -38,12 +38,16 @@ __all__ = [
     "replay",
     "error_summary",
     "predicted_errors",
+    "START_TOL",
 ]
 
 #: the project's joint PID bandwidth (relocate/simulate.py), Hz
 PID_BANDWIDTH_HZ = 5.0
 #: the project's car PID (relocate/simulate_parallel.py CarPID): kp, ki, kd
 CAR_PID = (4.0e3, 2.0e4, 1.6e2)
+#: largest distance (m) of the spec's end-effector at the CSV's first joint coordinates
+#: from the desired path's start: a CSV of another system is refused
+START_TOL = 1e-3
 
 
 def rigid_inertia(spec, q_r0) -> np.ndarray:
@@ -173,6 +177,11 @@ def replay(spec, ff: Feedforward, *, gains: PIDGains | None = None,
     t_wall = time.perf_counter()
     u_ff, refs = ff.splines()
     model = EngineModel(spec, ff.q[0], ff.qd[0], elements=elements, **engine_options)
+    gap = float(np.linalg.norm(model.end_effector() - ff.r_d[0]))
+    if gap > START_TOL:
+        raise ValueError(f"{ff.path}: at the CSV's start joint coordinates the end-effector of "
+                         f"{spec.name!r} is {1e3 * gap:.3g} mm from the desired path's start; "
+                         "is the CSV of another system?")
     act = model.actuated
 
     def ref_act(t):

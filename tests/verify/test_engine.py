@@ -121,8 +121,9 @@ def _feedforward(spec, q0, amps, horizon):
 
     t = np.linspace(0.0, horizon, int(round(horizon / 1e-3)) + 1)
     q = np.tile(q0, (t.size, 1))
+    r0 = EngineModel(spec, q0).end_effector()  # the desired path: stay at the start
     return Feedforward(t, _pulses(t, amps), [f"T{i + 1}" for i in range(len(amps))], q,
-                       np.zeros_like(q), np.zeros((t.size, 2)), None, None, "synthetic")
+                       np.zeros_like(q), np.tile(r0, (t.size, 1)), None, None, "synthetic")
 
 
 def _rigid_two_link(spec, q0, ff):

@@ -92,3 +92,18 @@ def test_models_agree_in_the_small_motion_limit(serial_start):
         rel.append(d[-1] / travel)
     assert rel[0] < 5e-4
     assert 8.0 < d[1] / d[0] < 15.0
+
+
+def test_a_csv_of_another_system_is_refused(serial_start, tmp_path, capsys):
+    # car forces for the serial arm, and a serial CSV whose path starts elsewhere
+    spec, q0 = serial_start
+    ff = _feedforward(spec, q0, [0.1, 0.01], 0.01)
+    bad = tmp_path / "cars.csv"
+    _write_csv(bad, ff, ["alpha", "beta"])
+    bad.write_text(bad.read_text().replace("T1,T2", "F1,F2", 1))
+    assert main(["verify", "serial", "--feedforward", str(bad)]) == 2
+    far = tmp_path / "far.csv"
+    ff.r_d[:] = [1.0, 1.0]
+    _write_csv(far, ff, ["alpha", "beta"])
+    assert main(["verify", "serial", "--feedforward", str(far), "--no-feedback"]) == 2
+    assert "desired path's start" in capsys.readouterr().err
