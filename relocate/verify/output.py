@@ -38,7 +38,17 @@ def jsonable(obj):
 
 
 def write_json(path, data) -> Path:
-    """Write ``data`` (see jsonable) as indented JSON to ``path``; returns the path."""
+    """Write ``data`` as indented JSON.
+
+    Parameters
+    ----------
+    path : the file (its folder is created)
+    data : anything jsonable() accepts
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(jsonable(data), indent=2) + "\n")
@@ -46,7 +56,21 @@ def write_json(path, data) -> Path:
 
 
 def write_series_csv(path, columns: dict) -> Path:
-    """Write equally long columns (in order) with a header row, 10 significant digits."""
+    """Write equally long columns as CSV with a header row, 10 significant digits.
+
+    Parameters
+    ----------
+    path : the file (its folder is created)
+    columns : mapping name -> 1-d array, in column order
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ValueError if the columns differ in length.
+    """
     names = list(columns)
     data = [np.asarray(columns[n], float).ravel() for n in names]
     if len({d.size for d in data}) > 1:

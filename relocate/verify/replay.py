@@ -145,7 +145,16 @@ def path_errors(r_d, r, direction):
 
 
 def error_summary(e_ip, e_op, e_abs) -> dict:
-    """The maxima of |e_ip|, |e_op|, e_abs (m) as a dict with ``max_e_*_m`` keys."""
+    """The maxima of the errors.
+
+    Parameters
+    ----------
+    e_ip, e_op, e_abs : arrays (T,) (m)
+
+    Returns
+    -------
+    dict ``max_e_abs_m``, ``max_e_ip_m`` (of |e_ip|), ``max_e_op_m`` (of |e_op|)
+    """
     return {"max_e_abs_m": float(np.max(e_abs)), "max_e_ip_m": float(np.max(np.abs(e_ip))),
             "max_e_op_m": float(np.max(np.abs(e_op)))}
 
