@@ -53,6 +53,23 @@ def test_cantilever_frequencies_match_euler_bernoulli():
     assert np.all(np.abs(rel) < [1e-5, 4e-4, 3e-3])
 
 
+def test_damping_is_the_projects_kelvin_voigt():
+    # D = beta_d K (the project's) gives every mode the damping ratio zeta = beta_d w / 2;
+    # the cable's bendingDamping = beta_d E I, axialDamping = beta_d E A reproduce it:
+    # measured zeta / (beta_d w / 2) - 1 = -2.5e-10, -2.6e-11, -9.0e-12 for modes 1-3
+    beta = 1e-3
+    em = EngineModel(cantilever(damping=beta), [0.0], lock=True, elements=8)
+    lam, _ = em.mbs.ComputeODE2Eigenvalues(computeComplexEigenvalues=True,
+                                           useAbsoluteValues=False)
+    lam = np.asarray(lam)
+    lam = lam[np.imag(lam) > 1e-6]
+    lam = lam[np.argsort(np.abs(lam))][:3]
+    w = np.abs(lam)
+    zeta = -np.real(lam) / w
+    assert np.allclose(zeta, beta * w / 2, rtol=1e-8)
+    assert np.allclose(w / (2 * np.pi), analytic_hz(), rtol=1e-3)
+
+
 def test_cantilever_frequencies_converge_at_fourth_order():
     # measured errors of mode 3: 7.7e-3, 6.1e-4, 4.0e-5 for 4, 8, 16 elements, a ratio of
     # 12.7 and 15.3 per halving (O(h^4) gives 16)
