@@ -49,6 +49,7 @@ import numpy as np
 __all__ = [
     "EngineUnavailable",
     "import_exudyn",
+    "start_configuration",
     "EngineModel",
     "EngineRun",
     "PIDGains",
@@ -92,6 +93,53 @@ def import_exudyn():
             "the engine 'exudyn' is not installed: pip install 'relocate[verify]' "
             "(or pip install 'exudyn>=1.9,<2')") from exc
     return exudyn
+
+
+def start_configuration(spec) -> np.ndarray:
+    """Joint coordinates at the start of the spec's trajectory, by rigid inverse
+    kinematics of a two-link arm (the serial presets and user arms of that topology).
+
+    Two revolute joints in a chain from the ground, the end-effector on the second body:
+    the arms taken rigid, the elbow on the branch where the second body's angle relative
+    to the first lies in (0, pi) (the branch 0 < y2 < pi of the paper's Eq. (10) for the
+    presets). Computed here from the spec alone, in closed form.
+
+    Parameters
+    ----------
+    spec : ManipulatorSpec with a ``trajectory``
+
+    Returns
+    -------
+    ndarray (2,), the joint coordinates (project convention, joint ``angle`` offsets
+    removed)
+
+    Raises
+    ------
+    ValueError for another topology (give the start by a feedforward CSV instead: its
+    first row) or a start out of reach.
+    """
+    b = spec.bodies
+    ok = (not spec.loops and spec.trajectory is not None and len(b) == 2
+          and all(x.joint.kind == "revolute" for x in b) and b[0].joint.parent == "ground"
+          and b[1].joint.parent == b[0].name and spec.end_effector.body == b[1].name
+          and abs(spec.end_effector.y) == 0.0)
+    if not ok:
+        raise ValueError(f"{spec.name!r}: the start configuration is computed for two-link "
+                         "arms only; give a feedforward CSV (its first row is the start)")
+    at = b[0].joint.at
+    P0 = np.array(at if isinstance(at, tuple | list) else (0.0, 0.0), float)
+    l1 = float(b[1].joint.at)
+    l2 = b[1].length if spec.end_effector.x is None else float(spec.end_effector.x)
+    target = np.asarray(spec.trajectory.start, float) - P0
+    d2 = float(target @ target)
+    c = (d2 - l1**2 - l2**2) / (2 * l1 * l2)
+    if not -1.0 <= c <= 1.0:
+        raise ValueError(f"{spec.name!r}: the trajectory start {spec.trajectory.start} is out "
+                         "of reach")
+    gamma = math.acos(c)
+    theta1 = math.atan2(target[1], target[0]) - math.atan2(l2 * math.sin(gamma),
+                                                          l1 + l2 * math.cos(gamma))
+    return np.array([theta1 - b[0].joint.angle, gamma - b[1].joint.angle])
 
 
 @dataclass(frozen=True)

@@ -353,8 +353,9 @@ def run_engine_fidelity(system, feedforwards=(), modes=(2, 3, 4, 6), elements=DE
     Parameters
     ----------
     system : preset name, spec file or ManipulatorSpec. The start configuration is the
-        rigid inverse kinematics of the trajectory's start (tree), or, with loops, the
-        first feedforward's first row (else the parallel preset's initial configuration)
+        rigid inverse kinematics of the trajectory's start (two-link arms, see
+        relocate.verify.engine.start_configuration), or, with loops, the first
+        feedforward's first row
     feedforwards : ``LABEL=FILE.csv`` strings (or (label, path) pairs) whose inputs drive
         both models (tree systems only: the responses of a spec with loops are not run)
     modes : shape functions per part of the ``arm`` rows
@@ -368,7 +369,7 @@ def run_engine_fidelity(system, feedforwards=(), modes=(2, 3, 4, 6), elements=DE
     dict of engine_fidelity, plus ``system``
     """
     from ..systems import resolve
-    from ..trajectory import serial_output_trajectory
+    from .engine import start_configuration
     from .feedforward import read_feedforward
 
     spec = resolve(system)
@@ -377,14 +378,10 @@ def run_engine_fidelity(system, feedforwards=(), modes=(2, 3, 4, 6), elements=DE
         label, path = item if isinstance(item, tuple) else (
             item.split("=", 1) if "=" in item else (str(item), item))
         ffs.append((label, read_feedforward(path, spec)))
-    if not spec.loops:
-        q0 = np.asarray(serial_output_trajectory(spec.build(), spec).rest("start"), float)
-    elif ffs:
+    if ffs and spec.loops:
         q0 = ffs[0][1].q[0]
     else:
-        from ..systems.parallel import initial_configuration
-
-        q0 = initial_configuration(spec.build())[: len(spec.bodies)]
+        q0 = start_configuration(spec)
     reductions = [("bare", 2)] + [("arm", int(m)) for m in modes] + [("full", None)]
     out = engine_fidelity(spec, q0, ffs, reductions, elements=elements, step=step,
                           f_max=f_max, full_elements=full_elements, progress=progress)

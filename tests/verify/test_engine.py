@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from relocate.systems import load_spec, resolve
-from relocate.verify.engine import EngineModel
+from relocate.verify.engine import EngineModel, start_configuration
 from relocate.verify.fidelity import engine_frequencies, project_frequencies
 
 E, RHO = 2.1e11, 7850.0
@@ -37,11 +37,18 @@ def analytic_hz():
 @pytest.fixture(scope="module")
 def serial_start():
     spec = resolve("serial")
-    # rigid inverse kinematics of the path start (0.15, -0.45), Eq. (10)
-    from relocate.trajectory import serial_output_trajectory
+    # rigid inverse kinematics of the path start (0.15, -0.45), the branch of Eq. (10)
+    return spec, start_configuration(spec)
 
-    traj = serial_output_trajectory(spec.build(), spec)
-    return spec, np.asarray(traj.rest("start"), float)
+
+def parallel_start(spec):
+    """REFERENCE.md sec. 2: s1 = 0, alpha = 60 deg, s2 and beta (branch 90-180 deg) from
+    the rigid loop closure, in closed form from the spec's loop stations."""
+    lp = spec.loops[0]
+    alpha = np.pi / 3
+    px, py = lp.x_b * np.cos(alpha), lp.x_b * np.sin(alpha)
+    beta = np.pi - np.arcsin(py / lp.x_a)
+    return np.array([0.0, px - lp.x_a * np.cos(beta), alpha, beta])
 
 
 def test_cantilever_frequencies_match_euler_bernoulli():
@@ -205,10 +212,8 @@ def test_rigid_limit_reproduces_the_rigid_two_link_arm(serial_start):
 def test_parallel_loop_stays_closed():
     # car forces driving the closed loop open loop for 0.5 s: measured largest distance of
     # the two points of the cut joint 1.7e-16 m (index-3 constraints, Newton per step)
-    from relocate.systems.parallel import initial_configuration
-
     spec = resolve("parallel")
-    q0 = initial_configuration()[:4]
+    q0 = parallel_start(spec)
     em = EngineModel(spec, q0, elements=8)
     assert em.loop_residual() < 1e-12
     run = em.simulate(0.5, lambda t: _pulses([t], [1.5, 6.0])[0])
@@ -223,10 +228,8 @@ def test_parallel_frequencies_match_the_projects_unreduced_fe_model():
     # Jacobian; the engine's: Exudyn's projection), the project's full FE model with 64
     # elements per link against the engine with 8: measured largest difference 1.8e-4 up
     # to 105 Hz (locked 4.0-105 Hz, free 3.8-66 Hz), 6.8e-4 at 201 Hz
-    from relocate.systems.parallel import initial_configuration
-
     spec = resolve("parallel")
-    q0 = initial_configuration()[:4]
+    q0 = parallel_start(spec)
     ref = project_frequencies(spec.with_options(reduction="full", elements=64), q0, 6)
     eng = engine_frequencies(spec, q0, 6, elements=8)
     for key in ("locked_hz", "free_hz"):

@@ -14,8 +14,7 @@ import pytest
 
 from relocate.cli import main
 from relocate.systems import resolve
-from relocate.trajectory import serial_output_trajectory
-from relocate.verify.engine import EngineModel
+from relocate.verify.engine import EngineModel, start_configuration
 from relocate.verify.feedforward import Feedforward
 from relocate.verify.fidelity import model_response
 from relocate.verify.replay import replay
@@ -27,7 +26,7 @@ from test_engine import _feedforward, _pulses  # noqa: E402
 @pytest.fixture(scope="module")
 def serial_start():
     spec = resolve("serial")
-    return spec, np.asarray(serial_output_trajectory(spec.build(), spec).rest("start"))
+    return spec, start_configuration(spec)
 
 
 def _write_csv(path, ff, names):
