@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 from ..fidelity import fidelity_markdown, fidelity_summary, fidelity_table
+from ..systems import resolve
 from ._args import positive_int
 
 __all__ = ["register", "run"]
@@ -35,6 +36,19 @@ def register(subparsers) -> None:
                    "reference (default 16 32 64)")
     p.add_argument("--frequencies", type=positive_int, default=4,
                    help="number of lowest locked and free frequencies compared (default 4)")
+    p.add_argument("--engine", choices=("exudyn",), default=None,
+                   help="also compare bare x 2, arm x MODES and the unreduced model with an "
+                   "independent, geometrically exact engine: frequencies up to --f-max and "
+                   "the open-loop response to the --feedforward inputs (relocate.verify)")
+    p.add_argument("--feedforward", nargs="+", default=[], metavar="LABEL=FILE.csv",
+                   help="with --engine: CSVs of `relocate invert --csv` whose inputs drive "
+                   "both models")
+    p.add_argument("--engine-elements", type=positive_int, default=8,
+                   help="with --engine: ANCF elements per elastic part (default 8)")
+    p.add_argument("--step", type=float, default=1e-4,
+                   help="with --engine: its time step (s, default 1e-4)")
+    p.add_argument("--f-max", type=float, default=100.0,
+                   help="with --engine: compare frequencies up to this (Hz, default 100)")
     p.set_defaults(func=run)
 
 
@@ -50,11 +64,27 @@ def run(args) -> int:
     -------
     int, the exit code (0); errors go through relocate.cli.main (exit code 2).
     """
-    rows = fidelity_table(args.system, modes_list=tuple(args.modes),
-                          reference_elements=tuple(args.reference_elements),
-                          n_frequencies=args.frequencies)
+    engine = None
+    with_engine = bool(getattr(args, "engine", None))
+    rows = None
+    if not (with_engine and resolve(args.system).loops):  # today's table: trees only
+        rows = fidelity_table(args.system, modes_list=tuple(args.modes),
+                              reference_elements=tuple(args.reference_elements),
+                              n_frequencies=args.frequencies)
+    if with_engine:
+        from ..verify.fidelity import engine_fidelity_markdown, run_engine_fidelity
+        from ..verify.output import jsonable
+
+        engine = run_engine_fidelity(args.system, args.feedforward, args.modes,
+                                     args.engine_elements, args.step, args.f_max)
     if args.json:
-        print(json.dumps({"rows": rows, "summary": fidelity_summary(rows)}, indent=2))
+        out = {} if rows is None else {"rows": rows, "summary": fidelity_summary(rows)}
+        if engine is not None:
+            out["engine"] = jsonable(engine)
+        print(json.dumps(out, indent=2))
     else:
-        print(fidelity_markdown(rows))
+        if rows is not None:
+            print(fidelity_markdown(rows) + ("\n" if engine is not None else ""))
+        if engine is not None:
+            print(engine_fidelity_markdown(engine))
     return 0
