@@ -26,7 +26,7 @@ LAYERS = [
                                               "relocate.relocation.criterion",
                                               "relocate.relocation.weights",
                                               "relocate.simulation", "relocate.describe",
-                                              "relocate.fidelity"]),
+                                              "relocate.fidelity", "relocate.verify"]),
     ("plant", ["relocate.plant"]),
     ("relocation", ["relocate.relocation"]),
     ("cases", ["relocate.cases"]),

@@ -16,13 +16,8 @@ from relocate import cases
 
 @pytest.fixture(scope="module")
 def small_s3():
-    name = "S3-test"
-    if name not in cases.CASES:
-        cases.register_case(cases.Case(
-            name, "tree", "optimized", "classical", parameters="gamma",
-            swarm={"particles": 30, "iterations": 12, "seed": 1},
-            label="Gamma from PSO (30 particles x 12 iterations)"))
-    return cases.run_case(name)
+    # case S3 with a smaller swarm than its own (the registry is left as it is)
+    return cases.run_case("S3", swarm={"particles": 30, "iterations": 12, "seed": 1})
 
 
 def test_s3_is_minimum_phase_and_far_better_than_s1(small_s3):

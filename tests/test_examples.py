@@ -26,13 +26,15 @@ VERDICT = {"minimum phase": "minimum_phase", "non-minimum phase": "non_minimum_p
 @pytest.fixture(scope="module")
 def two_link():
     plant = make_plant(EXAMPLES / "two_link.yaml")
-    return {r["case"]: r for r in run_cases(plant, swarm=TWO_LINK_SWARM)}
+    names = ["S1", "S2", "S2-0.97", "S3"]
+    return {r["case"]: r for r in run_cases(plant, names, swarm=TWO_LINK_SWARM)}
 
 
 @pytest.fixture(scope="module")
 def two_car():
     plant = make_plant(EXAMPLES / "parallel_two_car.yaml")
-    return {r["case"]: r for r in run_cases(plant, swarm=TWO_CAR_SWARM)}
+    names = ["P1", "P2", "P3", "P4"]
+    return {r["case"]: r for r in run_cases(plant, names, swarm=TWO_CAR_SWARM)}
 
 
 def _check_table(marker, rows):

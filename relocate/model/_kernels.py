@@ -106,6 +106,14 @@ def tree_dynamics(data: TreeData, q, qd):
 @numba.njit(cache=True)
 def _dynamics(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1,
               Mt, Mee, G0, Gs, K, D, grav, M, k, g):  # pragma: no cover - compiled
+    """M, k and g of Eq. (1) for a batch of states, written into M, k, g (the compiled
+    counterpart of FlexibleMultibodySystem._dynamics_numpy).
+
+    This kernel is longer than the 110 lines the project allows a function: one pass over
+    the bodies computes each frame and accumulates M, k and g from it, sharing every
+    intermediate (positions, Jacobians, local accelerations of the frames and of each
+    body's mass distribution); split into compiled helpers, each would recompute them or
+    take a dozen arrays per body, on the swarm's hot path."""
     # Every frame angle is linear in q (joint angles plus slopes Psi q_e of the parents),
     # so the local angular accelerations vanish and only the frames' origins carry local
     # accelerations aR, as in the array code.

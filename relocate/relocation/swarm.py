@@ -326,26 +326,7 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
     bh = BoundaryHandler(strategy="reflective")
     vmax = opt.velocity_clamp * (ub - lb)
     t_start = time.perf_counter()
-    if ckpt is not None and ckpt.exists():
-        state = load_checkpoint(ckpt, meta)
-        rng = np.random.default_rng()
-        rng.bit_generator.state = state.rng_state
-        swarm = Swarm(state.position.copy(), state.velocity.copy())
-        swarm.pbest_pos = state.pbest_pos.copy()
-        swarm.pbest_cost = state.pbest_cost.copy()
-        swarm.best_pos = state.best_pos.copy()
-        swarm.best_cost = state.best_cost
-        k0 = state.iteration
-        history = state.history
-    else:
-        rng = np.random.default_rng(opt.seed)
-        pos = lb + (ub - lb) * rng.random((opt.particles, d))
-        vel = (ub - lb) * 0.1 * rng.uniform(-1.0, 1.0, (opt.particles, d))
-        swarm = Swarm(pos, vel)
-        swarm.pbest_pos = pos.copy()
-        swarm.pbest_cost = np.full(opt.particles, np.inf)
-        k0 = 0
-        history = []
+    swarm, rng, k0, history = _start(opt, lb, ub, ckpt, meta)
     stopped = "iterations"
     evaluations, resumed_from = 0, k0
     if k0 > 0 and opt.tol is not None and _stalled(history, opt):
@@ -395,6 +376,30 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
         history=history, iterations_run=len(history), stopped=stopped, options=asdict(opt),
         seconds=time.perf_counter() - t_start, resumed_from=resumed_from,
         evaluations=evaluations)
+
+
+def _start(opt: SwarmOptions, lb, ub, ckpt, meta):
+    """The swarm, generator, first iteration and history to run from: the checkpoint's
+    state when there is one (load_checkpoint refuses another request's or version's),
+    else the seeded initial positions and velocities."""
+    if ckpt is not None and ckpt.exists():
+        state = load_checkpoint(ckpt, meta)
+        rng = np.random.default_rng()
+        rng.bit_generator.state = state.rng_state
+        swarm = Swarm(state.position.copy(), state.velocity.copy())
+        swarm.pbest_pos = state.pbest_pos.copy()
+        swarm.pbest_cost = state.pbest_cost.copy()
+        swarm.best_pos = state.best_pos.copy()
+        swarm.best_cost = state.best_cost
+        return swarm, rng, state.iteration, state.history
+    rng = np.random.default_rng(opt.seed)
+    d = lb.size
+    pos = lb + (ub - lb) * rng.random((opt.particles, d))
+    vel = (ub - lb) * 0.1 * rng.uniform(-1.0, 1.0, (opt.particles, d))
+    swarm = Swarm(pos, vel)
+    swarm.pbest_pos = pos.copy()
+    swarm.pbest_cost = np.full(opt.particles, np.inf)
+    return swarm, rng, 0, []
 
 
 def _stalled(history: list, opt: SwarmOptions) -> bool:

@@ -121,6 +121,16 @@ def _guarded(fn, n_rows, *args):
     return outs, kept
 
 
+def _rowwise(fn, n_rows, width, *args) -> np.ndarray:
+    """``fn`` over all rows (_guarded) as one array (n_rows, width), NaN where a row
+    failed."""
+    out = np.full((n_rows, width), np.nan)
+    outs, kept = _guarded(fn, n_rows, *args)
+    for o, rows in zip(outs, kept, strict=True):
+        out[rows] = o
+    return out
+
+
 def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
                      rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
                      max_steps: int = MAX_STEPS, default: float = DEFAULT_COST,
@@ -182,21 +192,15 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
 
         # singular at rest at t0 (the analogue of a singular decoupling matrix)
         z = np.zeros((feas.size, 2 * n_i))
-        outs, kept = _guarded(qdd_rows, feas.size, np.full(feas.size, t0), z,
-                              np.arange(feas.size))
-        sing = np.ones(feas.size, dtype=bool)
-        for o, rows in zip(outs, kept, strict=True):
-            sing[rows] = ~np.all(np.isfinite(o), axis=1)
+        qdd0 = _rowwise(qdd_rows, feas.size, n_i, np.full(feas.size, t0), z,
+                        np.arange(feas.size))
+        sing = ~np.all(np.isfinite(qdd0), axis=1)
         run = np.flatnonzero(~sing)
         emax = np.zeros(feas.size)
 
         def rhs(t, x, idx):
-            members = run[idx]
-            out = np.full((x.shape[0], n_i), np.nan)
             with np.errstate(all="ignore"):
-                outs, kept = _guarded(qdd_rows, x.shape[0], t, x, members)
-            for o, rows in zip(outs, kept, strict=True):
-                out[rows] = o
+                out = _rowwise(qdd_rows, x.shape[0], n_i, t, x, run[idx])
             return np.concatenate([x[:, n_i:], out], axis=1)
 
         def ee_rows(rows, k, x, members):
@@ -206,10 +210,7 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
 
         def observer(k, x, idx):
             members = run[idx]
-            r = np.full((x.shape[0], 2), np.nan)
-            outs, kept = _guarded(ee_rows, x.shape[0], k, x, members)
-            for o, rows in zip(outs, kept, strict=True):
-                r[rows] = o
+            r = _rowwise(ee_rows, x.shape[0], 2, k, x, members)
             e = np.linalg.norm(rdg[k] - r, axis=1)
             np.maximum.at(emax, members, np.where(np.isfinite(e), e, np.inf))
 

@@ -182,72 +182,21 @@ def simulate_parallel(system: ConstrainedSystem, feedforward: Feedforward, q0, q
     t_start = time.perf_counter()
     info = {"method": method, "rtol": rtol, "atol": atol, "formulation": formulation,
             "gains": {"kp": g.kp, "ki": g.ki, "kd": g.kd}, "nfev": 0}
-    status, message = "ok", ""
+    if formulation not in ("partitioning", "projection"):
+        raise ValueError(f"formulation {formulation!r}: use 'partitioning' or 'projection'")
     drift = np.zeros(len(t_eval))
+    opts = dict(method=method, rtol=rtol, atol=atol, first_step=first_step)
     try:
         if formulation == "partitioning":
             mc = minimal if minimal is not None else parallel_minimal(system)
-            ind = mc.independent
-            n = mc.f
-
-            def rhs(t, x):
-                X = np.atleast_2d(np.asarray(x, float).T)
-                qi, qdi, z = X[:, :n], X[:, n:2 * n], X[:, 2 * n:]
-                part, Mbar, kbar, gbar, Bbar = mc.reduce(qi, qdi)
-                u, _, e = _pid(g, feedforward, t, part.q[:, cars], part.qd[:, cars], z)
-                rr = gbar - kbar + np.einsum("bim,bm->bi", Bbar, u)
-                qdd = np.linalg.solve(Mbar, rr[..., None])[..., 0]
-                out = np.concatenate([qdi, qdd, e], axis=1)
-                return out[0] if np.ndim(x) == 1 else out.T
-
-            x0 = np.concatenate([q0[ind], qd0[ind], np.zeros(len(cars))])
-            sol = solve_ivp(rhs, (t_eval[0], t_eval[-1]), x0, method=method, t_eval=t_eval,
-                            rtol=rtol, atol=atol, vectorized=True, first_step=first_step)
-            info["nfev"] = int(sol.nfev)
-            if sol.status != 0:
-                raise RuntimeError(sol.message)
-            part = mc.partition(sol.y[:n].T, sol.y[n:2 * n].T)
-            q, qd, Z = part.q, part.qd, sol.y[2 * n:].T
-        elif formulation == "projection":
-
-            def rhs(t, x):
-                X = np.atleast_2d(np.asarray(x, float).T)
-                qq, qqd, z = X[:, :f], X[:, f:2 * f], X[:, 2 * f:]
-                u, _, e = _pid(g, feedforward, t, qq[:, cars], qqd[:, cars], z)
-                qdd, _ = system.projected_accelerations(qq, qqd, u)
-                out = np.concatenate([qqd, qdd, e], axis=1)
-                return out[0] if np.ndim(x) == 1 else out.T
-
-            X = np.zeros((len(t_eval), 2 * f + len(cars)))
-            X[0] = np.concatenate([q0, qd0, np.zeros(len(cars))])
-            step = first_step
-            for k in range(len(t_eval) - 1):
-                sol = solve_ivp(rhs, (t_eval[k], t_eval[k + 1]), X[k], method=method,
-                                rtol=rtol, atol=atol, vectorized=True, first_step=step)
-                info["nfev"] += int(sol.nfev)
-                if sol.status != 0:
-                    raise RuntimeError(f"at t = {t_eval[k]:.4g} s: {sol.message}")
-                xe = sol.y[:, -1]
-                drift[k + 1] = np.abs(system.residual(xe[:f])).max()
-                qp, qdp = system.project(xe[:f], xe[f:2 * f])
-                X[k + 1] = np.concatenate([qp, qdp, xe[2 * f:]])
-                if len(sol.t) > 1:
-                    step = min(max(float(np.diff(sol.t)[-1]), 1e-7), t_eval[k + 1] - t_eval[k])
-            q, qd, Z = X[:, :f], X[:, f:2 * f], X[:, 2 * f:]
+            q, qd, Z = _partitioning(system, mc, feedforward, g, cars, q0, qd0, t_eval, info,
+                                     opts)
         else:
-            raise ValueError(f"formulation {formulation!r}: use 'partitioning' or 'projection'")
+            q, qd, Z = _projection(system, feedforward, g, cars, q0, qd0, t_eval, info, drift,
+                                   opts)
     except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
-        if isinstance(exc, ValueError) and "formulation" in str(exc):
-            raise
-        status, message = "failed", str(exc)
-        nT = len(t_eval)
-        nan = np.full((nT, f), np.nan)
-        n2 = np.full((nT, 2), np.nan)
-        e = np.full(nT, np.inf)
         info["elapsed"] = time.perf_counter() - t_start
-        return ParallelSimulation(t_eval, nan, nan.copy(), n2, n2.copy(), n2.copy(), n2.copy(),
-                                  e, e.copy(), e.copy(), e.copy(), e.copy(), e.copy(),
-                                  formulation, status, message, info)
+        return _failed(t_eval, f, formulation, str(exc), info)
     info["elapsed"] = time.perf_counter() - t_start
     u, u_ff, _ = _pid(g, feedforward, t_eval, q[:, cars], qd[:, cars], Z)
     ck = system.constraints(q, qd)
@@ -263,4 +212,71 @@ def simulate_parallel(system: ConstrainedSystem, feedforward: Feedforward, q0, q
         r_d = np.full_like(r_ee, np.nan)
         e_abs = e_ip = e_op = np.full(len(t_eval), np.nan)
     return ParallelSimulation(t_eval, q, qd, u, u_ff, r_ee, r_d, e_abs, e_ip, e_op, res_p,
-                              res_v, drift, formulation, status, message, info)
+                              res_v, drift, formulation, "ok", "", info)
+
+
+def _partitioning(system, mc, feedforward, g, cars, q0, qd0, t_eval, info, opts):
+    """The minimal form Eq. (33) in q_i integrated at once; (q, qd, int e) on t_eval."""
+    n = mc.f
+
+    def rhs(t, x):
+        X = np.atleast_2d(np.asarray(x, float).T)
+        qi, qdi, z = X[:, :n], X[:, n:2 * n], X[:, 2 * n:]
+        part, Mbar, kbar, gbar, Bbar = mc.reduce(qi, qdi)
+        u, _, e = _pid(g, feedforward, t, part.q[:, cars], part.qd[:, cars], z)
+        rr = gbar - kbar + np.einsum("bim,bm->bi", Bbar, u)
+        qdd = np.linalg.solve(Mbar, rr[..., None])[..., 0]
+        out = np.concatenate([qdi, qdd, e], axis=1)
+        return out[0] if np.ndim(x) == 1 else out.T
+
+    ind = mc.independent
+    x0 = np.concatenate([q0[ind], qd0[ind], np.zeros(len(cars))])
+    sol = solve_ivp(rhs, (t_eval[0], t_eval[-1]), x0, t_eval=t_eval, vectorized=True,
+                    **opts)
+    info["nfev"] = int(sol.nfev)
+    if sol.status != 0:
+        raise RuntimeError(sol.message)
+    part = mc.partition(sol.y[:n].T, sol.y[n:2 * n].T)
+    return part.q, part.qd, sol.y[2 * n:].T
+
+
+def _projection(system, feedforward, g, cars, q0, qd0, t_eval, info, drift, opts):
+    """The projected DAE in all coordinates, projected back onto c = 0, C qd = 0 after
+    every output interval (the drift before projection into ``drift``)."""
+    f = system.f
+
+    def rhs(t, x):
+        X = np.atleast_2d(np.asarray(x, float).T)
+        qq, qqd, z = X[:, :f], X[:, f:2 * f], X[:, 2 * f:]
+        u, _, e = _pid(g, feedforward, t, qq[:, cars], qqd[:, cars], z)
+        qdd, _ = system.projected_accelerations(qq, qqd, u)
+        out = np.concatenate([qqd, qdd, e], axis=1)
+        return out[0] if np.ndim(x) == 1 else out.T
+
+    X = np.zeros((len(t_eval), 2 * f + len(cars)))
+    X[0] = np.concatenate([q0, qd0, np.zeros(len(cars))])
+    opts = dict(opts)
+    for k in range(len(t_eval) - 1):
+        sol = solve_ivp(rhs, (t_eval[k], t_eval[k + 1]), X[k], vectorized=True, **opts)
+        info["nfev"] += int(sol.nfev)
+        if sol.status != 0:
+            raise RuntimeError(f"at t = {t_eval[k]:.4g} s: {sol.message}")
+        xe = sol.y[:, -1]
+        drift[k + 1] = np.abs(system.residual(xe[:f])).max()
+        qp, qdp = system.project(xe[:f], xe[f:2 * f])
+        X[k + 1] = np.concatenate([qp, qdp, xe[2 * f:]])
+        if len(sol.t) > 1:
+            opts["first_step"] = min(max(float(np.diff(sol.t)[-1]), 1e-7),
+                                     t_eval[k + 1] - t_eval[k])
+    return X[:, :f], X[:, f:2 * f], X[:, 2 * f:]
+
+
+def _failed(t_eval, f, formulation, message, info) -> ParallelSimulation:
+    """A ParallelSimulation without a solution (NaN states), status ``failed``."""
+    nT = len(t_eval)
+    nan = np.full((nT, f), np.nan)
+    n2 = np.full((nT, 2), np.nan)
+    e = np.full(nT, np.inf)
+    return ParallelSimulation(t_eval, nan, nan.copy(), n2, n2.copy(), n2.copy(), n2.copy(),
+                              e, e.copy(), e.copy(), e.copy(), e.copy(), e.copy(),
+                              formulation, "failed", message, info)

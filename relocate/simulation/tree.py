@@ -211,21 +211,9 @@ def simulate(system, inversion, trajectory, *, feedback: bool = True,
 
     x0 = np.concatenate([q0, qd0, np.zeros(n_r)])
     if atol is None:
-        typ = np.concatenate([np.abs(inversion.q).max(0), np.abs(inversion.qd).max(0)])
-        blocks = [slice(0, n_r), slice(n_r, f), slice(f, f + n_r), slice(f + n_r, 2 * f)]
-        for b in blocks:
-            typ[b] = np.maximum(typ[b], 1e-3 * max(typ[b].max(), 1e-12))
-        atol = rtol * np.concatenate([typ, np.full(n_r, 1e-3)])
+        atol = _relative_atol(inversion, rtol, n_r, f)
     typ_x = np.maximum(np.abs(x0), np.atleast_1d(atol) / rtol)
-    eps_fd = np.sqrt(np.finfo(float).eps)
-
-    def jac(t, x):
-        # forward differences, every column in one vectorised call of rhs
-        h = eps_fd * np.maximum(np.abs(x), typ_x)
-        X = np.repeat(x[:, None], x.size + 1, axis=1)
-        X[np.arange(x.size), 1 + np.arange(x.size)] += h
-        F = rhs(t, X)
-        return (F[:, 1:] - F[:, :1]) / h[None, :]
+    jac = _fd_jacobian(rhs, typ_x)
 
     opts = {} if max_step is None else {"max_step": max_step}
     if method in ("Radau", "BDF"):
@@ -245,15 +233,9 @@ def simulate(system, inversion, trajectory, *, feedback: bool = True,
     info["seconds"] = time.perf_counter() - t_start
     r_d = trajectory.end_effector(t_eval)
     y_d = trajectory(t_eval)[0]
-    nT = t_eval.size
     if failed:
-        nan = np.full
-        return SimulationResult(
-            t_eval, nan((nT, f), np.nan), nan((nT, f), np.nan), nan((nT, system.m), np.nan),
-            uff(t_eval), nan((nT, system.m), np.nan), nan((nT, 2), np.nan), r_d,
-            nan(nT, np.nan), nan(nT, np.nan), nan(nT, np.nan), nan((nT, n_r), np.nan), y_d,
-            use_fb, nan(system.m, np.nan), status="failed",
-            message=message or "integration failed", info=info)
+        return _failed(t_eval, system, n_r, uff(t_eval), r_d, y_d, use_fb,
+                       message or "integration failed", info)
     info.update(nfev=int(sol.nfev), njev=int(sol.njev), nlu=int(sol.nlu))
     X = sol.y.T
     q, qd, xi = X[:, :f], X[:, f:2 * f], X[:, 2 * f:]
@@ -266,3 +248,41 @@ def simulate(system, inversion, trajectory, *, feedback: bool = True,
     share = np.max(np.abs(fb), axis=0) / np.maximum(np.max(np.abs(u_ff), axis=0), 1e-300)
     return SimulationResult(t_eval, q, qd, u, u_ff, fb, r_sim, r_d, e_ip, e_op, e_abs, y,
                             y_d, use_fb, share, info=info)
+
+
+def _relative_atol(inversion, rtol, n_r, f) -> np.ndarray:
+    """``rtol`` times the largest magnitude of each coordinate along the inverse model, at
+    least 1e-3 of its block's largest: a relative accuracy per coordinate of the state
+    [q, qd, int e]."""
+    typ = np.concatenate([np.abs(inversion.q).max(0), np.abs(inversion.qd).max(0)])
+    blocks = [slice(0, n_r), slice(n_r, f), slice(f, f + n_r), slice(f + n_r, 2 * f)]
+    for b in blocks:
+        typ[b] = np.maximum(typ[b], 1e-3 * max(typ[b].max(), 1e-12))
+    return rtol * np.concatenate([typ, np.full(n_r, 1e-3)])
+
+
+def _fd_jacobian(rhs, typ_x):
+    """Radau's Jacobian by forward differences, every column in one vectorised call of
+    ``rhs`` (steps relative to max(|x|, typ_x))."""
+    eps_fd = np.sqrt(np.finfo(float).eps)
+
+    def jac(t, x):
+        h = eps_fd * np.maximum(np.abs(x), typ_x)
+        X = np.repeat(x[:, None], x.size + 1, axis=1)
+        X[np.arange(x.size), 1 + np.arange(x.size)] += h
+        F = rhs(t, X)
+        return (F[:, 1:] - F[:, :1]) / h[None, :]
+
+    return jac
+
+
+def _failed(t_eval, system, n_r, u_ff, r_d, y_d, feedback, message, info):
+    """A SimulationResult without a solution (NaN states), status ``failed``."""
+    nT, f, m = t_eval.size, system.f, system.m
+    nan = np.full
+    return SimulationResult(
+        t_eval, nan((nT, f), np.nan), nan((nT, f), np.nan), nan((nT, m), np.nan), u_ff,
+        nan((nT, m), np.nan), nan((nT, 2), np.nan), r_d, nan(nT, np.nan), nan(nT, np.nan),
+        nan(nT, np.nan), nan((nT, n_r), np.nan), y_d, feedback, nan(m, np.nan),
+        status="failed", message=message, info=info)
+

@@ -23,7 +23,7 @@ pytestmark = pytest.mark.slow
 #: a server whose task SIGKILLs the process running it (the server itself: jobs run in
 #: worker threads), writing the pid of each attempt first
 KILLER = textwrap.dedent("""
-    import argparse, os, signal
+    import argparse, os, signal, time
     from pathlib import Path
 
     import uvicorn
@@ -35,6 +35,9 @@ KILLER = textwrap.dedent("""
     def kill_own_process(request, workdir, progress=None, should_cancel=None):
         with open(Path(workdir) / "attempts.txt", "a") as fh:
             fh.write(f"{os.getpid()}\\n")
+        # the runner can start the job before the server has answered the POST that
+        # queued it: let the 202 go out first, then die
+        time.sleep(0.5)
         os.kill(os.getpid(), signal.SIGKILL)
 
 
