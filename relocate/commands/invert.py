@@ -115,12 +115,8 @@ def format_inversion(s: dict) -> str:
     lines = [head, f"zero dynamics: {s['verdict']} (largest Re = {s['margin']:.4g} 1/s)"]
     if s.get("max_e_inverse_m") is None:
         return "\n".join(lines)
-    pf = s.get("peak_feedforward", s["peak_input"]) if loops else s["peak_input"]
-    if "simulation" in s and not loops:  # the serial summary's peak is the simulation's
-        pf = None
-    line = f"inverse model: max e (Eq. 20) = {_mm(s['max_e_inverse_m'])}"
-    if pf is not None:
-        line += f", peak u_d = {_peaks(pf, unit)}"
+    line = (f"inverse model: max e (Eq. 20) = {_mm(s['max_e_inverse_m'])}, peak u_d = "
+            f"{_peaks(s['peak_feedforward'], unit)}")
     if loops:
         line += f", max constraint residual {s['max_constraint_residual_inverse']:.2g} m"
     lines.append(line)

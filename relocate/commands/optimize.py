@@ -87,6 +87,5 @@ def run(args) -> int:
               json.dumps([round(x, 4) for x in result["weights"]]))
     else:
         print("Gamma =", json.dumps([[round(x, 4) for x in row] for row in result["gamma"]]))
-    print(f"written: {args.out}/result.json, history.csv, convergence.png, error.png, "
-          "eigenvalues.png")
+    print(f"written: {args.out}/result.json, " + ", ".join(result.get("artifacts", [])))
     return 0

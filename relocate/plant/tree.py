@@ -166,9 +166,9 @@ class TreePlant(Plant):
         start configuration, [re, im]), ``status``, ``message``, ``method``, ``output``
         (the label), ``Gamma``, ``modes``, ``reduction``, ``inversion`` (solver info),
         ``max_e_inverse_m`` (Eq. (20)), ``peak_input`` (of the simulation's total input
-        when simulated, else of u_d), ``max_e_abs_m`` (None without a simulation) and with
-        one ``simulation`` (its summary), ``max_e_ip_m``, ``max_e_op_m``,
-        ``feedback_share``."""
+        when simulated, else of u_d), ``peak_feedforward`` (of u_d), ``max_e_abs_m`` (None
+        without a simulation) and with one ``simulation`` (its summary), ``max_e_ip_m``,
+        ``max_e_op_m``, ``feedback_share``."""
         zd = inverse.zero_dynamics
         eig = [[float(z.real), float(z.imag)] for z in zd.eigenvalues[0]]
         out = {"system": self.name, "modes": self.spec.modes,
@@ -180,7 +180,7 @@ class TreePlant(Plant):
                "peak_input": None}
         if inverse.ok:
             out["max_e_inverse_m"] = inverse.max_error
-            out["peak_input"] = inverse.peak_input
+            out["peak_input"] = out["peak_feedforward"] = inverse.peak_input
         if simulation is not None:
             out["simulation"] = {k: v for k, v in simulation.summary().items() if k != "atol"}
             if simulation.ok:
