@@ -72,15 +72,15 @@ def run(args) -> int:
                               reference_elements=tuple(args.reference_elements),
                               n_frequencies=args.frequencies)
     if with_engine:
+        from ..report import to_jsonable
         from ..verify.fidelity import engine_fidelity_markdown, run_engine_fidelity
-        from ..verify.output import jsonable
 
         engine = run_engine_fidelity(args.system, args.feedforward, args.modes,
                                      args.engine_elements, args.step, args.f_max)
     if args.json:
         out = {} if rows is None else {"rows": rows, "summary": fidelity_summary(rows)}
         if engine is not None:
-            out["engine"] = jsonable(engine)
+            out["engine"] = to_jsonable(engine)
         print(json.dumps(out, indent=2))
     else:
         if rows is not None:

@@ -3,8 +3,9 @@ prediction beside them, and the JSON / CSV / figure artifacts (``relocate verify
 
 from __future__ import annotations
 
+from ..report import write_csv, write_json
 from .engine import DEFAULT_ELEMENTS, DEFAULT_STEP, import_exudyn
-from .output import plot_verification, write_json, write_series_csv
+from .output import plot_verification
 from .replay import default_gains, error_summary, predicted_errors, replay
 
 __all__ = ["verify_feedforward"]
@@ -62,7 +63,7 @@ def verify_feedforward(spec, ff, *, elements: int = DEFAULT_ELEMENTS,
             if pred is not None:
                 for c, v in zip(("e_ip", "e_op", "e_abs"), pred, strict=True):
                     cols[f"{c}_project"] = v[:n]
-            write_series_csv(csv_path, cols)
+            write_csv(csv_path, cols)
     if plot_path:
         curves = []
         if pred is not None:
