@@ -15,7 +15,10 @@ with the newest earlier report in ``<out>``: a changed verdict, a failed job tha
 succeeded before, a result status that was ``ok`` and is not (an inversion that now
 diverges or fails), or a metric (the criterion ``best_cost``, the errors
 ``max_e_inverse_m`` and ``max_e_abs_m``) worse than the previous one by more than the
-tolerance is a regression, for every kind of job.
+tolerance is a regression, for every kind of job. An invert job with ``verify: true`` is
+also replayed in the independent engine (kind ``verify``): its errors there and their gap
+to the project's prediction (``engine_open_loop_m``, ``engine_pid_m``,
+``engine_gap_m``) are compared the same way, so a growing gap is a regression.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 import relocate
 
@@ -59,6 +62,17 @@ class NightlyJob(BaseModel):
     name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
     request: JobRequest
     tolerance: float | None = Field(None, ge=0, description="overrides the config's")
+    verify: bool = Field(False, description="an invert job also replayed in the "
+                         "independent engine (kind 'verify'): its errors and their gap to "
+                         "the prediction are compared too")
+
+    @model_validator(mode="after")
+    def _verify_an_inversion(self):
+        if self.verify:
+            if self.request.kind == "optimize":
+                raise ValueError("verify: true applies to an invert job")
+            self.request = self.request.model_copy(update={"kind": "verify"})
+        return self
 
 
 class NightlyConfig(BaseModel):
@@ -108,8 +122,10 @@ def cost_of(result: dict[str, Any] | None) -> float | None:
 
 
 #: the numbers of a result compared night to night (m; larger is worse): the criterion
-#: of an optimization, the inverse model's and the simulation's end-effector errors
-METRICS = ("best_cost", "max_e_inverse_m", "max_e_abs_m")
+#: of an optimization, the inverse model's and the simulation's end-effector errors, and
+#: for a ``verify`` job the independent engine's errors and their gap to the prediction
+METRICS = ("best_cost", "max_e_inverse_m", "max_e_abs_m", "engine_open_loop_m",
+           "engine_pid_m", "engine_gap_m")
 
 
 def metrics_of(result: dict[str, Any] | None) -> dict[str, Any]:
@@ -192,7 +208,8 @@ def compare_reports(current: dict[str, Any], previous: dict[str, Any],
     - a changed verdict (of the zero dynamics);
     - a result status that was ``ok`` and is not any more (an inversion that now
       diverges, fails or loses its simulation);
-    - a metric (``best_cost``, ``max_e_inverse_m``, ``max_e_abs_m``, see metrics_of)
+    - a metric (``best_cost``, ``max_e_inverse_m``, ``max_e_abs_m`` and the engine's
+      ``engine_open_loop_m``, ``engine_pid_m``, ``engine_gap_m``, see metrics_of)
       larger than ``before * (1 + tolerance)`` (the job's own tolerance if it has one),
       or without a value now where it had one (unless the status change says why).
 

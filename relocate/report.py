@@ -10,7 +10,9 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from collections.abc import Mapping
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -21,11 +23,27 @@ __all__ = ["plot_errors", "plot_convergence", "plot_eigenvalues", "write_csv", "
            "to_jsonable"]
 
 
-def _save(fig: Figure, path) -> Path:
+@contextmanager
+def _atomic(path, mode: str = "w", **kwargs):
+    """Open a temporary file beside ``path`` and move it onto ``path`` once written, so
+    that a reader (the service streams a job's artifacts while the job runs) sees the
+    old file or the whole new one, never a part."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with tmp.open(mode, **kwargs) as fh:
+            yield fh
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _save(fig: Figure, path) -> Path:
+    path = Path(path)
     FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=150)
+    with _atomic(path, "wb") as fh:
+        fig.savefig(fh, dpi=150, format=path.suffix.lstrip(".") or "png")
     return path
 
 
@@ -119,8 +137,7 @@ def write_csv(path, columns: Mapping[str, np.ndarray]) -> Path:
         raise ValueError(f"CSV columns differ in length: "
                          f"{dict(zip(names, (d.size for d in data), strict=True))}")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
+    with _atomic(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(names)
         for row in zip(*data, strict=True):
@@ -150,6 +167,6 @@ def to_jsonable(obj):
 def write_json(path, obj, indent: int = 2) -> Path:
     """Write ``obj`` (dicts, lists, numpy arrays, numbers) as JSON."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_jsonable(obj), indent=indent) + "\n")
+    with _atomic(path) as fh:
+        fh.write(json.dumps(to_jsonable(obj), indent=indent) + "\n")
     return path

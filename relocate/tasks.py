@@ -31,7 +31,6 @@ request model does not have them.
 from __future__ import annotations
 
 import csv
-import json
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -86,13 +85,21 @@ def validate_request(request: dict) -> None:
         if request.get("approach") is not None:
             raise ValueError("approach applies to kind 'invert' only")
         build_problem(request)
-    elif kind == "invert":
+    elif kind in ("invert", "verify"):
         plant = plant_of(request)
         plant.check_inversion(request.get("output", plant.default_output),
                               request.get("method", "classical"), request.get("approach"),
                               float(request.get("grid_dt", 1e-3)))
+        if kind == "verify":
+            from .verify.engine import EngineUnavailable, import_exudyn
+
+            try:
+                import_exudyn()
+            except EngineUnavailable as exc:
+                raise ValueError(f"kind 'verify' needs the verification engine: {exc}") \
+                    from None
     else:
-        raise ValueError(f"unknown kind {kind!r}; use 'optimize' or 'invert'")
+        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert' or 'verify'")
 
 
 def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None] | None = None,
@@ -115,9 +122,11 @@ def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None
         result = _run_optimize(request, workdir, progress, should_cancel)
     elif kind == "invert":
         result = _run_invert(request, workdir)
+    elif kind == "verify":
+        result = _run_verify(request, workdir)
     else:
-        raise ValueError(f"unknown kind {kind!r}; use 'optimize' or 'invert'")
-    (workdir / "result.json").write_text(json.dumps(result, indent=2))
+        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert' or 'verify'")
+    report.write_json(workdir / "result.json", result)
     return result
 
 
@@ -172,6 +181,7 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
         "version": __version__,
     }
     result["artifacts"] = _optimize_artifacts(plant, objective, res, eigenvalues, workdir)
+    result["fidelity"] = plant.fidelity_note()
     return result
 
 
@@ -216,6 +226,45 @@ def _run_invert(request, workdir) -> dict:
         tol=None if tol is None else float(tol), grid_dt=float(request.get("grid_dt", 1e-3)))
     # artifacts by their names in the job's folder, never the server's paths
     out["artifacts"] = [Path(a).relative_to(workdir).as_posix() for a in out["artifacts"]]
+    out["fidelity"] = plant.fidelity_note()
     out.setdefault("seconds", time.perf_counter() - t)
     out["version"] = __version__
     return out
+
+
+def _run_verify(request, workdir) -> dict:
+    """An ``invert`` job with the verification simulation, then its feedforward
+    (inversion.csv) replayed in the independent engine (relocate.verify): the result has
+    ``verify`` (the engine's summary: ``open_loop``, ``pid``, elements, step) and the
+    figures the nightly runs compare, ``engine_open_loop_m`` and ``engine_pid_m`` (max
+    e_abs in the engine) and ``engine_gap_m``, the larger of |engine open loop - the
+    inverse model's max e| and |engine with PID - the project's simulation|: how far the
+    prediction is from the independent model."""
+    from .verify.feedforward import read_feedforward
+    from .verify.report import verify_feedforward
+
+    out = _run_invert({**request, "simulate": True}, workdir)
+    out["kind"] = "verify"
+    if out["status"] != "ok":
+        return out
+    o = {"elements": 8, "step": 1e-4, "feedback": True, "bandwidth_hz": None,
+         **(request.get("verify") or {})}
+    spec = plant_of(request).spec
+    ff = read_feedforward(workdir / "inversion.csv", spec)
+    bw = o["bandwidth_hz"]
+    v = verify_feedforward(spec, ff, elements=int(o["elements"]), step=float(o["step"]),
+                           feedback=bool(o["feedback"]),
+                           bandwidth_hz=None if bw is None else float(bw),
+                           plot_path=workdir / "verify.png")
+    v["feedforward"] = "inversion.csv"  # the job folder's name, not the server's path
+    report.write_json(workdir / "verify.json", v)
+    engine_open = v["open_loop"]["max_e_abs_m"]
+    engine_pid = v["pid"]["max_e_abs_m"] if "pid" in v else None
+    gaps = [abs(engine_open - out["max_e_inverse_m"])]
+    if engine_pid is not None and out.get("max_e_abs_m") is not None:
+        gaps.append(abs(engine_pid - out["max_e_abs_m"]))
+    out.update(verify=v, engine_open_loop_m=engine_open, engine_pid_m=engine_pid,
+               engine_gap_m=max(gaps))
+    out["artifacts"] += ["verify.json", "verify.png"]
+    return out
+

@@ -145,3 +145,20 @@ def test_command_1_printout(serial_cases, readme_text):
     for i, row in enumerate(printed):
         for j, text in enumerate(row):
             assert_printed(s3["Gamma"][i][j], text, what=f"Gamma*[{i}, {j}]")
+
+
+def test_fidelity_notes_of_the_presets(readme_text):
+    """README (engine verification, in jobs): every result carries the model's fidelity
+    note; the serial preset's 2 bare modes are 40.4 % off the unreduced FE model (the
+    fidelity table's bare-2 row, to its printed digits), the parallel preset's 6 + 3
+    `arm` modes 0.18 %."""
+    from relocate.plant import make_plant
+
+    head = readme_text.index("the largest error of the 4 lowest locked and free")
+    # "... the 4 lowest ...: 40.4 % for the serial preset's 2 bare modes, 0.18 % ..."
+    nums = numbers(readme_text[head:head + 260])
+    serial_text, parallel_text = nums[1], nums[3]
+    assert_printed(100 * make_plant("serial").fidelity_note()["max_frequency_error"],
+                   serial_text, what="serial preset's frequency error (%)")
+    assert_printed(100 * make_plant("parallel").fidelity_note()["max_frequency_error"],
+                   parallel_text, what="parallel preset's frequency error (%)")

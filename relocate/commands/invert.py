@@ -161,7 +161,14 @@ def run(args) -> int:
         sim = plant.simulate(inv, feedback=not args.no_feedback,
                              bandwidth_hz=args.bandwidth)
     summary = {"system": plant.name, **plant.summary(inv, sim)}
+    if args.simulate:  # a prediction says how trustworthy its model is
+        summary["fidelity"] = plant.fidelity_note()
     print(format_inversion(summary))
+    if "fidelity" in summary:
+        fid = summary["fidelity"]
+        print(f"model: {fid['reduction']} reduction, shape functions {fid['shape_functions']}"
+              f", largest frequency error {100 * fid['max_frequency_error']:.3g} % against "
+              f"the {fid['reference']}")
     if inv.ok and (sim is None or sim.ok):
         good = sim if sim is not None and sim.ok else None
         if args.csv:

@@ -26,6 +26,7 @@ __all__ = [
     "GammaOutput",
     "WeightsOutput",
     "SwarmOptions",
+    "VerifyOptions",
     "JobRequest",
     "JobProgress",
     "JobInfo",
@@ -96,6 +97,18 @@ class WeightsOutput(_Strict):
     weights: list[float] = Field(min_length=1, max_length=1000)
 
 
+class VerifyOptions(_Strict):
+    """The replay of a ``verify`` job in the independent engine (relocate.verify: Exudyn,
+    ANCF cable elements, generalized-alpha steps)."""
+
+    elements: int = Field(8, ge=2, le=32, description="ANCF elements per elastic part")
+    step: float = Field(1e-4, ge=2e-5, le=1e-3, description="time step (s)")
+    feedback: bool = Field(True, description="also replay with the joint (car) PID")
+    bandwidth_hz: float | None = Field(
+        None, gt=0, le=100, description="the PID's bandwidth (Hz; default the project's "
+        "5 Hz design on the rigid inertia)")
+
+
 class SwarmOptions(_Strict):
     """Particle-swarm options and the seed of the run; those left out (None) take the
     defaults of :class:`relocate.relocation.swarm.SwarmOptions`."""
@@ -161,11 +174,15 @@ class JobRequest(_Strict):
 
     ``kind="optimize"`` searches the output parameters (Gamma or weights) by particle
     swarm; ``kind="invert"`` runs one inverse model for a given output and reports the
-    end-effector error. Everything but the system has a default; the smallest request
-    is ``{"system": "serial", "options": {"particles": 12, "iterations": 4}}``.
+    end-effector error; ``kind="verify"`` is an ``invert`` job with the verification
+    simulation whose feedforward is then replayed in the independent, geometrically exact
+    engine (``verify`` options), open loop and with the PID. Everything but the system
+    has a default; the smallest request is ``{"system": "serial", "options":
+    {"particles": 12, "iterations": 4}}``.
     """
 
-    kind: Literal["optimize", "invert"] = Field("optimize", description="what to compute")
+    kind: Literal["optimize", "invert", "verify"] = Field("optimize",
+                                                          description="what to compute")
     system: SystemChoice = Field(
         "serial", description="a preset name (GET /systems) or an inline manipulator spec")
     modes: int | None = Field(None, ge=1, le=12,
@@ -187,6 +204,8 @@ class JobRequest(_Strict):
         "for rigid, exact and weights, transform for geometric and gamma)")
     simulate: bool = Field(False, description="verify by a forward simulation with PID")
     options: SwarmOptions = Field(default_factory=SwarmOptions)
+    verify: VerifyOptions = Field(default_factory=VerifyOptions,
+                                  description="for kind 'verify': the engine's replay")
 
     @property
     def evaluations(self) -> int:

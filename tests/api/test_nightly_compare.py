@@ -140,13 +140,15 @@ def test_improvements_are_not_regressions():
 
 
 def test_metrics_of_every_kind_of_result():
+    none = {"best_cost": None, "max_e_inverse_m": None, "max_e_abs_m": None,
+            "engine_open_loop_m": None, "engine_pid_m": None, "engine_gap_m": None}
     assert metrics_of({"best_cost": 1e-3, "verdict": "minimum_phase"}) == {
-        "status": None, "best_cost": 1e-3, "max_e_inverse_m": None, "max_e_abs_m": None}
+        **none, "status": None, "best_cost": 1e-3}
     assert metrics_of({"status": "ok", "max_e_inverse_m": 1.8e-3, "max_e_abs_m": None}) == {
-        "status": "ok", "best_cost": None, "max_e_inverse_m": 1.8e-3, "max_e_abs_m": None}
+        **none, "status": "ok", "max_e_inverse_m": 1.8e-3}
     assert metrics_of({"case": {"status": "diverged", "max_e_abs_m": float("nan")}}) == {
-        "status": "diverged", "best_cost": None, "max_e_inverse_m": None,
-        "max_e_abs_m": None}
+        **none, "status": "diverged"}
+    assert metrics_of({"status": "ok", "engine_gap_m": 2e-4})["engine_gap_m"] == 2e-4
     assert metrics_of(None)["status"] is None
 
 
