@@ -162,3 +162,26 @@ def test_fidelity_notes_of_the_presets(readme_text):
                    serial_text, what="serial preset's frequency error (%)")
     assert_printed(100 * make_plant("parallel").fidelity_note()["max_frequency_error"],
                    parallel_text, what="parallel preset's frequency error (%)")
+
+
+def test_engine_verification_of_s1(tmp_path):
+    """The S1 row of the README's verification table: the project's prediction and the
+    independent engine's replay (8 ANCF elements per elastic part, 1e-4 s steps, the
+    README's settings; a ``verify`` job), open loop and with the joint PID. Refining the
+    engine moves S3's open-loop figure by 2e-5 relative (4 -> 8 -> 16 elements,
+    README), below the printed digits."""
+    from relocate.tasks import run_task
+
+    result = run_task({"kind": "verify", "system": "serial", "output": "rigid",
+                       "method": "classical"}, tmp_path)
+    row = next(r for r in table_after("### Verification in an independent engine")
+               if r["case"] == "S1")
+    predicted = numbers(row["project's prediction (its simulation, PID)"])[0]
+    open_loop = numbers(row["engine, open loop: max e_abs (e_ip, e_op)"])
+    assert_printed(result["max_e_abs_m"], predicted, scale=1e3, what="S1 predicted")
+    assert_printed(result["engine_open_loop_m"], open_loop[0], scale=1e3, what="S1 engine")
+    ol = result["verify"]["open_loop"]
+    assert_printed(ol["max_e_ip_m"], open_loop[1], scale=1e3, what="S1 engine e_ip")
+    assert_printed(ol["max_e_op_m"], open_loop[2], scale=1e3, what="S1 engine e_op")
+    assert_printed(result["engine_pid_m"], numbers(row["engine, with PID"])[0], scale=1e3,
+                   what="S1 engine with PID")
