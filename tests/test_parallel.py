@@ -43,7 +43,8 @@ def par(spec):
 
 @pytest.fixture(scope="module")
 def trajs(spec):
-    return desired_trajectories(spec)[::-1]
+    rigid, end_effector = desired_trajectories(spec)
+    return end_effector, rigid
 
 
 @pytest.fixture(scope="module")

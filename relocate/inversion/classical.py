@@ -27,7 +27,8 @@ DIVERGENCE_BOUND = 1.0
 
 class TrajectoryResultStatus:
     """Shared by the trajectory results that carry ``status`` and an end-effector error
-    history ``e_abs`` (m): ``ok`` and ``max_error`` = max_t e(t) of Eq. (21)."""
+    history ``e_abs`` (m): ``ok``, ``max_error`` = max_t e(t) of Eq. (21) and
+    ``max_e_abs`` (the same maximum whatever the status)."""
 
     @property
     def ok(self) -> bool:
@@ -37,6 +38,11 @@ class TrajectoryResultStatus:
     def max_error(self) -> float:
         """max_t e(t) (m), Eq. (21); inf if the computation did not succeed."""
         return float(np.max(self.e_abs)) if self.ok else float("inf")
+
+    @property
+    def max_e_abs(self) -> float:
+        """max_t e_abs (m)."""
+        return float(np.max(self.e_abs))
 
 
 @dataclass

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..inversion.classical import TrajectoryResultStatus
 from ..report import plot_errors, to_jsonable, write_csv
 from ..simulation import path_errors
 
@@ -29,7 +30,7 @@ INVERSE_DT = 1.0e-3
 
 
 @dataclass
-class Inverse:
+class Inverse(TrajectoryResultStatus):
     """An inverse model of a plant along its test trajectory, in the full coordinates.
 
     ``output`` describes the output (``{"gamma": [[...]]}`` or ``{"weights": [...],
@@ -63,15 +64,6 @@ class Inverse:
     feedforward: object = field(default=None, repr=False)
     loop_residual: np.ndarray | None = field(default=None, repr=False)
     output_residual: np.ndarray | None = field(default=None, repr=False)
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    @property
-    def max_error(self) -> float:
-        """max_t e(t) of Eq. (21) on the inverse model (m)."""
-        return float(np.max(self.e_abs))
 
     @property
     def max_constraint_residual(self) -> float | None:

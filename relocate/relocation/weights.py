@@ -272,7 +272,7 @@ class WeightsObjective:
                              "Eq. (57) are defined for the parallel manipulator")
         self.spec = spec
         self.system = spec.build()
-        self.trajectory, self.rigid_trajectory = desired_trajectories(spec)[::-1]
+        self.rigid_trajectory, self.trajectory = desired_trajectories(spec, self.system)
         self.frame = frame
         self.inverse = parallel_servo(self.system, self.trajectory, 0.0, frame=frame)
         n = self.inverse.output.phi.size

@@ -130,11 +130,6 @@ class ParallelSimulation(TrajectoryResultStatus):
     info: dict = field(default_factory=dict)
 
     @property
-    def max_e_abs(self) -> float:
-        """max_t e_abs (m)."""
-        return float(np.max(self.e_abs))
-
-    @property
     def max_constraint_residual(self) -> float:
         """Largest |c| over the trajectory, including the drift before projection (m)."""
         return float(max(np.max(self.residual_position), np.max(self.drift)))

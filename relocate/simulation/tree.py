@@ -25,6 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
+from ..inversion.classical import TrajectoryResultStatus
 from ..inversion.normal_form import _input_matrix
 from .common import path_errors
 
@@ -86,7 +87,7 @@ def pid_gains(system, q0, bandwidth_hz: float = PID_BANDWIDTH_HZ,
 
 
 @dataclass
-class SimulationResult:
+class SimulationResult(TrajectoryResultStatus):
     """Verification simulation along ``t`` (T,).
 
     ``q``, ``qd`` (T, f) simulated coordinates; ``u`` (T, m) total input, ``u_ff`` the
@@ -116,14 +117,6 @@ class SimulationResult:
     status: str = "ok"
     message: str = ""
     info: dict = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        return self.status == "ok"
-
-    @property
-    def max_e_abs(self) -> float:
-        return float(np.max(self.e_abs))
 
     def summary(self) -> dict:
         """JSON-able maxima (m, N m) and integrator data."""
