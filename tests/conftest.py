@@ -1,5 +1,6 @@
-"""Shared fixtures: the serial preset (spec and built system, built once per session),
-an undamped variant and random states of the generalized coordinates."""
+"""Shared fixtures: the serial machine on the paper's model (spec and built system,
+built once per session), an undamped variant and random states of the generalized
+coordinates."""
 
 from __future__ import annotations
 
@@ -31,8 +32,10 @@ def random_states(system, n: int, rng: np.random.Generator, qe_scale: float = 1e
 
 @pytest.fixture(scope="session")
 def serial_spec():
-    """The default serial preset (e1 thickness 0.9 mm, 2 bare modes per arm)."""
-    return preset("serial")
+    """The serial machine on the paper's model (preset ``serial-paper``: e1 thickness
+    0.9 mm, 2 bare modes per arm), on which the physics tests and the paper's Eq. (22)
+    are pinned; the default preset ``serial`` differs only in its reduction."""
+    return preset("serial-paper")
 
 
 @pytest.fixture(scope="session")

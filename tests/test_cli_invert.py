@@ -33,7 +33,7 @@ def one_line_error(capsys, text):
 
 def test_invert_writes_csv_json_and_plot(tmp_path, capsys):
     out_csv, out_json, out_png = tmp_path / "s1.csv", tmp_path / "s1.json", tmp_path / "e.png"
-    rc = main(["invert", "serial", "--output", "rigid", "--method", "classical", "--simulate",
+    rc = main(["invert", "serial-paper", "--output", "rigid", "--method", "classical", "--simulate",
                "--csv", str(out_csv), "--json", str(out_json), "--plot", str(out_png)])
     printed = capsys.readouterr().out
     assert rc == 0
@@ -73,12 +73,12 @@ def test_invert_spec_file_modes_and_stable_method(tmp_path, serial_dict, capsys)
 def test_gamma_file_of_the_wrong_shape(tmp_path, capsys):
     f = tmp_path / "g.json"
     f.write_text(json.dumps({"gamma": [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]}))
-    assert main(["invert", "serial", "--output", str(f), "--method", "classical"]) == 2
+    assert main(["invert", "serial-paper", "--output", str(f), "--method", "classical"]) == 2
     one_line_error(capsys, "Gamma has shape (2, 3)")
     f.write_text(json.dumps({"G": []}))
-    assert main(["invert", "serial", "--output", str(f), "--method", "stable"]) == 2
+    assert main(["invert", "serial-paper", "--output", str(f), "--method", "stable"]) == 2
     one_line_error(capsys, '"gamma"')
-    assert main(["invert", "serial", "--output", str(tmp_path / "missing.json"),
+    assert main(["invert", "serial-paper", "--output", str(tmp_path / "missing.json"),
                  "--method", "stable"]) == 2
     one_line_error(capsys, "no such output file")
 
@@ -92,7 +92,7 @@ def test_singular_decoupling_output(tmp_path, serial, serial_spec, capsys):
     f = tmp_path / "sing.json"
     f.write_text(json.dumps({"gamma": G.tolist()}))
     for method in ("classical", "stable"):
-        assert main(["invert", "serial", "--output", str(f), "--method", method]) == 2
+        assert main(["invert", "serial-paper", "--output", str(f), "--method", method]) == 2
         one_line_error(capsys, "singular")
 
 
@@ -108,19 +108,19 @@ def test_trajectory_leaving_the_workspace(tmp_path, serial_dict, capsys):
 def test_geometric_output_reports_the_loss_of_relative_degree(capsys):
     """S2 on the full path: no inverse exists (see tests/test_stable.py); a clear
     one-line diagnosis and exit code 2, no traceback."""
-    assert main(["invert", "serial", "--output", "geometric", "--method", "stable"]) == 2
+    assert main(["invert", "serial-paper", "--output", "geometric", "--method", "stable"]) == 2
     one_line_error(capsys, "decoupling matrix")
 
 
 def test_cases_json(capsys, serial):
-    assert main(["cases", "serial", "--case", "S1", "--json"]) == 0
+    assert main(["cases", "serial-paper", "--case", "S1", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert isinstance(rows, list) and len(rows) == 1
     row = rows[0]
     assert {"case", "verdict", "max_e_abs_m", "peak_input", "seconds"} <= set(row)
     assert row["case"] == "S1" and row["verdict"] == "minimum_phase"
     assert 0.01 < row["max_e_abs_m"] < 0.5 and len(row["peak_input"]) == 2
-    assert main(["cases", "serial", "--case", "S9"]) == 2
+    assert main(["cases", "serial-paper", "--case", "S9"]) == 2
     one_line_error(capsys, "unknown case")
 
 
@@ -129,7 +129,7 @@ def test_gamma_file_is_used(tmp_path, serial, capsys):
     f = tmp_path / "g97.json"
     f.write_text(json.dumps({"gamma": (0.97 * geometric_gamma(serial)).tolist()}))
     out_json = tmp_path / "o.json"
-    assert main(["invert", "serial", "--output", str(f), "--method", "stable",
+    assert main(["invert", "serial-paper", "--output", str(f), "--method", "stable",
                  "--json", str(out_json)]) == 0
     s = json.loads(out_json.read_text())
     assert s["verdict"] == "non_minimum_phase" and s["status"] == "ok"
@@ -166,7 +166,7 @@ def test_inversion_request_of_the_job_runner(tmp_path):
     the time series, the errors and their plot into the job's folder."""
     from relocate.tasks import run_task, validate_request
 
-    out = run_task({"kind": "invert", "system": "serial", "output": "rigid",
+    out = run_task({"kind": "invert", "system": "serial-paper", "output": "rigid",
                     "method": "stable"}, tmp_path)
     assert out["status"] == "ok" and out["verdict"] == "minimum_phase"
     assert out["artifacts"] == ["inversion.csv", "error.png", "errors.csv"]
@@ -178,4 +178,4 @@ def test_inversion_request_of_the_job_runner(tmp_path):
     assert names[:9] == HEAD and data.shape[0] == 1601
     json.dumps(out)  # JSON-able
     with pytest.raises(ValueError, match="not a linearly combined output"):
-        validate_request({"kind": "invert", "system": "serial", "output": "exact"})
+        validate_request({"kind": "invert", "system": "serial-paper", "output": "exact"})

@@ -36,7 +36,7 @@ CLAMPED_FREE_BETA_L = np.array([1.8751040687, 4.6940911330])
 
 @pytest.fixture(scope="module")
 def serial_description():
-    return describe("serial")
+    return describe("serial-paper")
 
 
 def _q0(description, system):
@@ -128,7 +128,7 @@ def test_geometric_output_tends_to_lose_relative_degree_with_more_modes(reductio
     output's falls by more than a factor 3 per added shape function (to ~5e-6 with 4)."""
     ratios = []
     for modes in (1, 2, 3, 4):
-        spec = resolve("serial", modes=modes, reduction=reduction)
+        spec = resolve("serial-paper", modes=modes, reduction=reduction)
         system = spec.build()
         q0, _ = start_configuration(system, spec)
         ratios.append(decoupling_ratio(system, geometric_gamma(system), q0))
@@ -138,7 +138,7 @@ def test_geometric_output_tends_to_lose_relative_degree_with_more_modes(reductio
 
 
 def test_describe_with_options_and_user_spec():
-    d = describe(resolve("serial", modes=3, reduction="arm", elements=8))
+    d = describe(resolve("serial-paper", modes=3, reduction="arm", elements=8))
     assert d["coordinates"]["n_e"] == 6 and d["reduction"] == "arm" and d["elements"] == 8
     assert all(b["tip_values_at"] == "end of the arm" for b in d["bodies"])
     assert len(d["frequencies_locked_hz"]) == len(d["frequencies_free_hz"]) == 6
@@ -232,7 +232,7 @@ def _run(args, cwd):
 
 
 def test_describe_json_runs_from_the_installed_package(tmp_path, serial_description):
-    res = _run([sys.executable, "-m", "relocate.cli", "describe", "serial", "--json"],
+    res = _run([sys.executable, "-m", "relocate.cli", "describe", "serial-paper", "--json"],
                tmp_path)
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
@@ -243,7 +243,7 @@ def test_describe_json_runs_from_the_installed_package(tmp_path, serial_descript
     exe = shutil.which("relocate")
     if exe is None:
         pytest.skip("no `relocate` console script on PATH")
-    res = _run([exe, "describe", "serial", "--json"], tmp_path)
+    res = _run([exe, "describe", "serial-paper", "--json"], tmp_path)
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["total_mass"] == pytest.approx(out["total_mass"])
 
@@ -267,19 +267,19 @@ def test_describe_bad_spec_is_a_clear_error(tmp_path, capsys):
     assert cli.main(["describe", "no-such-preset"]) == 2
     assert "unknown preset" in capsys.readouterr().err
     with pytest.raises(SystemExit) as info:
-        cli.main(["describe", "serial", "--modes", "0"])
+        cli.main(["describe", "serial-paper", "--modes", "0"])
     assert info.value.code == 2
 
 
 def test_describe_options_on_the_command_line(capsys):
-    assert cli.main(["describe", "serial", "--json", "--modes", "3", "--reduction", "arm",
+    assert cli.main(["describe", "serial-paper", "--json", "--modes", "3", "--reduction", "arm",
                      "--elements", "8"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert (out["modes"], out["reduction"], out["elements"]) == (3, "arm", 8)
 
 
 def test_fidelity_command(capsys):
-    args = ["fidelity", "serial", "--modes", "2", "3", "--reference-elements", "8", "16"]
+    args = ["fidelity", "serial-paper", "--modes", "2", "3", "--reference-elements", "8", "16"]
     assert cli.main(args) == 0
     md = capsys.readouterr().out
     assert md.startswith("| reduction |") and "bare (paper)" in md

@@ -10,7 +10,7 @@ from relocate.systems import preset
 
 @pytest.fixture(scope="module")
 def objective():
-    return SerialObjective(preset("serial"))
+    return SerialObjective(preset("serial-paper"))
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ OPTS = SwarmOptions(particles=10, iterations=4, seed=11)
 
 @pytest.fixture(scope="module")
 def objective():
-    return SerialObjective(preset("serial"))
+    return SerialObjective(preset("serial-paper"))
 
 
 @pytest.fixture(scope="module")
@@ -201,7 +201,7 @@ def test_cancel_and_callback(objective):
 def test_diverging_candidates_do_not_stop_the_swarm():
     """Every feasible particle 'diverges' (bound far below the bounded solutions): the
     swarm still completes all iterations with the default value."""
-    obj = SerialObjective(preset("serial"), bound=1e-5)
+    obj = SerialObjective(preset("serial-paper"), bound=1e-5)
     lo, hi = obj.bounds
     res = particle_swarm(obj, lo, hi, SwarmOptions(particles=10, iterations=2, seed=11))
     assert res.iterations_run == 2

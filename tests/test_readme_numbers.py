@@ -1,8 +1,11 @@
 """Every number of the README's serial result tables, recomputed and compared with what
 the README prints (tests/readme_tables.py reads the tables): the fidelity table
-(``relocate fidelity serial``), the geometric Gamma against the paper's Eq. (22), the
-case table S1-S3 (``relocate cases serial``) and command 1's printout (the S3 swarm).
-The parallel case table is pinned in tests/test_parallel_cases.py, beside its fixtures.
+(``relocate fidelity serial``), the geometric Gamma against the paper's Eq. (22) (on
+``serial-paper``, the paper's 2 bare modes per arm) and the default model's, the case
+tables S1-S3 on the default model (``relocate cases serial``, 3 ``arm`` modes per part)
+and on the paper's (``relocate cases serial-paper``), command 1's printout (the default
+S3 swarm) and the engine verification table. The parallel case table is pinned in
+tests/test_parallel_cases.py, beside its fixtures.
 
 Tolerances. A number is compared at the precision the README prints it with (half a unit
 of its last digit), which is wider than every spread measured under refinement and across
@@ -48,17 +51,32 @@ def readme_text():
     return " ".join(README.read_text().split())  # line breaks inside sentences removed
 
 
+SERIAL_CASES = ("S1", "S2", "S2-0.97", "S3")
+
+
 @pytest.fixture(scope="module")
 def serial_cases():
-    """``relocate cases serial`` (S1, S2, S2-0.97, S3 with its 100 x 50 swarm, seed 1)."""
-    return {name: run_case(name) for name in ("S1", "S2", "S2-0.97", "S3")}
+    """``relocate cases serial`` (S1, S2, S2-0.97, S3 with its 100 x 50 swarm, seed 1) on
+    the default model."""
+    return {name: run_case(name, "serial") for name in SERIAL_CASES}
+
+
+@pytest.fixture(scope="module")
+def paper_cases():
+    """``relocate cases serial-paper``: the same cases on the paper's model."""
+    return {name: run_case(name, "serial-paper") for name in SERIAL_CASES}
+
+
+@pytest.fixture(scope="module")
+def cases_of(serial_cases, paper_cases):
+    return {"serial": serial_cases, "serial-paper": paper_cases}
 
 
 # ------------------------------------------------------------------ Eq. (22)
 def test_geometric_gamma_is_the_readmes_and_within_0_56_percent_of_eq_22(serial,
                                                                          readme_text):
-    G = geometric_gamma(serial)
-    printed = _matrix_after("The geometric Gamma of the serial preset", readme_text)
+    G = geometric_gamma(serial)  # conftest: the paper's model, serial-paper
+    printed = _matrix_after("The geometric Gamma on the paper's model", readme_text)
     for i, row in enumerate(printed):
         for j, text in enumerate(row):
             assert_printed(G[i, j], text, what=f"Gamma[{i}, {j}]")
@@ -68,6 +86,19 @@ def test_geometric_gamma_is_the_readmes_and_within_0_56_percent_of_eq_22(serial,
     # README: "largest difference 0.56 %, in the arm-2 entries"
     assert_printed(100 * rel.max(), "0.56", what="largest difference to Eq. (22) (%)")
     assert np.argmax(rel) in (4, 5)  # the row-2 arm-2 entries, Gamma_23 and Gamma_24
+
+
+def test_geometric_gamma_of_the_default_model(readme_text):
+    from relocate.plant import make_plant
+
+    G = geometric_gamma(make_plant("serial").system)
+    assert G.shape == (2, 6)
+    for marker in ("On the default model (`relocate describe serial`",
+                   "(the geometric Gamma of this model is"):
+        printed = _matrix_after(marker, readme_text)
+        for i, row in enumerate(printed):
+            for j, text in enumerate(row):
+                assert_printed(G[i, j], text, what=f"default Gamma[{i}, {j}] ({marker})")
 
 
 # ------------------------------------------------------------------ fidelity table
@@ -98,12 +129,17 @@ def test_fidelity_table(fidelity_rows):
 
 
 # ------------------------------------------------------------------ cases S1-S3
-def test_serial_case_table(serial_cases):
-    printed = {row["case"]: row for row in table_after("### Serial manipulator: cases S1-S3")}
+CASE_TABLES = {"serial": "### Serial manipulator: cases S1-S3",
+               "serial-paper": "On the paper's model (`relocate cases"}
+
+
+@pytest.mark.parametrize("system", list(CASE_TABLES))
+def test_serial_case_table(cases_of, system):
+    printed = {row["case"]: row for row in table_after(CASE_TABLES[system])}
     assert list(printed) == ["S1", "S2", "S2-0.97", "S3"] == [c for c in CASES if
                                                               c in printed]
     for name, row in printed.items():
-        r = serial_cases[name]
+        r = cases_of[system][name]
         assert r["verdict"] == VERDICT[row["verdict"]], name
         assert r["method"] == row["inversion"], name
         cell = row["max e_abs (simulation)"]
@@ -118,18 +154,46 @@ def test_serial_case_table(serial_cases):
             assert_printed(v, text, rel=0.01 if name == "S3" else 0.0, what=f"{name} peak")
 
 
-def test_s2_stalls_where_the_readme_says(serial_cases):
-    """README: the continuation stalls at 6.8 % of the path."""
-    info = serial_cases["S2"]["inversion"]
-    assert_printed(100 * info["lambda_reached"], "6.8", what="S2 stall (% of the path)")
-    assert "decoupling matrix" in serial_cases["S2"]["message"]
+@pytest.mark.parametrize("system, stall", [("serial", "1.4"), ("serial-paper", "6.8")])
+def test_s2_stalls_where_the_readme_says(cases_of, system, stall):
+    """README: the continuation stalls at 1.4 % of the path on the default model, at
+    6.8 % on the paper's."""
+    info = cases_of[system]["S2"]["inversion"]
+    assert_printed(100 * info["lambda_reached"], stall, what="S2 stall (% of the path)")
+    assert "decoupling matrix" in cases_of[system]["S2"]["message"]
 
 
-def test_s2_097_and_s3_factors_over_s1(serial_cases):
-    """README: S2-0.97 is 94 times better than S1, S3 109 times."""
-    s1 = serial_cases["S1"]["max_e_abs_m"]
-    assert_printed(s1 / serial_cases["S2-0.97"]["max_e_abs_m"], "94", what="S1/S2-0.97")
-    assert_printed(s1 / serial_cases["S3"]["max_e_abs_m"], "109", what="S1/S3")
+@pytest.mark.parametrize("system, s2, s3", [("serial", "96", "80"),
+                                            ("serial-paper", "94", "109")])
+def test_s2_097_and_s3_factors_over_s1(cases_of, system, s2, s3):
+    """README: S2-0.97 is 96 times better than S1, S3 80 times (94 and 109 on the
+    paper's model)."""
+    c = cases_of[system]
+    s1 = c["S1"]["max_e_abs_m"]
+    assert_printed(s1 / c["S2-0.97"]["max_e_abs_m"], s2, what="S1/S2-0.97")
+    assert_printed(s1 / c["S3"]["max_e_abs_m"], s3, what="S1/S3")
+    # the orderings the README states: S2-0.97 < S3 on the default model, S3 < S2-0.97 on
+    # the paper's
+    assert (c["S2-0.97"]["max_e_abs_m"] < c["S3"]["max_e_abs_m"]) == (system == "serial")
+
+
+@pytest.mark.parametrize("options, stall", [({"modes": 3, "reduction": "bare"}, "1.2"),
+                                            ({"modes": 2, "reduction": "arm"}, "8.8")])
+def test_s2_stalls_with_other_reductions(options, stall):
+    """README: S2 also stalls with 3 bare shape functions per arm (at 1.2 % of the path)
+    and with 2 ``arm`` modes (8.8 %)."""
+    r = run_case("S2", "serial-paper", **options, simulate=False)
+    assert r["status"] == "singular_decoupling", r["message"]
+    assert_printed(100 * r["inversion"]["lambda_reached"], stall, what=f"S2 {options}")
+
+
+def test_serial_1_27_s1_and_s2(readme_text):
+    """README: on ``serial-1.27`` (default reduction) S1 misses by 24.2 mm and S2 stalls
+    at 5.5 % of the path."""
+    s1, s2 = (run_case(n, "serial-1.27") for n in ("S1", "S2"))
+    assert_printed(s1["max_e_abs_m"], "24.2", scale=1e3, what="serial-1.27 S1")
+    assert s2["status"] == "singular_decoupling"
+    assert_printed(100 * s2["inversion"]["lambda_reached"], "5.5", what="serial-1.27 S2")
 
 
 def test_command_1_printout(serial_cases, readme_text):
@@ -137,6 +201,7 @@ def test_command_1_printout(serial_cases, readme_text):
     the swarm of case S3: its best f (the inverse model's max e, Eq. (21)), the margin
     and the optimum's Gamma as the README prints them."""
     s3 = serial_cases["S3"]
+    assert (s3["reduction"], s3["modes"]) == ("arm", 3)
     head = readme_text.index("best f = ")
     f_text, margin_text = numbers(readme_text[head:head + 120])[:2]
     assert_printed(s3["max_e_inverse_m"], f_text, scale=1e3, what="best f (mm)")
@@ -147,41 +212,194 @@ def test_command_1_printout(serial_cases, readme_text):
             assert_printed(s3["Gamma"][i][j], text, what=f"Gamma*[{i}, {j}]")
 
 
+def test_the_papers_model_s3(paper_cases, readme_text):
+    """README: ``relocate optimize serial-paper ...`` gives best f = 1.0626 mm, and the
+    Gamma and margin printed under the serial-paper case table."""
+    s3 = paper_cases["S3"]
+    head = readme_text.index("relocate optimize serial-paper --particles 100")
+    f_text = numbers(readme_text[head:head + 200])[3]
+    assert_printed(s3["max_e_inverse_m"], f_text, scale=1e3, what="paper best f (mm)")
+    marker = "S3's Gamma on the paper's model:"
+    printed = _matrix_after(marker, readme_text)
+    for i, row in enumerate(printed):
+        for j, text in enumerate(row):
+            assert_printed(s3["Gamma"][i][j], text, what=f"paper Gamma*[{i}, {j}]")
+    tail = readme_text[readme_text.index(marker):]
+    margin = numbers(tail[tail.index("largest Re"):])[0]
+    assert_printed(s3["margin"], margin, what="paper S3 margin")
+
+
 def test_fidelity_notes_of_the_presets(readme_text):
     """README (engine verification, in jobs): every result carries the model's fidelity
-    note; the serial preset's 2 bare modes are 40.4 % off the unreduced FE model (the
-    fidelity table's bare-2 row, to its printed digits), the parallel preset's 6 + 3
-    `arm` modes 0.18 %."""
+    note; the serial preset's 3 ``arm`` modes are 0.044 % off the unreduced FE model,
+    ``serial-paper``'s 2 bare modes 40.4 % (the fidelity table's rows, to their printed
+    digits), the parallel preset's 6 + 3 ``arm`` modes 0.18 %."""
     from relocate.plant import make_plant
 
     head = readme_text.index("the largest error of the 4 lowest locked and free")
-    # "... the 4 lowest ...: 40.4 % for the serial preset's 2 bare modes, 0.18 % ..."
-    nums = numbers(readme_text[head:head + 260])
-    serial_text, parallel_text = nums[1], nums[3]
-    assert_printed(100 * make_plant("serial").fidelity_note()["max_frequency_error"],
-                   serial_text, what="serial preset's frequency error (%)")
-    assert_printed(100 * make_plant("parallel").fidelity_note()["max_frequency_error"],
-                   parallel_text, what="parallel preset's frequency error (%)")
+    # "...: 0.044 % for the serial preset's 3 `arm` modes, 40.4 % for `serial-paper`'s 2
+    # bare modes, 0.18 % for the parallel preset's 6 + 3 `arm` modes"
+    nums = numbers(readme_text[head:head + 300])
+    for system, text in (("serial", nums[1]), ("serial-paper", nums[3]),
+                         ("parallel", nums[5])):
+        assert_printed(100 * make_plant(system).fidelity_note()["max_frequency_error"],
+                       text, what=f"{system}'s frequency error (%)")
 
 
-def test_engine_verification_of_s1(tmp_path):
-    """The S1 row of the README's verification table: the project's prediction and the
-    independent engine's replay (8 ANCF elements per elastic part, 1e-4 s steps, the
-    README's settings; a ``verify`` job), open loop and with the joint PID. Refining the
-    engine moves S3's open-loop figure by 2e-5 relative (4 -> 8 -> 16 elements,
-    README), below the printed digits."""
+# ------------------------------------------------------------------ engine verification
+#: the rows of the README's verification table: (system, output, method); "S3" takes
+#: the Gamma of the case fixtures' swarm optimum, "S2-0.97" 0.97 x the geometric Gamma
+VERIFY_ROWS = {"S1": ("serial", "rigid", "classical"),
+               "S3": ("serial", "S3", "classical"),
+               "S2-0.97": ("serial", "S2-0.97", "stable"),
+               "S1 on `serial-paper`": ("serial-paper", "rigid", "classical"),
+               "S3 on `serial-paper`": ("serial-paper", "S3", "classical"),
+               "S2-0.97 on `serial-paper`": ("serial-paper", "S2-0.97", "stable"),
+               "P1": ("parallel", "rigid", "classical"),
+               "P4": ("parallel", "exact", "stable")}
+
+
+@pytest.fixture(scope="module")
+def verified(cases_of, tmp_path_factory):
+    """The README's verification table's jobs (``kind: verify`` at the README's engine
+    settings, 8 ANCF elements per elastic part and 1e-4 s steps), run on demand and kept:
+    row -> (result, job folder)."""
+    from relocate.plant import make_plant
     from relocate.tasks import run_task
 
-    result = run_task({"kind": "verify", "system": "serial", "output": "rigid",
-                       "method": "classical"}, tmp_path)
-    row = next(r for r in table_after("### Verification in an independent engine")
-               if r["case"] == "S1")
-    predicted = numbers(row["project's prediction (its simulation, PID)"])[0]
-    open_loop = numbers(row["engine, open loop: max e_abs (e_ip, e_op)"])
-    assert_printed(result["max_e_abs_m"], predicted, scale=1e3, what="S1 predicted")
-    assert_printed(result["engine_open_loop_m"], open_loop[0], scale=1e3, what="S1 engine")
+    done = {}
+
+    def run(row):
+        if row not in done:
+            system, output, method = VERIFY_ROWS[row]
+            if output == "S3":
+                output = {"gamma": cases_of[system]["S3"]["Gamma"]}
+            elif output == "S2-0.97":
+                output = {"gamma": (0.97 * geometric_gamma(make_plant(system).system)).tolist()}
+            work = tmp_path_factory.mktemp("verify")
+            done[row] = run_task({"kind": "verify", "system": system, "output": output,
+                                  "method": method}, work), work
+        return done[row]
+    return run
+
+
+@pytest.mark.parametrize("row", list(VERIFY_ROWS))
+def test_engine_verification_table(verified, row):
+    """A row of the README's verification table: the project's prediction and the
+    independent engine's replay, open loop and with the joint (car) PID, and the
+    largest joint deviation from the CSV's references. Refining the engine moves S3's
+    open-loop figure on serial-paper by 2e-5 relative (4 -> 8 -> 16 elements, README),
+    below the printed digits; a run repeats to the bit."""
+    result, _ = verified(row)
+    printed = next(r for r in table_after("### Verification in an independent engine")
+                   if r["case"] == row)
+    assert result["status"] == "ok", result.get("message")
+    predicted = numbers(printed["project's prediction (its simulation, PID)"])[0]
+    open_loop = numbers(printed["engine, open loop: max e_abs (e_ip, e_op)"])
+    assert_printed(result["max_e_abs_m"], predicted, scale=1e3, what=f"{row} predicted")
+    assert_printed(result["engine_open_loop_m"], open_loop[0], scale=1e3, what=f"{row} engine")
     ol = result["verify"]["open_loop"]
-    assert_printed(ol["max_e_ip_m"], open_loop[1], scale=1e3, what="S1 engine e_ip")
-    assert_printed(ol["max_e_op_m"], open_loop[2], scale=1e3, what="S1 engine e_op")
-    assert_printed(result["engine_pid_m"], numbers(row["engine, with PID"])[0], scale=1e3,
-                   what="S1 engine with PID")
+    assert_printed(ol["max_e_ip_m"], open_loop[1], scale=1e3, what=f"{row} engine e_ip")
+    assert_printed(ol["max_e_op_m"], open_loop[2], scale=1e3, what=f"{row} engine e_op")
+    assert_printed(result["engine_pid_m"], numbers(printed["engine, with PID"])[0], scale=1e3,
+                   what=f"{row} engine with PID")
+    # joints in mrad; cars "s1, s2 X, Y mm; alpha, beta X, Y mrad" (the names' digits first)
+    deviation = numbers(printed["engine's largest joint deviation from the CSV (open loop)"])
+    deviation = [d for d in deviation if d not in ("1", "2")] if row[0] == "P" else deviation
+    for v, text in zip(ol["max_joint_deviation"], deviation, strict=True):
+        assert_printed(v, text, scale=1e3, what=f"{row} joint deviation")
+
+
+@pytest.mark.parametrize("row, label", [("S3 on `serial-paper`", "S3 on `serial-paper`, with PID"),
+                                        ("S3", "S3 (default model), with PID")])
+def test_engine_pid_bandwidth_table(verified, row, label):
+    """The README's bandwidth table: the engine with the joint PID at 2, 5, 10, 20 Hz
+    under S3's feedforward (the 5 Hz column is the verification table's)."""
+    from relocate.systems import resolve
+    from relocate.verify.feedforward import read_feedforward
+    from relocate.verify.replay import default_gains, replay
+
+    result, work = verified(row)
+    printed = next(r for r in table_after("How the PID's bandwidth matters")
+                   if r["bandwidth"] == label)
+    spec = resolve(VERIFY_ROWS[row][0])
+    ff = read_feedforward(work / "inversion.csv", spec)
+    for hz in (2.0, 5.0, 10.0, 20.0):
+        col = next(c for c in printed if c.startswith(f"{hz:g} Hz"))
+        if hz == 5.0:
+            value = result["engine_pid_m"]
+        else:
+            value = replay(spec, ff, gains=default_gains(spec, ff.q[0], hz, None, None, None),
+                           elements=8, step=1e-4)["max_e_abs_m"]
+        assert_printed(value, numbers(printed[col])[0], scale=1e3, what=f"{label} at {hz:g} Hz")
+
+
+def _check_engine_frequency_table(result, marker):
+    """The README's frequency table after ``marker`` against engine_fidelity's result:
+    the engine's frequencies and each setting's frequencies, errors and verdict."""
+    printed = table_after(marker)
+    eng = result["engine"]
+    head = printed[0]
+    assert head["reduction"] == "engine"
+    for col, key in (("locked f (Hz)", "locked_hz"), ("free f (Hz)", "free_hz")):
+        for v, text in zip(eng[key], numbers(head[col]), strict=True):
+            assert_printed(v, text, what=f"engine {col}")
+    rows = {(r["reduction"], r["modes"]): r for r in result["rows"]}
+    assert len(printed) - 1 == len(rows)
+    for row in printed[1:]:
+        red = row["reduction"].split()[0]
+        r = rows[(red, None if red == "full" else int(row["shape functions per part"]))]
+        for col, key in (("locked f (Hz)", "locked_hz"), ("free f (Hz)", "free_hz")):
+            for v, text in zip(r[key], numbers(row[col]), strict=True):
+                assert_printed(v, text, what=f"{red} {r['modes']} {col}")
+        for col, key in (("locked err vs engine (%)", "locked_rel_err"),
+                         ("free err vs engine (%)", "free_rel_err")):
+            for v, text in zip(r[key], numbers(row[col]), strict=True):
+                assert_printed(100 * v, text, what=f"{red} {r['modes']} {col}")
+        # max err (%) is printed to 2 significant digits
+        assert_printed(100 * r["max_rel_err"], row["max err (%)"], rel=0.05,
+                       what=f"{red} {r['modes']} max err")
+        assert (row["within 1 %"] == "yes") == r["within_1pct"]
+
+
+def test_engine_fidelity_tables_of_the_serial_machine(verified):
+    """``relocate fidelity serial --engine exudyn --feedforward S1=.. S3=.. S3-arm3=..``
+    (S1 and S3 on serial-paper, S3 on the default model): the frequency table and the
+    open-loop response table, and the smallest setting within 1 % (the default's)."""
+    from relocate.verify.fidelity import run_engine_fidelity
+
+    ffs = [(label, verified(row)[1] / "inversion.csv") for label, row in
+           (("S1", "S1 on `serial-paper`"), ("S3", "S3 on `serial-paper`"),
+            ("S3-arm3", "S3"))]
+    result = run_engine_fidelity("serial", ffs)
+    assert result["smallest_within_1pct"] == {"reduction": "arm", "modes": 3}
+    _check_engine_frequency_table(result, "**The reductions against the engine**")
+    printed = table_after("Open-loop response to each CSV's torques")
+    responses = result["engine"]["responses"]
+    rows = {(r["reduction"], r["modes"]): r for r in result["rows"]}
+    columns = (("S1", "S1", "S1: distance"), ("S3", "S3", "S3: distance"),
+               ("S3-arm3", "arm-3 optimum", "its distance"))
+    for row in printed:
+        name = row["model"].split()
+        for label, col, dcol in columns:
+            if name[0] == "engine":
+                assert_printed(responses[label]["max_e_abs_m"], numbers(row[col])[0],
+                               scale=1e3, what=f"engine {label}")
+                continue
+            r = rows[(name[0], int(name[1]))]["responses"][label]
+            assert r["status"] == "ok"
+            mm, pct = numbers(row[dcol])
+            assert_printed(r["max_e_abs_m"], numbers(row[col])[0], scale=1e3,
+                           what=f"{name} {label}")
+            assert_printed(r["max_diff_m"], mm, scale=1e3, what=f"{name} {label} distance")
+            assert_printed(r["rel_diff"], pct, scale=100, what=f"{name} {label} distance %")
+
+
+def test_engine_fidelity_table_of_the_parallel_machine(verified):
+    """``relocate fidelity parallel --engine exudyn --modes 3 6 --feedforward P1=p1.csv``:
+    the closed loop's frequencies at P1's start, every setting against the engine."""
+    from relocate.verify.fidelity import run_engine_fidelity
+
+    result = run_engine_fidelity("parallel", [("P1", verified("P1")[1] / "inversion.csv")],
+                                 modes=(3, 6))
+    _check_engine_frequency_table(result, "The parallel machine (`relocate fidelity parallel")

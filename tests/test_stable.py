@@ -227,7 +227,7 @@ def test_failed_solves_say_why(serial, trajectory, short):
 
 @pytest.mark.parametrize("options", [{"modes": 3}, {"reduction": "arm"}])
 def test_s2_with_three_modes_and_the_arm_reduction(options):
-    spec = resolve("serial", **options)
+    spec = resolve("serial-paper", **options)
     system = spec.build()
     tr = KinematicTrajectory.from_spec(spec, system)
     G = geometric_gamma(system)

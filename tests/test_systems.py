@@ -24,6 +24,18 @@ def test_presets_exist_with_both_thicknesses():
         preset("nope")
 
 
+def test_the_default_serial_model_and_the_papers():
+    """``serial`` is the machine on 3 ``arm`` modes per elastic part (the README's choice
+    by the engine verification), ``serial-paper`` the same machine on the paper's 2 bare
+    modes per arm: nothing else differs."""
+    default, paper = preset("serial"), preset("serial-paper")
+    assert (default.reduction, default.modes) == ("arm", 3)
+    assert (paper.reduction, paper.modes) == ("bare", 2)
+    assert default.model_copy(update={"name": "x", "reduction": "bare", "modes": 2}) == \
+        paper.model_copy(update={"name": "x"})
+    assert default.build().n_e == 6 and paper.build().n_e == 4
+
+
 def test_serial_preset_builds_the_paper_machine(serial, serial_spec):
     assert (serial.n_r, serial.n_e, serial.f) == (2, 4, 6)
     assert [b.name for b in serial.bodies] == ["arm1", "arm2"]
@@ -126,7 +138,7 @@ def test_spec_files_json_and_yaml_round_trip(tmp_path, serial_spec, serial_dict)
     assert load_spec(pj) == serial_spec
     assert load_spec(py) == serial_spec
     assert resolve(str(py), modes=3).modes == 3
-    assert resolve("serial") == serial_spec
+    assert resolve("serial-paper") == serial_spec
 
 
 def test_unreadable_spec_files(tmp_path):

@@ -7,7 +7,7 @@ where the choice between them is made: from the spec, by whether it has loops.
     >>> plant = make_plant("serial")
     >>> inverse = plant.invert("rigid", "classical")      # S1: Gamma = 0, Eq. (9)
     >>> round(1e3 * plant.simulate(inverse).max_e_abs, 1)  # mm, joint PID at 5 Hz
-    116.3
+    128.2
 """
 
 from __future__ import annotations

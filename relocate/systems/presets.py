@@ -1,4 +1,5 @@
-"""Built-in presets: the seed paper's serial manipulator (shared/spec/REFERENCE.md sec. 1).
+"""Built-in presets: the seed paper's serial manipulator (shared/spec/REFERENCE.md sec. 1)
+in the default reduction and in the paper's (``serial-paper``), and the parallel one.
 
 Values marked *chosen* in REFERENCE.md (E, damping, rigid-part inertias, the path) are
 the defaults here and are documented in the README.
@@ -13,13 +14,19 @@ from .schema import ManipulatorSpec
 __all__ = ["PRESETS", "preset", "serial_spec"]
 
 
-def serial_spec(thickness_e1: float = 0.9e-3, modes: int = 2, reduction: str = "bare",
-                elements: int = 16) -> ManipulatorSpec:
+def serial_spec(thickness_e1: float = 0.9e-3, modes: int = 3, reduction: str = "arm",
+                elements: int = 16, name: str | None = None) -> ManipulatorSpec:
     """The serial flexible manipulator of paper Sec. 3-4 (Fig. 1).
 
     ``thickness_e1`` (m): 0.9 mm reproduces the paper's Eq. (22); the text says 1.27 mm
     (preset ``serial-1.27``). Arm 1 hangs from joint 1 pointing along -y at alpha = 0
     (the frame of Eq. (10)); beta is relative to arm 1's tip frame.
+
+    ``modes`` and ``reduction``: 3 ``arm`` eigenmodes per elastic part by default, the
+    smallest reduction whose locked- and free-joint frequencies are all within 1 % of the
+    independent engine's and whose verified swarm optimum is within 10 % of its
+    prediction (README, "Verification in an independent engine"); the paper's 2 ``bare``
+    modes per arm are preset ``serial-paper``.
     """
     arm1 = {
         "name": "arm1",
@@ -43,7 +50,8 @@ def serial_spec(thickness_e1: float = 0.9e-3, modes: int = 2, reduction: str = "
         ],
     }
     return ManipulatorSpec.model_validate({
-        "name": "serial" if abs(thickness_e1 - 0.9e-3) < 1e-12 else f"serial-{thickness_e1*1e3:g}",
+        "name": name or ("serial" if abs(thickness_e1 - 0.9e-3) < 1e-12
+                         else f"serial-{thickness_e1*1e3:g}"),
         "material": {"E": 2.1e11, "rho": 7850.0, "damping": 1.0e-3},
         "modes": modes,
         "reduction": reduction,
@@ -56,6 +64,9 @@ def serial_spec(thickness_e1: float = 0.9e-3, modes: int = 2, reduction: str = "
 
 PRESETS = {
     "serial": lambda: serial_spec(0.9e-3),
+    # the paper's model: 2 bare clamped-free modes per arm (its Eq. (22) is computed on it)
+    "serial-paper": lambda: serial_spec(0.9e-3, modes=2, reduction="bare",
+                                        name="serial-paper"),
     "serial-1.27": lambda: serial_spec(1.27e-3),
     # lazy: relocate.systems.parallel imports this package's schema
     "parallel": lambda: __import__("relocate.systems.parallel",

@@ -11,7 +11,7 @@ def test_engine_fidelity_ranks_the_reductions(capsys):
     # measured against the engine (8 elements), four lowest locked and free frequencies:
     # bare x 2 (the paper's) 40 % off (third free frequency 57.0 against 40.6 Hz),
     # arm x 3 0.04 %, the unreduced FE model with 16 elements 0.003 %
-    assert main(["fidelity", "serial", "--modes", "3", "--reference-elements", "8", "16",
+    assert main(["fidelity", "serial-paper", "--modes", "3", "--reference-elements", "8", "16",
                  "--engine", "exudyn", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     eng = out["engine"]

@@ -25,7 +25,7 @@ from test_engine import _feedforward, _pulses  # noqa: E402
 
 @pytest.fixture(scope="module")
 def serial_start():
-    spec = resolve("serial")
+    spec = resolve("serial-paper")
     return spec, start_configuration(spec)
 
 
@@ -59,7 +59,7 @@ def test_pid_on_the_engines_own_motion_changes_nothing(serial_start, tmp_path):
     csv = tmp_path / "self.csv"
     _write_csv(csv, ff, ["alpha", "beta"])
     out = tmp_path / "v.json"
-    assert main(["verify", "serial", "--feedforward", str(csv), "--bandwidth", "20",
+    assert main(["verify", "serial-paper", "--feedforward", str(csv), "--bandwidth", "20",
                  "--json", str(out)]) == 0
     res = json.loads(out.read_text())
     assert res["engine"] == "exudyn" and res["elements"] == 8 and res["step"] == 1e-4
@@ -100,9 +100,9 @@ def test_a_csv_of_another_system_is_refused(serial_start, tmp_path, capsys):
     bad = tmp_path / "cars.csv"
     _write_csv(bad, ff, ["alpha", "beta"])
     bad.write_text(bad.read_text().replace("T1,T2", "F1,F2", 1))
-    assert main(["verify", "serial", "--feedforward", str(bad)]) == 2
+    assert main(["verify", "serial-paper", "--feedforward", str(bad)]) == 2
     far = tmp_path / "far.csv"
     ff.r_d[:] = [1.0, 1.0]
     _write_csv(far, ff, ["alpha", "beta"])
-    assert main(["verify", "serial", "--feedforward", str(far), "--no-feedback"]) == 2
+    assert main(["verify", "serial-paper", "--feedforward", str(far), "--no-feedback"]) == 2
     assert "desired path's start" in capsys.readouterr().err

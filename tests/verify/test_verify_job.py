@@ -21,7 +21,7 @@ QUICK = {"elements": 4, "step": 2e-4}
 @pytest.fixture(scope="module")
 def s1_verified(tmp_path_factory):
     workdir = tmp_path_factory.mktemp("verify")
-    request = JobRequest.model_validate({"kind": "verify", "system": "serial",
+    request = JobRequest.model_validate({"kind": "verify", "system": "serial-paper",
                                          "output": "rigid", "method": "classical",
                                          "verify": QUICK}).model_dump(mode="json")
     validate_request(request)
@@ -38,7 +38,7 @@ def test_verify_job_replays_the_feedforward_in_the_engine(s1_verified):
     assert all((workdir / a).is_file() for a in result["artifacts"])
     assert str(workdir) not in json.dumps(result)  # names in the job folder, no paths
     assert str(workdir) not in (workdir / "verify.json").read_text()
-    # two independent models of S1's feedforward: the project's inverse model (116.3 mm)
+    # two independent models of S1's feedforward (serial-paper): the inverse model (116.3 mm)
     # and the engine open loop (110.8 mm at 8 elements, README) agree to 10 %
     assert result["engine_open_loop_m"] == pytest.approx(result["max_e_inverse_m"],
                                                          rel=0.10)
@@ -62,7 +62,7 @@ def test_nightly_flags_a_growing_gap_to_the_engine(s1_verified):
 
 def test_nightly_verify_flag_makes_an_invert_job_a_verify_job():
     config = NightlyConfig.model_validate({"jobs": [
-        {"name": "s1", "verify": True, "request": {"kind": "invert", "system": "serial",
+        {"name": "s1", "verify": True, "request": {"kind": "invert", "system": "serial-paper",
                                                     "output": "rigid"}}]})
     assert config.jobs[0].request.kind == "verify"
     with pytest.raises(ValueError, match="applies to an invert job"):
@@ -79,7 +79,7 @@ def test_results_carry_the_models_fidelity_note(s1_verified):
 
     note = s1_verified[0]["fidelity"]
     assert (note["reduction"], note["shape_functions"]) == ("bare", [2, 2])
-    rows = fidelity_table("serial", modes_list=(2,), reductions=("bare",),
+    rows = fidelity_table("serial-paper", modes_list=(2,), reductions=("bare",),
                           reference_elements=(16,))
     row = next(r for r in rows if r["reduction"] == "bare")
     assert note["max_frequency_error"] == pytest.approx(row["max_rel_err"], rel=1e-6)
