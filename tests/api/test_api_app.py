@@ -400,7 +400,7 @@ def test_systems_list_and_validate(client):
     spec = copy.deepcopy(serial["spec"])
     r = client.post("/systems/validate", json=spec)
     assert r.status_code == 200 and r.json()["valid"]
-    assert r.json()["derived"]["coordinates"]["n_e"] == 4
+    assert r.json()["derived"]["coordinates"]["n_e"] == 6  # 3 arm modes x 2 arms
     spec["bodies"][0]["parts"][1]["end"] = 0.01
     spec["material"]["E"] = -1
     r = client.post("/systems/validate", json=spec)

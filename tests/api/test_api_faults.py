@@ -50,9 +50,10 @@ KILLER = textwrap.dedent("""
     uvicorn.run(app, host=a.host, port=int(a.port), log_level=a.log_level)
 """)
 
-#: small, and with a feasible optimum (f = 2.7 mm), so that identical results mean
-#: identical designs rather than the default value of an all-infeasible swarm
-SMALL = {"kind": "optimize", "system": "serial",
+#: small, and with a feasible optimum (f = 2.7 mm on the paper's model, where so small a
+#: swarm finds one; on the default 3 arm modes it does not), so that identical results
+#: mean identical designs rather than the default value of an all-infeasible swarm
+SMALL = {"kind": "optimize", "system": "serial-paper",
          "options": {"particles": 6, "iterations": 3, "seed": 1}}
 
 

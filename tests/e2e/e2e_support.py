@@ -17,8 +17,10 @@ _fixtures = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_fixtures)
 Server = _fixtures.Server
 
-#: a job of a few seconds (6 particles x 3 iterations of the serial preset)
-TINY = {"kind": "optimize", "system": "serial",
+#: a job of a few seconds (6 particles x 3 iterations of the serial machine on the
+#: paper's model, where so small a swarm already finds minimum-phase outputs; on the
+#: default 3 arm modes it finds none, and there are no errors to show)
+TINY = {"kind": "optimize", "system": "serial-paper",
         "options": {"particles": 6, "iterations": 3, "seed": 1}}
 
 

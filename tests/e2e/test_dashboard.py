@@ -21,8 +21,9 @@ def test_submit_through_the_form_and_follow_to_the_end(server, api, browser, tmp
     page = browser.page
     page.goto(f"{server.url}/ui#/submit")
     page.select_option("#in-kind", "optimize")
-    page.wait_for_selector("#in-system-preset option[value=serial]", state="attached")
-    page.select_option("#in-system-preset", "serial")
+    page.wait_for_selector('#in-system-preset option[value="serial-paper"]',
+                           state="attached")
+    page.select_option("#in-system-preset", "serial-paper")  # see e2e_support.TINY
     page.fill("#in-options-particles", "6")
     page.fill("#in-options-iterations", "8")  # long enough to be seen running
     page.fill("#in-options-seed", "1")
