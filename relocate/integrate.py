@@ -98,6 +98,7 @@ def integrate_batch(rhs, x0, t0: float, t1: float, *, grid_dt: float, observer=N
             accept = (en <= 1.0) & ~bad
             fac = np.where(en == 0, 10.0, 0.9 * np.maximum(en, 1e-300) ** (-1.0 / (_ORDER + 1)))
             fac = np.clip(fac, 0.2, 10.0)
+            fac = np.where(bad, 0.2, fac)  # a non-finite step: shrink (NaN would stick)
             fac = np.where(accept, fac, np.minimum(fac, 1.0))
             h_next = np.minimum(ha * fac, h_max)
             if np.any(accept):

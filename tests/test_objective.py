@@ -96,3 +96,29 @@ def test_singular_decoupling_is_reported(objective):
     assert c.margin[0] < 0
     assert c.reason[0] == "singular_decoupling"
     assert c.cost[0] == DEFAULT_COST
+
+
+@pytest.mark.parametrize("reduction, modes", [("bare", 2), ("arm", 3)])
+def test_compiled_engine_equals_batched_reference(reduction, modes):
+    """The compiled engine (relocate.inversion.classical_compiled) against the array reference
+    (integrate_batch over inverse_model): the same Dormand-Prince steps, so f, the
+    reasons and the blow-up times agree to rounding (measured: <= 2e-14 relative on
+    feasible candidates; 1e-9 leaves room for other compilers and BLAS)."""
+    from relocate.systems.presets import serial_spec
+
+    obj = SerialObjective(serial_spec(modes=modes, reduction=reduction))
+    lo, hi = obj.bounds
+    rng = np.random.default_rng(3)
+    p = lo + (hi - lo) * rng.random((60, lo.size))
+    G = obj.parameterization.gammas(p)
+    a = evaluate_gammas(obj.system, obj.trajectory, G, engine="compiled")
+    b = evaluate_gammas(obj.system, obj.trajectory, G, engine="batched")
+    # a tight bound makes some candidates stop as diverged on both paths
+    c = evaluate_gammas(obj.system, obj.trajectory, G, engine="compiled", bound=2e-3)
+    d = evaluate_gammas(obj.system, obj.trajectory, G, engine="batched", bound=2e-3)
+    assert a.feasible.sum() >= 1
+    np.testing.assert_array_equal(a.reason, b.reason)
+    np.testing.assert_allclose(a.cost, b.cost, rtol=1e-9, atol=0)
+    np.testing.assert_array_equal(c.reason, d.reason)
+    np.testing.assert_allclose(c.t_blowup, d.t_blowup, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(c.cost, d.cost, rtol=1e-9, atol=0)

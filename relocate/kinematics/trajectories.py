@@ -142,6 +142,13 @@ class KinematicTrajectory(PathTrajectory):
         out = (P[:, None, :] * _ROWS) @ coef[i]
         return out[:, 0], out[:, 1], out[:, 2]
 
+    def pieces(self):
+        """``(t0, tf, h, coef)`` of the output's quintic Hermite pieces, coef (n, 15, m):
+        what ``__call__`` evaluates, for compiled callers
+        (relocate.inversion.classical_compiled)."""
+        return (float(self.path.t0), float(self.path.tf), float(self._h),
+                np.ascontiguousarray(self._ycoef, dtype=float))
+
     def __call__(self, t):
         """y_d, yd_d, ydd_d (T, m) at times t (constant outside [t0, tf])."""
         return self._interpolate(t, self._ycoef)

@@ -378,6 +378,14 @@ class FlexibleMultibodySystem:
         r = tree_point_position(self._tree_data, q, mp.body, (mp.x, mp.y), S)
         return r[0] if single else r
 
+    def kernel_data(self, name: str | MarkedPoint = "end_effector"):
+        """``(TreeData, body, p0, S)``: the compiled kernels' arrays of the tree and of a
+        marked point p0 + S q_e(body), for compiled callers
+        (relocate.inversion.classical_compiled)."""
+        mp, S, _ = self._marked(name)
+        return (self._tree_data, int(mp.body), np.array([mp.x, mp.y], float),
+                np.ascontiguousarray(S, dtype=float))
+
     def frame(self, q, qd=None, body: int = 0):
         """Body frame of ``body``: ``(R, theta, R_dot, theta_dot, JR, Jtheta)``."""
         q, qd, single = self._batch(q, qd)

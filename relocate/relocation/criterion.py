@@ -21,6 +21,7 @@ import numpy as np
 
 from ..integrate import integrate_batch
 from ..inversion.classical import DIVERGENCE_BOUND
+from ..inversion.classical_compiled import integrate_internal
 from ..inversion.normal_form import (
     DECOUPLING_RCOND,
     check_gamma,
@@ -143,16 +144,24 @@ class GammaParameterization:
 
 def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: float = ATOL,
                     grid_dt: float = GRID_DT, max_steps: int = MAX_STEPS,
-                    default: float = DEFAULT_COST,
-                    bound: float = DIVERGENCE_BOUND) -> Criterion:
+                    default: float = DEFAULT_COST, bound: float = DIVERGENCE_BOUND,
+                    engine: str = "compiled") -> Criterion:
     """The two-step criterion for a batch of candidate Gammas (P, m, f_e): step 1
     Eq. (19), step 2 e(t) and f(p) = max e(t) of Eq. (20), (21).
 
     Step 2 integrates the internal dynamics Eq. (9) of all step-1-feasible candidates
-    together from rest at the trajectory's t0 (before t0 the output is at rest and q_e = 0
+    from rest at the trajectory's t0 (before t0 the output is at rest and q_e = 0
     stays put) to its horizon. A candidate whose |q_e| exceeds ``bound`` is stopped there
     as ``diverged``; one that needs more than ``max_steps`` steps as ``step_limit``.
+
+    ``engine``: ``compiled`` (relocate.inversion.classical_compiled: each candidate in machine
+    code; used where the model and trajectory provide compiled data, i.e. a
+    FlexibleMultibodySystem with as many inputs as outputs and a KinematicTrajectory) or
+    ``batched`` (the reference: integrate_batch over inverse_model's array code). Both
+    run the same Dormand-Prince 5(4) with the same step control.
     """
+    if engine not in ("compiled", "batched"):
+        raise ValueError(f"engine must be 'compiled' or 'batched', not {engine!r}")
     G = check_gamma(system, Gammas)
     G = G[None] if G.ndim == 2 else G
     P = G.shape[0]
@@ -199,7 +208,14 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
 
         run = np.flatnonzero(~sing)
         x0 = np.zeros((feas.size, 2 * n_e))
-        if run.size:
+        if (run.size and engine == "compiled" and np.ndim(atol) == 0
+                and _compiled_applies(system, trajectory)):
+            st = np.full(feas.size, -1)
+            tb = np.full(feas.size, np.nan)
+            st[run], tb[run], _, emax[run], nfev = integrate_internal(
+                system, trajectory, Gf[run], grid_dt=grid_dt, rtol=rtol, atol=atol,
+                max_steps=max_steps, bound=bound)
+        elif run.size:
             sub = _Subset(run)
             res = integrate_batch(
                 sub.wrap_rhs(rhs), x0[run], t0, t1, grid_dt=grid_dt,
@@ -220,6 +236,12 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
         cost[good] = emax[r == "ok"]
         t_blowup[feas] = np.where(np.isin(st, (1, 3)), tb, np.nan)
     return Criterion(cost, reason.astype(str), margin, ev, t_blowup, nfev)
+
+
+def _compiled_applies(system, trajectory) -> bool:
+    """Whether the compiled engine has the data it needs (see evaluate_gammas)."""
+    return (hasattr(system, "kernel_data") and hasattr(trajectory, "pieces")
+            and system.input_matrix().shape == (system.f, system.n_r))
 
 
 class _Subset:

@@ -1,0 +1,301 @@
+"""The compiled engine of step 2 for linearly combined outputs: the internal dynamics
+Eq. (9) of every candidate Gamma integrated in machine code, with e(t) and
+f = max e(t) of Eq. (20), (21) on the output grid.
+
+It runs the same method as relocate.integrate.integrate_batch (Dormand-Prince 5(4), the
+tableau of scipy's RK45 with its quartic dense output, the same per-member step-size
+control, step budget, divergence stop and step-collapse rule), but one candidate after
+another inside one compiled loop: the normal form (q_r = y - Gamma q_e, Eq. (6)), the
+dynamics M, k, g of Eq. (1) (relocate.model._kernels.dynamics_state), the solve of
+[M T_e, -B] [qdd_e; u] = g - k - M T_y ydd (relocate.inversion.normal_form), the desired
+output's quintic Hermite pieces (relocate.kinematics.KinematicTrajectory) and the
+end-effector position on the grid. Nothing is left to array code per step, so a
+right-hand-side call costs what its arithmetic costs (about 1 us for the serial preset),
+and a stiff candidate's step count is its own, never the batch's.
+
+The batched array path (integrate_batch with inverse_model) stays as the reference that
+tests/test_objective.py compares this engine with: both take the same steps, so f agrees
+to rounding (measured below 1e-9 relative).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from scipy.integrate._ivp.rk import RK45
+
+from ..model._kernels import _point_position, dynamics_state, dynamics_workspace
+
+__all__ = ["integrate_internal"]
+
+_A = np.ascontiguousarray(RK45.A, dtype=float)
+_B = np.ascontiguousarray(RK45.B, dtype=float)
+_C = np.ascontiguousarray(RK45.C, dtype=float)
+_E = np.ascontiguousarray(RK45.E, dtype=float)
+_P = np.ascontiguousarray(RK45.P, dtype=float)
+
+
+def integrate_internal(system, trajectory, Gammas, *, grid_dt: float, rtol: float,
+                       atol: float, max_steps: int, bound: float, h0: float = 1e-4,
+                       h_max: float = 0.02):
+    """Step 2 for candidates Gammas (P, m, f_e) from rest at the trajectory's t0 to its
+    horizon.
+
+    Returns ``(status, t_stop, nsteps, emax, nfev)``, each (P,) but ``nfev`` (total
+    right-hand-side calls): ``status`` as relocate.integrate.BatchResult (0 finished,
+    1 |q_e| beyond ``bound``, 2 ``max_steps`` attempts used, 3 step size collapsed),
+    ``emax`` max e(t) over the grid points reached (m).
+    """
+    data, body, p0, S = system.kernel_data("end_effector")
+    t0p, tfp, hnode, coef = trajectory.pieces()
+    t0, t1 = trajectory.t0, trajectory.horizon
+    n_grid = int(round((t1 - t0) / grid_dt))
+    tg = t0 + grid_dt * np.arange(n_grid + 1)
+    yg = np.ascontiguousarray(trajectory(tg)[0])
+    rdg = np.ascontiguousarray(trajectory.end_effector(tg))
+    G = np.ascontiguousarray(Gammas, dtype=float)
+    P = G.shape[0]
+    out_i = np.zeros((P, 3), dtype=np.int64)  # status, nsteps, nfev
+    out_f = np.zeros((P, 2))  # t_stop, emax
+    Bm = np.ascontiguousarray(system.input_matrix(), dtype=float)
+    _members(G, coef, t0p, tfp, hnode, yg, rdg, Bm, body, p0, S, data.arrays(), float(t0),
+             float(t1), float(grid_dt), n_grid, float(rtol), float(atol), float(h0),
+             float(h_max), int(max_steps), float(bound), _A, _B, _C, _E, _P, out_i, out_f)
+    return out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum())
+
+
+@numba.njit(cache=True)
+def _output(t, coef, t0p, tfp, hnode, y, yd, ydd):  # pragma: no cover - compiled
+    """y_d, yd_d, ydd_d at t from the quintic Hermite pieces (KinematicTrajectory)."""
+    n = coef.shape[0]
+    u = min(max((t - t0p) * (1.0 / hnode), 0.0), float(n))
+    i = min(int(u), n - 1)
+    s = u - i
+    rate = 1.0 if (t > t0p and t < tfp) else 0.0
+    for j in range(coef.shape[2]):
+        a = 0.0
+        for p in range(5, -1, -1):
+            a = a * s + coef[i, p, j]
+        y[j] = a
+        a = 0.0
+        for p in range(4, -1, -1):
+            a = a * s + coef[i, 6 + p, j]
+        yd[j] = rate * a
+        a = 0.0
+        for p in range(3, -1, -1):
+            a = a * s + coef[i, 11 + p, j]
+        ydd[j] = rate * a
+
+
+@numba.njit(cache=True)
+def _solve(N, r, sol):  # pragma: no cover - compiled
+    """sol = N^-1 r by Gaussian elimination with partial pivoting (N, r overwritten);
+    NaN where a pivot vanishes (a singular decoupling matrix, Eq. (4))."""
+    n = r.shape[0]
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(N[i, c]) > abs(N[p, c]):
+                p = i
+        if not N[p, c] != 0.0:
+            sol[:] = np.nan
+            return
+        if p != c:
+            for j in range(n):
+                N[c, j], N[p, j] = N[p, j], N[c, j]
+            r[c], r[p] = r[p], r[c]
+        for i in range(c + 1, n):
+            m = N[i, c] / N[c, c]
+            for j in range(c, n):
+                N[i, j] -= m * N[c, j]
+            r[i] -= m * r[c]
+    for i in range(n - 1, -1, -1):
+        a = r[i]
+        for j in range(i + 1, n):
+            a -= N[i, j] * sol[j]
+        sol[i] = a / N[i, i]
+
+
+@numba.njit(cache=True)
+def _rhs(t, x, Gp, coef, t0p, tfp, hnode, Bm, tree, ws, buf, out):  # pragma: no cover
+    """x' = [qd_e, qdd_e] of Eq. (9) for one candidate Gamma ``Gp`` (m, f_e)."""
+    (parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1, Mt, Mee, G0,
+     Gs, K, D, grav) = tree
+    q, qd, y, yd, ydd, M, k, g, N, r, sol = buf
+    n_r, n_e = Gp.shape
+    f = n_r + n_e
+    _output(t, coef, t0p, tfp, hnode, y, yd, ydd)
+    for i in range(n_r):
+        a, b = y[i], yd[i]
+        for j in range(n_e):
+            a -= Gp[i, j] * x[j]
+            b -= Gp[i, j] * x[n_e + j]
+        q[i], qd[i] = a, b
+    for j in range(n_e):
+        q[n_r + j], qd[n_r + j] = x[j], x[n_e + j]
+    dynamics_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1,
+                   I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, M, k, g)
+    for i in range(f):
+        a = g[i] - k[i]
+        for j in range(n_r):
+            a -= M[i, j] * ydd[j]
+        r[i] = a
+        for j in range(n_e):  # M T_e = M_e - M_r Gamma
+            a = M[i, n_r + j]
+            for l in range(n_r):
+                a -= M[i, l] * Gp[l, j]
+            N[i, j] = a
+        for j in range(Bm.shape[1]):
+            N[i, n_e + j] = -Bm[i, j]
+    _solve(N, r, sol)
+    for j in range(n_e):
+        out[j] = x[n_e + j]
+        out[n_e + j] = sol[j]
+
+
+@numba.njit(cache=True)
+def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, body, p0, Sp, tree, qg, xs,
+             rpos, emax):  # pragma: no cover - compiled
+    """max e(t) over the grid points in (ta, ta + ha], from the dense output."""
+    parent, prismatic, angle, axis, at, S, Psi, e0, n = tree[:9]
+    n_r, n_e = Gp.shape
+    d = xa.shape[0]
+    k_lo = int(np.floor((ta - t0) / dt + 1e-9)) + 1
+    k_hi = min(int(np.floor((ta + ha - t0) / dt + 1e-9)), n_grid)
+    for kk in range(k_lo, k_hi + 1):
+        theta = (t0 + kk * dt - ta) / ha
+        for i in range(d):
+            a = 0.0
+            pw = 1.0
+            for p in range(P_.shape[1]):
+                pw *= theta
+                c = 0.0
+                for s in range(Kst.shape[0]):
+                    c += Kst[s, i] * P_[s, p]
+                a += c * pw
+            xs[i] = xa[i] + ha * a
+        emax = _error(kk, xs, Gp, yg, rdg, body, p0, Sp, parent, prismatic, angle, axis, at,
+                      S, Psi, e0, n, qg, rpos, emax)
+    return emax
+
+
+@numba.njit(cache=True)
+def _error(kk, xs, Gp, yg, rdg, body, p0, Sp, parent, prismatic, angle, axis, at, S, Psi,
+           e0, n, qg, rpos, emax):  # pragma: no cover - compiled
+    """max(emax, e) with e = |r_d - r_ef(q)| at grid point kk (NaN propagates)."""
+    n_r, n_e = Gp.shape
+    for i in range(n_r):
+        a = yg[kk, i]
+        for j in range(n_e):
+            a -= Gp[i, j] * xs[j]
+        qg[0, i] = a
+    for j in range(n_e):
+        qg[0, n_r + j] = xs[j]
+    _point_position(qg, parent, prismatic, angle, axis, at, S, Psi, e0, n, body, p0, Sp, rpos)
+    e = np.sqrt((rdg[kk, 0] - rpos[0, 0]) ** 2 + (rdg[kk, 1] - rpos[0, 1]) ** 2)
+    return e if (e > emax or e != e) else emax
+
+
+@numba.njit(cache=True)
+def _members(G, coef, t0p, tfp, hnode, yg, rdg, Bm, body, p0, Sp, tree, t0, t1, dt, n_grid,
+             rtol, atol, h0, h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i,
+             out_f):  # pragma: no cover - compiled
+    """Dormand-Prince 5(4) per candidate, the step control of integrate_batch.
+
+    This kernel is longer than the 110 lines the project allows a function: it is the
+    integrator's loop (stages, error norm, step-size control, dense output, stop rules)
+    with every buffer allocated once for all candidates; split, the pieces would pass
+    a dozen buffers each on the hottest path of the criterion."""
+    P, n_r, n_e = G.shape
+    f = n_r + n_e
+    d = 2 * n_e
+    ns = C_.shape[0]
+    ws = dynamics_workspace(tree[0].shape[0], f, tree[11].shape[2])
+    buf = (np.zeros(f), np.zeros(f), np.zeros(n_r), np.zeros(n_r), np.zeros(n_r),
+           np.zeros((f, f)), np.zeros(f), np.zeros(f), np.zeros((f, f)), np.zeros(f),
+           np.zeros(f))
+    Kst = np.zeros((ns + 1, d))
+    x = np.zeros(d)
+    xn = np.zeros(d)
+    xs = np.zeros(d)
+    fa = np.zeros(d)
+    qg = np.zeros((1, f))
+    rpos = np.zeros((1, 2))
+    h_min = 1e-10 * max(abs(t1 - t0), 1e-300)
+    for p in range(P):
+        Gp = G[p]
+        x[:] = 0.0
+        t = t0
+        h = h0
+        status = -1
+        t_stop = np.nan
+        nsteps = 0
+        attempts = 0
+        emax = _error(0, x, Gp, yg, rdg, body, p0, Sp, tree[0], tree[1], tree[2], tree[3],
+                      tree[4], tree[5], tree[6], tree[7], tree[8], qg, rpos, 0.0)
+        _rhs(t, x, Gp, coef, t0p, tfp, hnode, Bm, tree, ws, buf, fa)
+        nfev = 1
+        while status < 0:
+            ha = min(h, t1 - t)
+            Kst[0, :] = fa
+            for s in range(1, ns):
+                for i in range(d):
+                    a = 0.0
+                    for j in range(s):
+                        a += A_[s, j] * Kst[j, i]
+                    xs[i] = x[i] + ha * a
+                _rhs(t + C_[s] * ha, xs, Gp, coef, t0p, tfp, hnode, Bm, tree, ws, buf,
+                     Kst[s])
+            for i in range(d):
+                a = 0.0
+                for j in range(ns):
+                    a += B_[j] * Kst[j, i]
+                xn[i] = x[i] + ha * a
+            _rhs(t + ha, xn, Gp, coef, t0p, tfp, hnode, Bm, tree, ws, buf, Kst[ns])
+            nfev += ns
+            acc = 0.0
+            finite = True
+            for i in range(d):
+                e = 0.0
+                for j in range(ns + 1):
+                    e += E_[j] * Kst[j, i]
+                sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
+                acc += (ha * e / sc) ** 2
+                if not np.isfinite(xn[i]):
+                    finite = False
+            en = np.sqrt(acc / d)
+            bad = not (np.isfinite(en) and finite)
+            accept = en <= 1.0 and not bad
+            if bad:
+                fac = 0.2
+            elif en == 0.0:
+                fac = 10.0
+            else:
+                fac = min(max(0.9 * max(en, 1e-300) ** (-1.0 / 5.0), 0.2), 10.0)
+            if not accept:
+                fac = min(fac, 1.0)
+            h = min(ha * fac, h_max)
+            attempts += 1
+            if accept:
+                emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, body, p0, Sp,
+                                tree, qg, xs, rpos, emax)
+                t = t + ha
+                x[:] = xn
+                fa[:] = Kst[ns]
+                nsteps += 1
+                if t >= t1 - 1e-12 * max(1.0, abs(t1)):
+                    status = 0
+                    break
+            elif h < h_min:
+                status, t_stop = 3, t
+                break
+            if attempts >= max_steps:
+                status, t_stop = 2, t
+            if accept:
+                big = 0.0
+                for i in range(n_e):
+                    big = max(big, abs(x[i]))
+                if big > bound:
+                    status, t_stop = 1, t
+        out_i[p, 0], out_i[p, 1], out_i[p, 2] = status, nsteps, nfev
+        out_f[p, 0], out_f[p, 1] = t_stop, emax
