@@ -57,14 +57,13 @@ def integrate_internal(system, trajectory, Gammas, *, grid_dt: float, rtol: floa
     P = G.shape[0]
     out_i = np.zeros((P, 3), dtype=np.int64)  # status, nsteps, nfev
     out_f = np.zeros((P, 2))  # t_stop, emax
-    Bm = np.ascontiguousarray(system.input_matrix(), dtype=float)
-    _members(G, coef, t0p, tfp, hnode, yg, rdg, Bm, body, p0, S, data.arrays(), float(t0),
+    _members(G, coef, t0p, tfp, hnode, yg, rdg, body, p0, S, data.arrays(), float(t0),
              float(t1), float(grid_dt), n_grid, float(rtol), float(atol), float(h0),
              float(h_max), int(max_steps), float(bound), _A, _B, _C, _E, _P, out_i, out_f)
     return out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum())
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _output(t, coef, t0p, tfp, hnode, y, yd, ydd):  # pragma: no cover - compiled
     """y_d, yd_d, ydd_d at t from the quintic Hermite pieces (KinematicTrajectory)."""
     n = coef.shape[0]
@@ -87,7 +86,7 @@ def _output(t, coef, t0p, tfp, hnode, y, yd, ydd):  # pragma: no cover - compile
         ydd[j] = rate * a
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _solve(N, r, sol):  # pragma: no cover - compiled
     """sol = N^-1 r by Gaussian elimination with partial pivoting (N, r overwritten);
     NaN where a pivot vanishes (a singular decoupling matrix, Eq. (4))."""
@@ -116,14 +115,15 @@ def _solve(N, r, sol):  # pragma: no cover - compiled
         sol[i] = a / N[i, i]
 
 
-@numba.njit(cache=True)
-def _rhs(t, x, Gp, coef, t0p, tfp, hnode, Bm, tree, ws, buf, out):  # pragma: no cover
-    """x' = [qd_e, qdd_e] of Eq. (9) for one candidate Gamma ``Gp`` (m, f_e)."""
+@numba.njit(cache=True, inline="always")
+def _rhs(t, x, Gp, coef, t0p, tfp, hnode, tree, ws, buf, out):  # pragma: no cover
+    """x' = [qd_e, qdd_e] of Eq. (9) for one candidate Gamma ``Gp`` (m, f_e): the elastic
+    rows (M_e T_e) qdd_e = g_e - k_e - M_er ydd of [M T_e, -B] (B_e = 0, so they do not
+    involve u; singular exactly where the decoupling matrix is, B_r being regular)."""
     (parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1, Mt, Mee, G0,
      Gs, K, D, grav) = tree
     q, qd, y, yd, ydd, M, k, g, N, r, sol = buf
     n_r, n_e = Gp.shape
-    f = n_r + n_e
     _output(t, coef, t0p, tfp, hnode, y, yd, ydd)
     for i in range(n_r):
         a, b = y[i], yd[i]
@@ -134,19 +134,18 @@ def _rhs(t, x, Gp, coef, t0p, tfp, hnode, Bm, tree, ws, buf, out):  # pragma: no
     for j in range(n_e):
         q[n_r + j], qd[n_r + j] = x[j], x[n_e + j]
     dynamics_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1,
-                   I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, M, k, g)
-    for i in range(f):
-        a = g[i] - k[i]
+                   I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, n_r, M, k, g)
+    for i in range(n_e):
+        ie = n_r + i
+        a = g[ie] - k[ie]
         for j in range(n_r):
-            a -= M[i, j] * ydd[j]
+            a -= M[ie, j] * ydd[j]
         r[i] = a
-        for j in range(n_e):  # M T_e = M_e - M_r Gamma
-            a = M[i, n_r + j]
+        for j in range(n_e):  # M_e T_e = M_ee - M_er Gamma
+            a = M[ie, n_r + j]
             for l in range(n_r):
-                a -= M[i, l] * Gp[l, j]
+                a -= M[ie, l] * Gp[l, j]
             N[i, j] = a
-        for j in range(Bm.shape[1]):
-            N[i, n_e + j] = -Bm[i, j]
     _solve(N, r, sol)
     for j in range(n_e):
         out[j] = x[n_e + j]
@@ -197,7 +196,7 @@ def _error(kk, xs, Gp, yg, rdg, body, p0, Sp, parent, prismatic, angle, axis, at
 
 
 @numba.njit(cache=True)
-def _members(G, coef, t0p, tfp, hnode, yg, rdg, Bm, body, p0, Sp, tree, t0, t1, dt, n_grid,
+def _members(G, coef, t0p, tfp, hnode, yg, rdg, body, p0, Sp, tree, t0, t1, dt, n_grid,
              rtol, atol, h0, h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i,
              out_f):  # pragma: no cover - compiled
     """Dormand-Prince 5(4) per candidate, the step control of integrate_batch.
@@ -212,8 +211,8 @@ def _members(G, coef, t0p, tfp, hnode, yg, rdg, Bm, body, p0, Sp, tree, t0, t1, 
     ns = C_.shape[0]
     ws = dynamics_workspace(tree[0].shape[0], f, tree[11].shape[2])
     buf = (np.zeros(f), np.zeros(f), np.zeros(n_r), np.zeros(n_r), np.zeros(n_r),
-           np.zeros((f, f)), np.zeros(f), np.zeros(f), np.zeros((f, f)), np.zeros(f),
-           np.zeros(f))
+           np.zeros((f, f)), np.zeros(f), np.zeros(f), np.zeros((n_e, n_e)), np.zeros(n_e),
+           np.zeros(n_e))
     Kst = np.zeros((ns + 1, d))
     x = np.zeros(d)
     xn = np.zeros(d)
@@ -233,7 +232,7 @@ def _members(G, coef, t0p, tfp, hnode, yg, rdg, Bm, body, p0, Sp, tree, t0, t1, 
         attempts = 0
         emax = _error(0, x, Gp, yg, rdg, body, p0, Sp, tree[0], tree[1], tree[2], tree[3],
                       tree[4], tree[5], tree[6], tree[7], tree[8], qg, rpos, 0.0)
-        _rhs(t, x, Gp, coef, t0p, tfp, hnode, Bm, tree, ws, buf, fa)
+        _rhs(t, x, Gp, coef, t0p, tfp, hnode, tree, ws, buf, fa)
         nfev = 1
         while status < 0:
             ha = min(h, t1 - t)
@@ -244,14 +243,14 @@ def _members(G, coef, t0p, tfp, hnode, yg, rdg, Bm, body, p0, Sp, tree, t0, t1, 
                     for j in range(s):
                         a += A_[s, j] * Kst[j, i]
                     xs[i] = x[i] + ha * a
-                _rhs(t + C_[s] * ha, xs, Gp, coef, t0p, tfp, hnode, Bm, tree, ws, buf,
+                _rhs(t + C_[s] * ha, xs, Gp, coef, t0p, tfp, hnode, tree, ws, buf,
                      Kst[s])
             for i in range(d):
                 a = 0.0
                 for j in range(ns):
                     a += B_[j] * Kst[j, i]
                 xn[i] = x[i] + ha * a
-            _rhs(t + ha, xn, Gp, coef, t0p, tfp, hnode, Bm, tree, ws, buf, Kst[ns])
+            _rhs(t + ha, xn, Gp, coef, t0p, tfp, hnode, tree, ws, buf, Kst[ns])
             nfev += ns
             acc = 0.0
             finite = True

@@ -122,16 +122,19 @@ def _dynamics(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0
     ws = dynamics_workspace(parent.shape[0], q.shape[1], C1.shape[2])
     for b in range(q.shape[0]):
         dynamics_state(q[b], qd[b], parent, prismatic, angle, axis, at, S, Psi, e0, n, mass,
-                       c0, C1, I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, M[b], k[b], g[b])
+                       c0, C1, I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, 0, M[b], k[b],
+                       g[b])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1,
-                   I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, M, k,
+                   I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, row0, M, k,
                    g):  # pragma: no cover - compiled
     """M (f, f), k (f,) and g (f,) of Eq. (1) at one state, written into M, k, g, with the
     scratch arrays ``ws`` of ``dynamics_workspace`` (the per-state core of ``_dynamics``,
     also called by the compiled internal dynamics of relocate.inversion.classical_compiled).
+    Only the rows row0.. of M and k are computed (the others stay zero): 0 for all, n_r
+    for the elastic rows that the internal dynamics Eq. (9) need.
 
     This kernel is longer than the 110 lines the project allows a function: one pass over
     the bodies computes each frame and accumulates M, k and g from it, sharing every
@@ -316,7 +319,7 @@ def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n, m
                     + Mb[r, 2] * Jbody[2, c]
             for m in range(ni):
                 MJ[r, e + m] += Mb[r, 3 + m]
-        for a_ in range(f):
+        for a_ in range(row0, f):
             J0, J1, J2 = Jbody[0, a_], Jbody[1, a_], Jbody[2, a_]
             k[a_] += J0 * fb[0] + J1 * fb[1] + J2 * fb[2]
             for c in range(f):
@@ -331,7 +334,7 @@ def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n, m
             fb[2] = AEc0 * grav[0] + AEc1 * grav[1]
             for m in range(ni):
                 fb[3 + m] = Mb[0, 3 + m] * grav[0] + Mb[1, 3 + m] * grav[1]
-            for a_ in range(f):
+            for a_ in range(row0, f):
                 acc = 0.0
                 for r in range(nJi):
                     acc += Jbody[r, a_] * fb[r]

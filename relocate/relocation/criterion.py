@@ -240,8 +240,12 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
 
 def _compiled_applies(system, trajectory) -> bool:
     """Whether the compiled engine has the data it needs (see evaluate_gammas)."""
-    return (hasattr(system, "kernel_data") and hasattr(trajectory, "pieces")
-            and system.input_matrix().shape == (system.f, system.n_r))
+    if not (hasattr(system, "kernel_data") and hasattr(trajectory, "pieces")):
+        return False
+    B = np.asarray(system.input_matrix())
+    # the elastic rows alone give qdd_e: B_e = 0 and a regular square B_r
+    return (B.shape == (system.f, system.n_r) and not np.any(B[system.n_r:])
+            and abs(np.linalg.det(B[:system.n_r])) > 0.5)
 
 
 class _Subset:
