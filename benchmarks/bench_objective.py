@@ -1,25 +1,31 @@
-"""Speed of the two-step criterion: the batched engine against a per-candidate
-``solve_ivp`` loop, measured in one run on both machines.
+"""Speed of the two-step criterion: the engines against a per-candidate ``solve_ivp``
+loop, measured in one run on both machines.
 
-For each machine (serial: the Gamma criterion, relocate.relocation.criterion; parallel: the weights
-criterion of Eq. (57), relocate.relocation.weights) on the same step-1-feasible
-candidates:
+For each machine (serial: the Gamma criterion, relocate.relocation.criterion, whose
+step 2 runs in compiled code, relocate.inversion.classical_compiled; parallel: the
+weights criterion of Eq. (57), relocate.relocation.weights, batched array code) on the
+same step-1-feasible candidates:
 
 ``ratio``
-    throughput of the batched engine (its default tolerances) over a per-candidate
-    ``solve_ivp`` loop at the *same* rtol and atol (serial: DOP853, the classical
-    inversion's method; parallel: Radau, the servo inversion's method, Eq. (54));
+    throughput of the engine (its default tolerances) over a per-candidate ``solve_ivp``
+    loop at the *same* rtol and atol (``reference_method``; serial: RK45, the engine's
+    own Dormand-Prince 5(4); parallel: Radau, the servo inversion's method, Eq. (54));
+``ratio_dop853`` (serial)
+    the same against the classical inversion's default method DOP853 at the same rtol;
 ``ratio_tight``
-    the same engine over the loop at a tight tolerance (rtol 1e-8, the cases' setting):
-    this ratio includes the looser tolerance, the first does not;
+    the engine over the loop at a tight tolerance (rtol 1e-8, the cases' setting):
+    this ratio includes the looser tolerance, the others do not;
 ``agreement``, ``agreement_tight``
     the largest relative difference of f between the engine and each loop.
 
 Each side is timed for at least 2 s per round, best of 3 rounds (benchmarks/timing.py).
-``--swarm`` adds the wall time of the serial preset's full 100 x 50 optimisation with 1
-and 2 workers.
+``--swarm`` adds the wall and CPU time of the serial system's full 100 x 50
+optimisation (seed 1) with 1 worker and with 2 workers (loky processes and threads;
+the compiled kernel releases the GIL). ``--reduction`` and ``--modes`` choose the serial
+model (default: the preset ``serial``).
 
-Usage: ``python benchmarks/bench_objective.py [--json] [--swarm] [--candidates N]``.
+Usage: ``python benchmarks/bench_objective.py [--json] [--swarm] [--candidates N]
+[--reduction arm --modes 3]``.
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ from relocate.relocation.criterion import SerialObjective  # noqa: E402
 from relocate.relocation.swarm import ParallelConfig, SwarmOptions, particle_swarm  # noqa: E402
 from relocate.relocation.weights import WeightsObjective  # noqa: E402
 from relocate.systems import preset  # noqa: E402
+from relocate.systems.presets import serial_spec  # noqa: E402
 from relocate.zero_dynamics import batch_margins, servo_batch_margins  # noqa: E402
 
 TIGHT_RTOL, TIGHT_ATOL = 1e-8, 1e-11
@@ -69,45 +76,60 @@ def feasible_weights(objective, n, rng):
     return np.array(out[:n])
 
 
-def _compare(engine, loop_matched, loop_tight, meta):
-    """Time the three sides and compare their f on the candidates all three accept."""
+def _compare(engine, loops, meta):
+    """Time the engine and the loops (name -> callable) and compare their f on the
+    candidates all of them accept; keys ``<name>_s``, ``ratio<suffix>`` and
+    ``agreement<suffix>`` with suffix "" for the first loop, "_<name>" for the others."""
     crit = engine()
-    f_m, f_t = np.array(loop_matched()), np.array(loop_tight())
-    ok = crit.feasible & np.isfinite(f_m) & np.isfinite(f_t)
+    fs = {name: np.array(loop()) for name, loop in loops.items()}
+    ok = crit.feasible.copy()
+    for f in fs.values():
+        ok &= np.isfinite(f)
     t_e = best_time(engine)
-    t_m = best_time(loop_matched)
-    t_t = best_time(loop_tight)
-    return meta | {
-        "candidates": int(len(f_m)), "compared": int(ok.sum()),
-        "engine_s": t_e, "reference_s": t_m, "reference_tight_s": t_t,
-        "ratio": t_m / t_e, "ratio_tight": t_t / t_e,
-        "agreement": float(np.max(np.abs(crit.cost[ok] - f_m[ok]) / f_m[ok])),
-        "agreement_tight": float(np.max(np.abs(crit.cost[ok] - f_t[ok]) / f_t[ok])),
-        "rhs_calls": int(crit.nfev),
-    }
+    out = meta | {"candidates": int(crit.cost.size), "compared": int(ok.sum()),
+                  "engine_s": t_e, "rhs_calls": int(crit.nfev)}
+    for i, (name, loop) in enumerate(loops.items()):
+        suffix = "" if i == 0 else f"_{name}"
+        t = best_time(loop)
+        f = fs[name]
+        out[f"reference{suffix}_s"] = t
+        out[f"ratio{suffix}"] = t / t_e
+        out[f"agreement{suffix}"] = float(np.max(np.abs(crit.cost[ok] - f[ok]) / f[ok]))
+    return out
 
 
-def serial_ratio(n: int, rng) -> dict:
-    obj = SerialObjective(preset("serial"))
+def serial_objective(reduction=None, modes=None):
+    if reduction is None and modes is None:
+        return SerialObjective(preset("serial"))
+    kw = {k: v for k, v in (("reduction", reduction), ("modes", modes)) if v is not None}
+    return SerialObjective(serial_spec(**kw))
+
+
+def serial_ratio(n: int, rng, obj) -> dict:
     p = feasible_gammas(obj, n, rng)
     rtol, atol = obj.settings["rtol"], obj.settings["atol"]
     obj.evaluate(p[:2])  # compile and warm up
 
-    def loop(rt, at):
+    def loop(rt, at, method):
         def run():
             f = []
             for x in p:
                 r = classical_inversion(obj.system, obj.parameterization.gammas(x)[0],
-                                        obj.trajectory, rtol=rt, atol=at)
+                                        obj.trajectory, rtol=rt, atol=at, method=method)
                 f.append(r.end_effector_error(obj.system, obj.trajectory).max()
                          if r.ok else np.nan)
             return f
         return run
 
-    return _compare(lambda: obj.evaluate(p), loop(rtol, atol), loop(TIGHT_RTOL, TIGHT_ATOL),
-                    {"engine_rtol": rtol, "engine_atol": atol, "reference_rtol": rtol,
-                     "reference_atol": atol, "reference_method": "DOP853",
-                     "reference_tight_rtol": TIGHT_RTOL})
+    return _compare(lambda: obj.evaluate(p),
+                    {"matched": loop(rtol, atol, "RK45"), "dop853": loop(rtol, atol, "DOP853"),
+                     "tight": loop(TIGHT_RTOL, TIGHT_ATOL, "DOP853")},
+                    {"system": {"reduction": obj.spec.reduction, "modes": obj.spec.modes,
+                                "f_e": obj.system.n_e},
+                     "engine": "compiled Dormand-Prince 5(4)", "engine_rtol": rtol,
+                     "engine_atol": atol, "reference_rtol": rtol, "reference_atol": atol,
+                     "reference_method": "RK45", "reference_dop853_rtol": rtol,
+                     "reference_tight_rtol": TIGHT_RTOL, "reference_tight_method": "DOP853"})
 
 
 def parallel_ratio(n: int, rng) -> dict:
@@ -128,25 +150,34 @@ def parallel_ratio(n: int, rng) -> dict:
             return f
         return run
 
-    return _compare(lambda: obj.evaluate(w), loop(rtol, atol), loop(TIGHT_RTOL, 1e-10),
-                    {"engine_rtol": rtol, "engine_atol": atol, "reference_rtol": rtol,
+    return _compare(lambda: obj.evaluate(w),
+                    {"matched": loop(rtol, atol), "tight": loop(TIGHT_RTOL, 1e-10)},
+                    {"engine": "batched Dormand-Prince 5(4) (integrate_batch)",
+                     "engine_rtol": rtol, "engine_atol": atol, "reference_rtol": rtol,
                      "reference_atol": atol, "reference_method": "Radau",
-                     "reference_tight_rtol": TIGHT_RTOL})
+                     "reference_tight_rtol": TIGHT_RTOL, "reference_tight_method": "Radau"})
 
 
-def swarm_times(iterations: int = 50) -> dict:
-    obj = SerialObjective(preset("serial"))
+def _timed_swarm(obj, opts, parallel=None):
     lo, hi = obj.bounds
+    t, c = time.perf_counter(), time.process_time()
+    r = particle_swarm(obj, lo, hi, opts, parallel=parallel)
+    return r, time.perf_counter() - t, time.process_time() - c
+
+
+def swarm_times(obj, iterations: int = 50) -> dict:
+    """The full optimisation with 1 worker, 2 loky workers and 2 threads (wall and CPU
+    time of this process; a loky run's CPU time is its workers', not counted here)."""
     opts = SwarmOptions(particles=100, iterations=iterations, seed=1)
-    t = time.perf_counter()
-    r1 = particle_swarm(obj, lo, hi, opts)
-    t1 = time.perf_counter() - t
-    t = time.perf_counter()
-    r2 = particle_swarm(obj, lo, hi, opts, parallel=ParallelConfig(workers=2, backend="loky"))
-    t2 = time.perf_counter() - t
+    obj.evaluate(obj.bounds[0][None])  # compiled and warm
+    r1, t1, c1 = _timed_swarm(obj, opts)
+    r2, t2, _ = _timed_swarm(obj, opts, ParallelConfig(workers=2, backend="loky"))
+    r3, t3, c3 = _timed_swarm(obj, opts, ParallelConfig(workers=2, backend="threading"))
+    same = all(abs(r.best_cost - r1.best_cost) <= 1e-12 * r1.best_cost for r in (r2, r3))
     return {"particles": 100, "iterations": iterations, "one_worker_s": t1,
-            "two_workers_s": t2, "speedup": t1 / t2, "best_f_m": r1.best_cost,
-            "same_result": bool(abs(r2.best_cost - r1.best_cost) <= 1e-9 * r1.best_cost)}
+            "one_worker_cpu_s": c1, "two_loky_workers_s": t2, "two_threads_s": t3,
+            "two_threads_cpu_s": c3, "speedup_loky": t1 / t2, "speedup_threads": t1 / t3,
+            "best_f_m": r1.best_cost, "same_result": bool(same)}
 
 
 def main(argv=None) -> int:
@@ -156,32 +187,42 @@ def main(argv=None) -> int:
                     help="also time the serial full optimisation with 1 and 2 workers")
     ap.add_argument("--candidates", type=int, default=20,
                     help="serial candidates (the parallel machine takes a quarter)")
+    ap.add_argument("--reduction", choices=("bare", "arm"), default=None)
+    ap.add_argument("--modes", type=int, default=None, help="shape functions per part")
+    ap.add_argument("--no-parallel", action="store_true", help="skip the parallel machine")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
-    out = {"serial": serial_ratio(args.candidates, rng),
-           "parallel": parallel_ratio(max(2, args.candidates // 4), rng)}
+    obj = serial_objective(args.reduction, args.modes)
+    out = {"serial": serial_ratio(args.candidates, rng, obj)}
+    if not args.no_parallel:
+        out["parallel"] = parallel_ratio(max(2, args.candidates // 4), rng)
     if args.swarm:
-        out["swarm"] = swarm_times()
+        out["swarm"] = swarm_times(obj)
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
     for name in ("serial", "parallel"):
+        if name not in out:
+            continue
         r = out[name]
-        print(f"{name}: {r['candidates']} step-1-feasible candidates")
-        print(f"  batched engine (rtol {r['engine_rtol']:g}):            "
-              f"{r['candidates'] / r['engine_s']:8.2f} candidates/s")
-        print(f"  solve_ivp loop, {r['reference_method']} rtol {r['reference_rtol']:g} "
-              f"(matched): {r['candidates'] / r['reference_s']:8.2f} candidates/s  "
-              f"ratio {r['ratio']:.1f}, f agrees to {r['agreement']:.1e}")
-        print(f"  solve_ivp loop, {r['reference_method']} rtol {r['reference_tight_rtol']:g} "
-              f"(tight):   {r['candidates'] / r['reference_tight_s']:8.2f} candidates/s  "
-              f"ratio {r['ratio_tight']:.1f}, f agrees to {r['agreement_tight']:.1e}")
+        print(f"{name}: {r['candidates']} step-1-feasible candidates, engine "
+              f"{r['engine']} (rtol {r['engine_rtol']:g}): "
+              f"{r['candidates'] / r['engine_s']:.2f} candidates/s")
+        for key, label in (("", f"{r['reference_method']}, rtol {r['reference_rtol']:g}"),
+                           ("_dop853", f"DOP853, rtol {r.get('reference_dop853_rtol', 0):g}"),
+                           ("_tight", f"{r['reference_tight_method']}, rtol "
+                                      f"{r['reference_tight_rtol']:g}")):
+            if f"ratio{key}" in r:
+                print(f"  solve_ivp loop {label}: {r['candidates'] / r[f'reference{key}_s']:.2f} "
+                      f"candidates/s, ratio {r[f'ratio{key}']:.1f}, f agrees to "
+                      f"{r[f'agreement{key}']:.1e}")
     if args.swarm:
         s = out["swarm"]
         print(f"serial full optimisation 100 x {s['iterations']}: 1 worker "
-              f"{s['one_worker_s']:.1f} s, 2 workers {s['two_workers_s']:.1f} s "
-              f"(speed-up {s['speedup']:.2f}), best f = "
-              f"{s['best_f_m'] * 1e3:.4f} mm")
+              f"{s['one_worker_s']:.1f} s (CPU {s['one_worker_cpu_s']:.1f} s), 2 loky "
+              f"workers {s['two_loky_workers_s']:.1f} s (x{s['speedup_loky']:.2f}), 2 threads "
+              f"{s['two_threads_s']:.1f} s (x{s['speedup_threads']:.2f}), best f = "
+              f"{s['best_f_m'] * 1e3:.4f} mm, same result: {s['same_result']}")
     return 0
 
 

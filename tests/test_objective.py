@@ -122,3 +122,14 @@ def test_compiled_engine_equals_batched_reference(reduction, modes):
     np.testing.assert_array_equal(c.reason, d.reason)
     np.testing.assert_allclose(c.t_blowup, d.t_blowup, rtol=1e-9, atol=0)
     np.testing.assert_allclose(c.cost, d.cost, rtol=1e-9, atol=0)
+
+
+def test_compiled_engine_is_independent_of_the_batch(objective, swarm):
+    """Each candidate is integrated on its own in the compiled loop: its f is the same
+    bits alone or in any batch (so a swarm split over workers gives the same result)."""
+    batch = objective.evaluate(swarm)
+    order = np.random.default_rng(0).permutation(len(swarm))
+    shuffled = objective.evaluate(swarm[order])
+    np.testing.assert_array_equal(shuffled.cost, batch.cost[order])
+    for i in np.flatnonzero(batch.feasible)[:3]:
+        assert objective.evaluate(swarm[i : i + 1]).cost[0] == batch.cost[i]

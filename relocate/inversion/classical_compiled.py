@@ -195,7 +195,7 @@ def _error(kk, xs, Gp, yg, rdg, body, p0, Sp, parent, prismatic, angle, axis, at
     return e if (e > emax or e != e) else emax
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # joblib's threading backend can run two at once
 def _members(G, coef, t0p, tfp, hnode, yg, rdg, body, p0, Sp, tree, t0, t1, dt, n_grid,
              rtol, atol, h0, h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i,
              out_f):  # pragma: no cover - compiled
