@@ -10,12 +10,15 @@ dynamics M, k, g of Eq. (1) (relocate.model._kernels.dynamics_state), the solve 
 [M T_e, -B] [qdd_e; u] = g - k - M T_y ydd (relocate.inversion.normal_form), the desired
 output's quintic Hermite pieces (relocate.kinematics.KinematicTrajectory) and the
 end-effector position on the grid. Nothing is left to array code per step, so a
-right-hand-side call costs what its arithmetic costs (about 1 us for the serial preset),
-and a stiff candidate's step count is its own, never the batch's.
+right-hand-side call costs what its arithmetic costs (1.5-2 us for the serial preset's
+arm x 3 model, about 1 us of it the dynamics), and a stiff candidate's step count is its
+own, never the batch's. Where the zero dynamics are stiff (6 shape functions per part:
+|lambda| ~ 4e4 1/s) the explicit method is bound by stability and candidates end as
+``step_limit`` (status 2), as with the reference.
 
 The batched array path (integrate_batch with inverse_model) stays as the reference that
 tests/test_objective.py compares this engine with: both take the same steps, so f agrees
-to rounding (measured below 1e-9 relative).
+to rounding (measured <= 2e-14 relative).
 """
 
 from __future__ import annotations

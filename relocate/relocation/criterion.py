@@ -7,9 +7,12 @@ f(p) = max_t e(t), the end-effector deviation |r_d - r_ef(q_r, q_e)| of the inve
 model, sampled on a GRID_DT output grid; a diverging integration gives the default
 value too.
 
-All feasible candidates of a swarm are integrated together by
-relocate.integrate.integrate_batch (per-candidate step control, one right-hand-side call
-per stage for the whole batch), not by a Python loop over solve_ivp calls.
+The feasible candidates of a swarm are integrated in compiled code, one after another
+in one loop (relocate.inversion.classical_compiled), not by a Python loop over solve_ivp
+calls; the batched array path (relocate.integrate.integrate_batch over inverse_model,
+per-candidate step control, one right-hand-side call per stage for the whole batch)
+takes the same steps and is the reference the tests compare it with
+(``engine="batched"``).
 """
 
 from __future__ import annotations
