@@ -68,8 +68,12 @@ def figure(out, swarm, shapes, largest, budget):
     a.loglog(n, [r["cpu_s"] for r in swarm], "s-", label="CPU")
     if largest:
         a.loglog([largest["particles"]], [largest["cpu_s"]], "r*", ms=12,
-                 label=f"predicted largest in {budget:g} s")
+                 label=f"largest predicted within {budget:g} s CPU (run)")
     a.axhline(budget, color="grey", ls=":")
+    ticks = n + ([largest["particles"]] if largest else [])
+    a.set_xticks(ticks, [str(t) for t in ticks])
+    a.minorticks_off()
+    a.set_yticks([2, 5, 10, 20, 50, 100], ["2", "5", "10", "20", "50", "100"])
     a.set_xlabel("particles")
     a.set_ylabel("s")
     a.set_title(f"swarm size ({swarm[0]['reduction']}, {swarm[0]['modes']} per part)")
@@ -77,6 +81,11 @@ def figure(out, swarm, shapes, largest, budget):
     m = [r["modes"] for r in shapes]
     b.plot(m, [r["wall_s"] for r in shapes], "o-", label="wall")
     b.plot(m, [r["cpu_s"] for r in shapes], "s-", label="CPU")
+    for r in shapes:
+        if r["best_f_m"] >= criterion.DEFAULT_COST:
+            b.annotate("no feasible candidate\n(step_limit)", (r["modes"], r["cpu_s"]),
+                       textcoords="offset points", xytext=(-60, 10), fontsize=8)
+    b.set_xticks(m)
     b.set_xlabel("shape functions per part")
     b.set_ylabel("s")
     b.set_title(f"100 particles, {shapes[0]['reduction']} reduction")
@@ -92,7 +101,13 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, default=50)
     ap.add_argument("--budget", type=float, default=60.0)
     ap.add_argument("--out", default="bench_growth.png")
+    ap.add_argument("--replot", help="only draw the figure from this JSON output")
     args = ap.parse_args(argv)
+    if args.replot:
+        with open(args.replot) as fh:
+            d = json.load(fh)
+        figure(args.out, d["swarm"], d["shape_functions"], d["largest"], d["budget_s"])
+        return 0
     it = args.iterations
     swarm = [run(args.reduction, args.modes, n, it) for n in (25, 100, 400)]
     shapes = [run(args.reduction, m, 100, it) for m in (2, 3, 6)]
