@@ -28,7 +28,7 @@ LAYERS = [
                                               "relocate.simulation", "relocate.describe",
                                               "relocate.fidelity", "relocate.verify"]),
     ("plant", ["relocate.plant"]),
-    ("relocation", ["relocate.relocation"]),
+    ("relocation", ["relocate.relocation", "relocate.sensitivity"]),
     ("cases", ["relocate.cases"]),
     ("tasks", ["relocate.tasks"]),
     ("jobs, api, cli", ["relocate.jobs", "relocate.client", "relocate.nightly",
