@@ -101,30 +101,33 @@ def sensitivity(plant: Plant, output="rigid", method: str = "classical", *, rang
     return out
 
 
-def plot_sensitivity(result: dict, path, title: str | None = None):
-    """Error (mm) against the first parameter's factor, one line per combination of the
-    others, the nominal model's error as a dashed line. Returns the path."""
+def plot_sensitivity(results, path, title: str | None = None):
+    """Error (mm) against the first parameter's factor, one line per output (``results``
+    one result of ``sensitivity`` or a list) and per combination of the other
+    parameters, each output's nominal-model error as a dotted line. Returns the path."""
     from matplotlib.figure import Figure
 
+    results = [results] if isinstance(results, dict) else list(results)
     fig = Figure(figsize=(6.5, 4.0), layout="constrained")
     ax = fig.add_subplot()
-    names = result["parameters"]
-    lines: dict = {}
-    for r in result["rows"]:
-        key = tuple((n, r["factors"][n]) for n in names[1:])
-        lines.setdefault(key, []).append(r)
-    for key, rows in lines.items():
-        x = [r["factor"] for r in rows]
-        y = [np.nan if r["max_e_abs_m"] is None else 1e3 * r["max_e_abs_m"] for r in rows]
-        label = ", ".join(f"{n} x{v:g}" for n, v in key) or None
-        ax.plot(x, y, "o-", label=label)
-    ax.axhline(1e3 * result["nominal_max_e_abs_m"], ls="--", c="grey", label="nominal model")
-    ax.set_xlabel(f"{names[0]} factor")
+    for result in results:
+        names = result["parameters"]
+        lines: dict = {}
+        for r in result["rows"]:
+            lines.setdefault(tuple((n, r["factors"][n]) for n in names[1:]), []).append(r)
+        for key, rows in lines.items():
+            x = [r["factor"] for r in rows]
+            y = [np.nan if r["max_e_abs_m"] is None else 1e3 * r["max_e_abs_m"] for r in rows]
+            label = ", ".join([str(result["output"])] + [f"{n} x{v:g}" for n, v in key])
+            (ln,) = ax.plot(x, y, "o-", label=label)
+        ax.axhline(1e3 * result["nominal_max_e_abs_m"], ls=":", c=ln.get_color())
+    first = results[0]
+    ax.set_xlabel(f"{first['parameters'][0]} factor")
     ax.set_ylabel("max |e| (mm)")
     ax.grid(alpha=0.3)
-    ax.legend()
-    ax.set_title(title or f"{result['system']}, {result['output']}, {result['method']}, "
-                 f"{'u_d + PID' if result['feedback'] else 'u_d only'}")
+    ax.legend(fontsize="small")
+    ax.set_title(title or f"{first['system']}, nominal feedforward, "
+                 f"{'u_d + PID' if first['feedback'] else 'u_d only'}")
     return _save(fig, path)
 
 

@@ -42,7 +42,7 @@ from .plant import Plant, make_plant
 from .systems import PRESETS
 
 __all__ = ["Cancelled", "PRESET_NAMES", "validate_request", "run_task", "build_problem",
-           "plant_of"]
+           "plant_of", "robust_objective"]
 
 PRESET_NAMES = tuple(PRESETS)
 
@@ -66,7 +66,29 @@ def build_problem(request: dict):
     (relocate.plant.Plant.objective). Returns ``(objective, lower, upper, meta)``. Raises
     ValueError for a bad request."""
     plant = plant_of(request)
-    return plant.objective(request.get("parameters"), request.get("bounds"))
+    objective, lower, upper, meta = plant.objective(request.get("parameters"),
+                                                    request.get("bounds"))
+    return robust_objective(plant, objective, meta, request), lower, upper, meta
+
+
+def robust_objective(plant: Plant, objective, meta: dict, request: dict):
+    """``objective``, or with the request's ``robust`` options (ranges, ensemble,
+    aggregate, margin, seed, bandwidth_hz; relocate.jobs.models.RobustOptions) the robust
+    criterion over the same design space (relocate.relocation.robust.RobustObjective).
+    ValueError where it does not apply (a machine with loops, the weights)."""
+    rb = request.get("robust")
+    if not rb:
+        return objective
+    if plant.kind != "tree" or meta.get("parameters") != "gamma":
+        raise ValueError("robust applies to the Gamma of a serial manipulator (a tree), "
+                         f"not to {meta.get('parameters')!r} of {plant.name!r}")
+    from .relocation.robust import RobustObjective
+
+    return RobustObjective(plant.spec, objective.parameterization, dict(rb["ranges"]),
+                           ensemble=rb.get("ensemble"), seed=int(rb.get("seed") or 0),
+                           aggregate=rb.get("aggregate") or "worst",
+                           margin=float(rb.get("margin") or 0.0),
+                           bandwidth_hz=float(rb.get("bandwidth_hz") or 5.0))
 
 
 def validate_request(request: dict) -> None:
@@ -86,6 +108,8 @@ def validate_request(request: dict) -> None:
             raise ValueError("approach applies to kind 'invert' only")
         build_problem(request)
     elif kind in ("invert", "verify"):
+        if request.get("robust"):
+            raise ValueError("robust applies to kind 'optimize' only")
         plant = plant_of(request)
         plant.check_inversion(request.get("output", plant.default_output),
                               request.get("method", "classical"), request.get("approach"),
@@ -141,6 +165,7 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
     plant = plant_of(request)
     objective, lower, upper, meta = plant.objective(request.get("parameters"),
                                                     request.get("bounds"))
+    objective = robust_objective(plant, objective, meta, request)
     o = dict(request.get("options") or {})
     par = ParallelConfig(workers=int(o.pop("workers", 1) or 1),
                          backend=o.pop("backend", "loky") or "loky",
@@ -180,9 +205,21 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
         "evaluations": res.evaluations,
         "version": __version__,
     }
+    if getattr(objective, "robust", None):
+        result["robust"] = _robust_fields(objective, res.best_parameters)
     result["artifacts"] = _optimize_artifacts(plant, objective, res, eigenvalues, workdir)
     result["fidelity"] = plant.fidelity_note()
     return result
+
+
+def _robust_fields(objective, p) -> dict:
+    """The robust criterion's options and, for the best design ``p``, the nominal
+    model's error, the aggregate and every member's (m)."""
+    crit = objective.evaluate(np.atleast_2d(p))
+    members = crit.extra["members"][0]
+    return {**objective.robust, "nominal_m": float(crit.extra["nominal"][0]),
+            "aggregate_m": float(crit.cost[0]),
+            "members_m": [float(e) if np.isfinite(e) else None for e in members]}
 
 
 def _optimize_artifacts(plant: Plant, objective, res, eigenvalues, workdir) -> list[str]:

@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-__all__ = ["register"]
+__all__ = ["register", "run", "robust_options"]
 
 
 def register(sub):
@@ -37,10 +37,55 @@ def register(sub):
     p.add_argument("--backend", choices=("loky", "threading", "sequential", "dask"),
                    default="loky")
     p.add_argument("--scheduler", default=None, help="dask.distributed scheduler address")
+    p.add_argument("--robust", default=None, metavar="NAME=W[,NAME=W...]",
+                   help="the robust criterion: score by the error of the nominal "
+                   "feedforward on an ensemble of machines with NAME (payload, E, damping, "
+                   "BODY.PART) within +/-W (relative), e.g. payload=0.2,E=0.05; joint PID")
+    p.add_argument("--ensemble", type=int, default=None, metavar="K",
+                   help="with --robust: members (default 2^n + 1: the corners and the "
+                   "centre; another K: the centre and a seeded Latin hypercube)")
+    p.add_argument("--aggregate", choices=("worst", "mean"), default=None,
+                   help="with --robust: over the members (default worst)")
+    p.add_argument("--margin", type=float, default=None, metavar="SIGMA",
+                   help="with --robust: step 1 requires the zero dynamics' largest real "
+                   "part <= -SIGMA (1/s; default 0)")
     p.add_argument("--out", type=Path, default=Path("out/optimize"),
                    help="output folder (default out/optimize)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def robust_options(args) -> dict | None:
+    """The ``robust`` entry of the request from --robust, --ensemble, --aggregate and
+    --margin, validated (relocate.jobs.models.RobustOptions); ValueError with one line."""
+    from pydantic import ValidationError
+
+    from ..jobs.models import RobustOptions
+
+    if args.robust is None:
+        if any(v is not None for v in (args.ensemble, args.aggregate, args.margin)):
+            raise ValueError("--ensemble, --aggregate and --margin need --robust")
+        return None
+    ranges = {}
+    for item in args.robust.split(","):
+        name, eq, width = item.partition("=")
+        try:
+            ranges[name.strip()] = float(width)
+        except ValueError:
+            eq = ""
+        if not eq or not name.strip():
+            raise ValueError(f"--robust {args.robust!r}: write NAME=W[,NAME=W...], e.g. "
+                             "payload=0.2,E=0.05")
+    data = {"ranges": ranges, "ensemble": args.ensemble,
+            "aggregate": args.aggregate or "worst", "margin": args.margin or 0.0,
+            "seed": args.seed}
+    try:
+        return RobustOptions.model_validate(data).model_dump(mode="json")
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        where = ".".join(str(x) for x in e["loc"])
+        msg = e["msg"].removeprefix("Value error, ")
+        raise ValueError(f"--robust: {where + ': ' if where else ''}{msg}") from None
 
 
 def run(args) -> int:
@@ -63,6 +108,9 @@ def run(args) -> int:
                     "workers": args.workers, "backend": args.backend,
                     "scheduler": args.scheduler},
     }
+    robust = robust_options(args)
+    if robust is not None:  # absent otherwise: the request (and its checkpoint) as before
+        request["robust"] = robust
     validate_request(request)
     bar = None if args.quiet else tqdm(total=args.iters, unit="it", file=sys.stderr,
                                        desc="PSO")
@@ -87,5 +135,10 @@ def run(args) -> int:
               json.dumps([round(x, 4) for x in result["weights"]]))
     else:
         print("Gamma =", json.dumps([[round(x, 4) for x in row] for row in result["gamma"]]))
+    if "robust" in result:
+        rb = result["robust"]
+        print(f"robust ({rb['aggregate']} of {rb['ensemble']} members, margin "
+              f"{rb['margin']:g} 1/s): aggregate {rb['aggregate_m'] * 1e3:.4f} mm, nominal "
+              f"model {rb['nominal_m'] * 1e3:.4f} mm")
     print(f"written: {args.out}/result.json, " + ", ".join(result.get("artifacts", [])))
     return 0

@@ -23,9 +23,12 @@ def register(subparsers) -> None:
         "body by name or index). Several --vary give every combination.")
     p.add_argument("system", metavar="SYSTEM",
                    help="a preset name or a .json/.yaml spec file (a tree: serial arms)")
-    p.add_argument("--output", default="rigid", metavar="rigid|geometric|FILE.json",
+    p.add_argument("--output", action="append", default=None,
+                   metavar="rigid|geometric|FILE.json",
                    help='rigid (Gamma = 0), geometric, or a JSON file {"gamma": [[...]]} '
-                   "(e.g. the result.json of relocate optimize); default rigid")
+                   "(e.g. the result.json of relocate optimize); default rigid; given "
+                   "more than once, each output is run and plotted (the JSON then has "
+                   "'results', one per output)")
     p.add_argument("--method", choices=("classical", "stable"), default="classical")
     p.add_argument("--vary", action="append", required=True, metavar="NAME=LO:HI:N",
                    help="factors of a parameter's nominal value, e.g. payload=0.7:1.3:7")
@@ -58,8 +61,26 @@ def run(args) -> int:
         raise ValueError("--bandwidth must be positive")
     plant = make_plant(args.system, args.modes, args.reduction)
     check_ranges(plant, ranges)
-    result = sensitivity(plant, output_choice(args.output), args.method, ranges=ranges,
-                         feedback=not args.no_feedback, bandwidth_hz=args.bandwidth)
+    outputs = [output_choice(c) for c in args.output or ["rigid"]]
+    for output in outputs:  # every output checked before the first runs
+        plant.check_inversion(output, args.method)
+    results = []
+    for output in outputs:
+        result = sensitivity(plant, output, args.method, ranges=ranges,
+                             feedback=not args.no_feedback, bandwidth_hz=args.bandwidth)
+        _print(result)
+        results.append(result)
+    if args.json:
+        write_json(args.json, jsonable(results[0]) if len(results) == 1 else
+                   {"results": [jsonable(r) for r in results]})
+    if args.plot:
+        plot_sensitivity(results, args.plot)
+    return 0 if all(r["max_e_abs_m"] is not None for res in results
+                    for r in res["rows"]) else 1
+
+
+def _print(result: dict) -> None:
+    """The table of one output's sensitivity."""
     pid = "u_d + PID" if result["feedback"] else "u_d only"
     print(f"{result['system']} (modes {result['modes']}, {result['reduction']}), output "
           f"{result['output']}, {result['method']} inversion, {pid}; nominal model: max "
@@ -70,8 +91,3 @@ def run(args) -> int:
         e = "failed" if r["max_e_abs_m"] is None else f"{1e3 * r['max_e_abs_m']:.4g}"
         print("  ".join(f"{r['factors'][n]:>10.4g}" for n in names) + f"  {e:>14}")
     print(f"{len(result['rows'])} members in one batch, {result['seconds']:.1f} s")
-    if args.json:
-        write_json(args.json, jsonable(result))
-    if args.plot:
-        plot_sensitivity(result, args.plot)
-    return 0 if all(r["max_e_abs_m"] is not None for r in result["rows"]) else 1

@@ -27,6 +27,7 @@ __all__ = [
     "WeightsOutput",
     "SwarmOptions",
     "VerifyOptions",
+    "RobustOptions",
     "JobRequest",
     "JobProgress",
     "JobInfo",
@@ -107,6 +108,31 @@ class VerifyOptions(_Strict):
     bandwidth_hz: float | None = Field(
         None, gt=0, le=100, description="the PID's bandwidth (Hz; default the project's "
         "5 Hz design on the rigid inertia)")
+
+
+class RobustOptions(_Strict):
+    """The robust criterion of an ``optimize`` job (relocate.relocation.robust): the
+    output is scored by the worst (or mean) end-effector error of its nominal
+    feedforward on an ensemble of varied machines, with the joint PID."""
+
+    ranges: dict[str, float] = Field(
+        min_length=1, max_length=8, description="parameter -> relative half width in (0, "
+        "1): payload, E, damping or BODY.PART (a rigid part's mass), e.g. {'payload': 0.2}")
+    ensemble: int | None = Field(None, ge=2, le=64, description="members K; default "
+                                 "2^n + 1, the corners and the centre; another K: the "
+                                 "centre and K - 1 points of a seeded Latin hypercube")
+    aggregate: Literal["worst", "mean"] = Field("worst", description="over the members")
+    margin: float = Field(0.0, ge=0, le=1000, description="step 1 requires the zero "
+                          "dynamics' largest real part <= -margin (1/s)")
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of the Latin hypercube")
+    bandwidth_hz: float = Field(5.0, gt=0, le=100, description="the joint PID (Hz)")
+
+    @model_validator(mode="after")
+    def _widths(self):
+        for name, w in self.ranges.items():
+            if not 0 < w < 1:
+                raise ValueError(f"ranges.{name}: the half width must be in (0, 1), not {w}")
+        return self
 
 
 class SwarmOptions(_Strict):
@@ -206,6 +232,9 @@ class JobRequest(_Strict):
     options: SwarmOptions = Field(default_factory=SwarmOptions)
     verify: VerifyOptions = Field(default_factory=VerifyOptions,
                                   description="for kind 'verify': the engine's replay")
+    robust: RobustOptions | None = Field(
+        None, description="for kind 'optimize' of a serial manipulator's Gamma: the "
+        "robust criterion over an ensemble of varied machines (default: the nominal one)")
 
     @property
     def evaluations(self) -> int:
