@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-__all__ = ["register", "run", "robust_options"]
+__all__ = ["register", "run", "robust_options", "around_bounds"]
 
 
 def register(sub):
@@ -30,6 +30,10 @@ def register(sub):
     p.add_argument("--bounds", type=float, default=None,
                    help="relative bounds around the base (default: 0.2 = +/-20 %% around the "
                    "geometric Gamma; weights: [-1, 1])")
+    p.add_argument("--around", default=None, metavar="FILE.json",
+                   help="search around this output's Gamma (a JSON file with a 'gamma', "
+                   "e.g. another run's result.json) instead of the geometric one: explicit "
+                   "bounds +/- --bounds (default 0.1) of its entries")
     p.add_argument("--parameters", choices=("gamma", "weights"), default="gamma")
     p.add_argument("--modes", type=int, default=None, help="shape functions per elastic part")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None)
@@ -53,6 +57,27 @@ def register(sub):
                    help="output folder (default out/optimize)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def around_bounds(args) -> dict:
+    """``--around FILE.json``: explicit bounds +/- ``--bounds`` (default 0.1, relative) of
+    the design entries of the file's Gamma (the geometric Gamma's non-zero entries)."""
+    import numpy as np
+
+    from ..plant import make_plant
+    from .invert import output_choice
+
+    if args.parameters != "gamma":
+        raise ValueError("--around applies to --parameters gamma")
+    frac = 0.1 if args.bounds is None else args.bounds
+    if not 0 < frac < 10:
+        raise ValueError("--bounds must be in (0, 10)")
+    plant = make_plant(args.system, args.modes, args.reduction)
+    objective = plant.objective("gamma")[0]
+    G = plant.gamma(output_choice(args.around))
+    p = objective.parameterization.parameters(G)
+    lo, hi = p * (1 - frac), p * (1 + frac)
+    return {"lower": np.minimum(lo, hi).tolist(), "upper": np.maximum(lo, hi).tolist()}
 
 
 def robust_options(args) -> dict | None:
@@ -102,7 +127,8 @@ def run(args) -> int:
     request = {
         "kind": "optimize", "system": system, "modes": args.modes,
         "reduction": args.reduction, "parameters": args.parameters,
-        "bounds": None if args.bounds is None else {"relative": args.bounds},
+        "bounds": (around_bounds(args) if args.around else
+                   None if args.bounds is None else {"relative": args.bounds}),
         "options": {"particles": args.particles, "iterations": args.iters, "seed": args.seed,
                     "c1": args.c1, "c2": args.c2, "w": args.w, "tol": args.tol,
                     "workers": args.workers, "backend": args.backend,
