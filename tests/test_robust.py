@@ -37,7 +37,7 @@ def test_ensemble_is_the_corners_and_centre_or_a_seeded_latin_hypercube():
 
 @pytest.fixture(scope="module")
 def serial():
-    plant = make_plant("serial")
+    plant = make_plant("serial", modes=2, reduction="bare")  # the paper's model
     return plant, plant.objective()[0]
 
 
@@ -117,7 +117,8 @@ def test_optimize_job_reports_the_nominal_and_the_aggregate(tmp_path, serial):
     p0 = nominal.parameterization.parameters(0.9 * nominal.geometric)
     lo, hi = np.minimum(0.99 * p0, 1.01 * p0), np.maximum(0.99 * p0, 1.01 * p0)
     req = JobRequest.model_validate({
-        "system": "serial", "bounds": {"lower": lo.tolist(), "upper": hi.tolist()},
+        "system": "serial", "modes": 2, "reduction": "bare",
+        "bounds": {"lower": lo.tolist(), "upper": hi.tolist()},
         "robust": {"ranges": {"payload": 0.2}},
         "options": {"particles": 2, "iterations": 1, "seed": 1}}).model_dump(mode="json")
     result = run_task(req, tmp_path)
