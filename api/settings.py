@@ -63,7 +63,8 @@ class Settings(BaseSettings):
     db: Path = Field(DEFAULT_DB, description="SQLite job store")
     workers: int = Field(1, ge=0, le=64, description="jobs running at once")
     max_body_bytes: int = Field(1_000_000, ge=1024)
-    max_evaluations: int = Field(20_000, ge=1, description="particles x iterations")
+    max_evaluations: int = Field(20_000, ge=1, description="particles x iterations (x "
+                                 "ensemble members for the robust criterion)")
     max_particles: int = Field(1000, ge=1)
     max_modes: int = Field(12, ge=1)
     max_horizon: float = Field(10.0, gt=0, description="s")
@@ -108,9 +109,12 @@ class Settings(BaseSettings):
                 raise LimitExceeded("options.particles", f"{o.particles} particles exceed "
                                     f"the limit of {self.max_particles}")
             if request.evaluations > self.max_evaluations:
-                raise LimitExceeded(
-                    "options", f"particles x iterations = {o.particles} x {o.iterations} "
-                    f"= {request.evaluations} exceeds the limit of {self.max_evaluations}")
+                what, count = "particles x iterations", f"{o.particles} x {o.iterations}"
+                if request.robust is not None:  # each member is a simulation of its own
+                    members = request.evaluations // (o.particles * o.iterations)
+                    what, count = what + " x ensemble members", count + f" x {members}"
+                raise LimitExceeded("options", f"{what} = {count} = {request.evaluations} "
+                                    f"exceeds the limit of {self.max_evaluations}")
             if o.workers > self.max_task_workers:
                 raise LimitExceeded("options.workers", f"{o.workers} workers exceed the "
                                     f"limit of {self.max_task_workers}")

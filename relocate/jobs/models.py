@@ -238,8 +238,12 @@ class JobRequest(_Strict):
 
     @property
     def evaluations(self) -> int:
-        """Criterion evaluations of the swarm: particles x iterations."""
-        return self.options.particles * self.options.iterations
+        """Criterion evaluations of the swarm: particles x iterations, times the ensemble's
+        members for the robust criterion (each member is a simulation of its own)."""
+        n = self.options.particles * self.options.iterations
+        if self.robust is not None:
+            n *= self.robust.ensemble or 2 ** len(self.robust.ranges) + 1
+        return n
 
 
 class JobProgress(BaseModel):

@@ -153,6 +153,21 @@ def test_job_size_limits_from_settings(make_client):
     assert r.status_code == 422 and "limit of 12" in r.json()["detail"]
 
 
+def test_robust_jobs_count_their_ensemble_members(make_client):
+    """The robust criterion simulates every ensemble member: payload and E give the
+    corners and the centre, 5 members, so 4 x 2 particles x iterations are 40 evaluations
+    against a limit of 30 (a bad parameter name is the task's validation's:
+    tests/test_robust.py)."""
+    c = make_client(max_evaluations=30)
+    r = c.post("/jobs", json={"options": {"particles": 4, "iterations": 2},
+                              "robust": {"ranges": {"payload": 0.2, "E": 0.05}}})
+    assert r.status_code == 422
+    assert "x ensemble members = 4 x 2 x 5 = 40 exceeds the limit of 30" in r.json()["detail"]
+    r = c.post("/jobs", json={"options": {"particles": 2, "iterations": 3},
+                              "robust": {"ranges": {"payload": 0.2, "E": 0.05}}})
+    assert r.status_code == 202, r.text  # 2 x 3 x 5 = 30
+
+
 def test_request_size_limit(make_client):
     c = make_client(max_body_bytes=2048)
     big = json.dumps({**SMALL, "bounds": {"lower": [0.0] * 500, "upper": [1.0] * 500}})
