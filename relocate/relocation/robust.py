@@ -166,6 +166,7 @@ class RobustObjective:
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The design space's lower and upper bounds."""
         return self.parameterization.lower, self.parameterization.upper
 
     def __getstate__(self):
