@@ -128,3 +128,38 @@ def test_optimize_job_reports_the_nominal_and_the_aggregate(tmp_path, serial):
     # the best re-evaluated alone: the same to rounding (measured 4e-12 relative)
     assert rb["aggregate_m"] == pytest.approx(result["best_cost"], rel=1e-9)
     assert rb["nominal_m"] == rb["members_m"][0] < rb["aggregate_m"] < 0.05
+
+
+def test_the_objective_travels_to_workers_as_data(serial):
+    """joblib workers get the objective pickled: it is rebuilt from the spec and the
+    options, with the same members and settings."""
+    import pickle
+
+    plant, nominal = serial
+    rob = RobustObjective(plant.spec, nominal.parameterization, {"payload": 0.2, "E": 0.05},
+                          ensemble=4, seed=2, aggregate="mean", margin=0.5)
+    copy = pickle.loads(pickle.dumps(rob))
+    assert copy.members == rob.members and copy.robust == rob.robust
+    assert copy.settings == rob.settings and copy.spec == rob.spec
+    assert np.array_equal(copy.parameterization.lower, rob.parameterization.lower)
+    assert [s.n_e for s in copy.member_systems] == [s.n_e for s in rob.member_systems]
+
+
+def test_around_bounds_enclose_the_given_output(tmp_path, capsys):
+    import argparse
+    import json
+
+    from relocate.commands.optimize import around_bounds
+
+    plant = make_plant("serial", modes=2, reduction="bare")
+    G = 0.9 * plant.gamma("geometric")
+    path = tmp_path / "g.json"
+    path.write_text(json.dumps({"gamma": G.tolist()}))
+    args = argparse.Namespace(system="serial", modes=2, reduction="bare", parameters="gamma",
+                              around=str(path), bounds=0.05)
+    b = around_bounds(args)
+    p = plant.objective()[0].parameterization.parameters(G)
+    assert np.allclose(b["lower"], 0.95 * p) and np.allclose(b["upper"], 1.05 * p)
+    assert main(["optimize", "serial", "--around", str(tmp_path / "none.json"),
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "no such output file" in capsys.readouterr().err
