@@ -19,7 +19,7 @@ import numpy as np
 
 from .plant import Plant
 from .report import _save, to_jsonable
-from .simulation.ensemble import Feedforwards, simulate_rows
+from .simulation.ensemble import EnsembleResult, Feedforwards, simulate_rows
 from .simulation.tree import PID_BANDWIDTH_HZ
 from .systems.variation import check_name, factor_grid, vary_many
 
@@ -32,9 +32,6 @@ def check_ranges(plant: Plant, ranges: dict) -> dict:
     otherwise; returns name -> float array."""
     if not ranges:
         raise ValueError("give at least one parameter to vary (--vary NAME=LO:HI:N)")
-    if plant.kind != "tree":
-        raise ValueError(f"sensitivity: system {plant.name!r} has a kinematic loop; the "
-                         "batched ensemble simulation covers trees (serial arms) only")
     out = {}
     for name, values in ranges.items():
         check_name(plant.spec, name)
@@ -64,22 +61,31 @@ def sensitivity(plant: Plant, output="rigid", method: str = "classical", *, rang
     batch), ``rows`` (per combination: ``factor`` (the first parameter's), ``factors``,
     ``max_e_abs_m`` (None where the simulation failed), ``status``), ``seconds``; with
     ``record`` also ``t`` and per row ``e_abs`` (arrays, not JSON). ValueError for an
-    unknown parameter, a bad range or a failed nominal inversion."""
+    unknown parameter, a bad range or a failed nominal inversion. A tree's members run in
+    one batch (relocate.simulation.ensemble; ``batched`` true); a machine with loops
+    simulates them one by one with its car PID (no ``bandwidth_hz``)."""
     t_start = time.perf_counter()
     ranges = check_ranges(plant, ranges)
+    if plant.kind != "tree" and bandwidth_hz is not None:
+        raise ValueError("the car PID of a machine with loops has fixed gains "
+                         "(relocate.simulation.loops.CarPID); no bandwidth applies")
     plant.check_inversion(output, method)
     inverse = plant.invert(output, method)
     if not inverse.ok:
         raise ValueError(f"the nominal {method} inversion of {inverse.label!r} failed "
                          f"({inverse.status}): {inverse.message}")
     combos = factor_grid(ranges)
-    systems = [plant.system, *member_systems(plant, combos)]
-    bw = PID_BANDWIDTH_HZ if bandwidth_hz is None else float(bandwidth_hz)
-    if not bw > 0:
-        raise ValueError("the PID bandwidth must be positive")
-    res = simulate_rows(systems, Feedforwards.of([inverse]), np.arange(len(systems)),
-                        np.zeros(len(systems), int), plant.trajectory, feedback=feedback,
-                        bandwidth_hz=bw, record=record)
+    if plant.kind == "tree":
+        bw = PID_BANDWIDTH_HZ if bandwidth_hz is None else float(bandwidth_hz)
+        if not bw > 0:
+            raise ValueError("the PID bandwidth must be positive")
+        systems = [plant.system, *member_systems(plant, combos)]
+        res = simulate_rows(systems, Feedforwards.of([inverse]), np.arange(len(systems)),
+                            np.zeros(len(systems), int), plant.trajectory,
+                            feedback=feedback, bandwidth_hz=bw, record=record)
+    else:
+        bw = None
+        res = _loop_members(plant, inverse, combos, feedback, record)
     first = next(iter(ranges))
     rows = []
     for i, combo in enumerate(combos, start=1):
@@ -94,11 +100,27 @@ def sensitivity(plant: Plant, output="rigid", method: str = "classical", *, rang
            "Gamma": inverse.output.get("gamma"), "method": method, "feedback": bool(feedback),
            "bandwidth_hz": bw if feedback else None, "parameters": list(ranges),
            "nominal_max_e_abs_m": float(res.max_e_abs[0]), "rows": rows,
+           "batched": plant.kind == "tree",
            "seconds": time.perf_counter() - t_start}
     if record:
         out["t"] = res.t
         out["nominal_e_abs"] = res.e_abs[0]
     return out
+
+
+def _loop_members(plant: Plant, inverse, combos, feedback: bool, record: bool):
+    """The members of a machine with loops, one verification simulation each
+    (relocate.simulation.loops, the car PID): the batched ensemble covers trees only.
+    The nominal model first, as in the batch."""
+    t = np.asarray(inverse.t, float)
+    sims = [plant.simulate(inverse, feedback=feedback)]
+    for combo in combos:
+        varied = type(plant)(vary_many(plant.spec, combo), frame=plant.frame)
+        sims.append(varied.simulate(inverse, feedback=feedback))
+    e = np.array([s.max_e_abs if s.ok else np.nan for s in sims])
+    status = np.array(["ok" if s.ok else "diverged" for s in sims])
+    e_abs = np.stack([s.e_abs for s in sims]) if record else None
+    return EnsembleResult(t, e, status, e_abs, 0)
 
 
 def plot_sensitivity(results, path, title: str | None = None):

@@ -102,9 +102,9 @@ def test_cli_bad_input_is_one_line(argv, message, capsys):
     assert message in err and "Traceback" not in err and err.count("\n") == 1
 
 
-def test_cli_parallel_is_refused(capsys):
-    assert main(["sensitivity", "parallel", "--vary", "E=1"]) == 2
-    assert "kinematic loop" in capsys.readouterr().err
+def test_cli_parallel_has_no_bandwidth(capsys):
+    assert main(["sensitivity", "parallel", "--vary", "E=1", "--bandwidth", "5"]) == 2
+    assert "car PID of a machine with loops has fixed gains" in capsys.readouterr().err
 
 
 def test_cli_writes_rows(tmp_path, capsys):

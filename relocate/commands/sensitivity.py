@@ -22,7 +22,8 @@ def register(subparsers) -> None:
         "part carrying the end-effector), E, damping, or BODY.PART (a rigid part's mass, "
         "body by name or index). Several --vary give every combination.")
     p.add_argument("system", metavar="SYSTEM",
-                   help="a preset name or a .json/.yaml spec file (a tree: serial arms)")
+                   help="a preset name or a .json/.yaml spec file (a tree's members run "
+                   "in one batch, a machine with loops simulates them one by one)")
     p.add_argument("--output", action="append", default=None,
                    metavar="rigid|geometric|FILE.json",
                    help='rigid (Gamma = 0), geometric, or a JSON file {"gamma": [[...]]} '
@@ -90,4 +91,5 @@ def _print(result: dict) -> None:
     for r in result["rows"]:
         e = "failed" if r["max_e_abs_m"] is None else f"{1e3 * r['max_e_abs_m']:.4g}"
         print("  ".join(f"{r['factors'][n]:>10.4g}" for n in names) + f"  {e:>14}")
-    print(f"{len(result['rows'])} members in one batch, {result['seconds']:.1f} s")
+    how = "in one batch" if result["batched"] else "one simulation each (loops)"
+    print(f"{len(result['rows'])} members {how}, {result['seconds']:.1f} s")
