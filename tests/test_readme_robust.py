@@ -76,6 +76,17 @@ def test_margins_of_the_two_outputs(plant):
         assert_printed(analyze(plant.system, G, plant.rest_outputs()).margin, printed)
 
 
+def test_parallel_payload_table():
+    from relocate.sensitivity import sensitivity
+
+    rows = table_after("| payload factor | P4 (w = 1, stable) |")
+    factors = [float(r["payload factor"]) for r in rows]
+    out = sensitivity(make_plant("parallel"), "exact", "stable", ranges={"payload": factors})
+    for r, got in zip(rows, out["rows"], strict=True):
+        assert_printed(got["max_e_abs_m"], numbers(r["P4 (w = 1, stable)"])[0], scale=1e3,
+                       what=f"P4 at payload x{got['factor']}")
+
+
 def test_engine_replay_of_the_varied_payload(plant, inverses, tmp_path):
     """The engine (8 ANCF elements, 1e-4 s, the README's settings) replays the nominal
     optimum's feedforward on the spec with the varied payload."""
