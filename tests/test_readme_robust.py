@@ -45,6 +45,7 @@ def inverses(plant):
     return out
 
 
+@pytest.mark.slow
 def test_payload_table(plant, inverses):
     rows = table_after("Error against the payload")
     factors = [float(r["payload factor"]) for r in rows]
@@ -76,6 +77,7 @@ def test_margins_of_the_two_outputs(plant):
         assert_printed(analyze(plant.system, G, plant.rest_outputs()).margin, printed)
 
 
+@pytest.mark.slow
 def test_parallel_payload_table():
     from relocate.sensitivity import sensitivity
 
@@ -87,6 +89,7 @@ def test_parallel_payload_table():
                        what=f"P4 at payload x{got['factor']}")
 
 
+@pytest.mark.slow
 def test_engine_replay_of_the_varied_payload(plant, inverses, tmp_path):
     """The engine (8 ANCF elements, 1e-4 s, the README's settings) replays the nominal
     optimum's feedforward on the spec with the varied payload."""

@@ -41,6 +41,7 @@ def serial():
     return plant, plant.objective()[0]
 
 
+@pytest.mark.slow
 def test_members_are_the_sensitivity_of_the_nominal_feedforward(serial):
     """Each member's error is the sensitivity's (Plant.invert + the batched simulation)
     of the same output, the nominal member is the nominal criterion f(p) (measured
@@ -111,6 +112,7 @@ def test_cli_bad_robust_input_is_one_line(argv, message, capsys, tmp_path):
     assert message in err and "Traceback" not in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_optimize_job_reports_the_nominal_and_the_aggregate(tmp_path, serial):
     """A small robust job in a box around 0.9 x geometric (every particle feasible)."""
     _, nominal = serial
