@@ -3,12 +3,14 @@ is a row of output and method (and approach, for a machine with loops), run on a
 of its machine type by relocate.cases.runner.
 
 Serial manipulator (a tree of bodies): S1 collocated output Gamma = 0, classical; S2 the
-geometric Gamma of Eq. (13)-(16), stable; S2-0.97 0.97 x geometric, stable (the stand-in
-for S2, which has no bounded inverse on this model); S3 Gamma from the swarm within
-+/-20 %, classical. Parallel manipulator (a loop): P1 rigid output w = 0, servo,
-classical; P2 weights from the swarm in [-1, 1], servo, classical; P3 Eq. (34) with the
-geometric Gamma, coordinate transformation, stable; P4 the exact end-effector w = 1,
-servo, stable.
+geometric Gamma of Eq. (13)-(16), stable (no bounded inverse on this model: the
+continuation stalls); S2* the nearest invertible output to it, found by the program
+(relocate.plant.nearest: the scale of Gamma and single entries moved by a few per cent),
+stable, the stand-in for S2 (REFERENCE.md section 3); S2-0.97 0.97 x geometric, stable
+(the earlier, hand-picked stand-in); S3 Gamma from the swarm within +/-20 %, classical.
+Parallel manipulator (a loop): P1 rigid output w = 0, servo, classical; P2 weights from
+the swarm in [-1, 1], servo, classical; P3 Eq. (34) with the geometric Gamma, coordinate
+transformation, stable; P4 the exact end-effector w = 1, servo, stable.
 """
 
 from __future__ import annotations
@@ -38,8 +40,10 @@ class Case:
     ``stable``) and ``approach`` (``servo`` or ``transform`` on a machine with loops;
     None: the plant's default for the output) on a plant of kind ``machine`` (``tree``
     or ``loops``). ``path_scale`` shortens the test path to that fraction (same start and
-    timing). ``label`` names the output in tables, ``title`` the case, ``paper`` the
-    paper's result."""
+    timing). ``nearest`` replaces the output by the nearest invertible one when it has no
+    inverse by ``method`` (relocate.plant.nearest.nearest_invertible with its defaults).
+    ``label`` names the output in tables, ``title`` the case, ``paper`` the paper's
+    result."""
 
     name: str
     machine: str
@@ -50,6 +54,7 @@ class Case:
     parameters: str | None = None
     swarm: dict = field(default_factory=dict)
     path_scale: float = 1.0
+    nearest: bool = False
     label: str = ""
     title: str = ""
     paper: str = ""
@@ -99,9 +104,16 @@ for _case in (
     Case("S2", "tree", "geometric", "stable", label="geometric Gamma, Eq. (13)-(16)",
          title="linearly combined output from geometry, stable inversion (BVP)",
          paper="non-minimum phase; < 0.1 mm"),
+    Case("S2*", "tree", "geometric", "stable", nearest=True,
+         label="nearest invertible to the geometric Gamma",
+         title="the output nearest to the geometric Gamma whose bounded inverse exists along "
+         "the whole path, searched by the program along the scale of Gamma and moves of "
+         "single entries (relocate.plant.nearest), stable inversion",
+         paper="the paper varied Gamma_21, Gamma_22 slightly; < 0.1 mm"),
     Case("S2-0.97", "tree", "geometric", "stable", scale=0.97,
          label="0.97 x geometric Gamma",
-         title="the geometric Gamma scaled by 0.97: non-minimum phase with the same "
+         title="the geometric Gamma scaled by 0.97 (hand-picked; S2* is the stand-in found "
+         "by the program): non-minimum phase with the same "
          "eigenvalue splitting at both ends, and an inverse model that exists along the "
          "whole path (for the geometric Gamma itself the decoupling matrix turns singular "
          "along the bounded solution), stable inversion", paper="(not in the paper)"),

@@ -17,7 +17,7 @@ from ..trajectory import StraightLine
 from . import CASES, cases_for, get_case
 
 __all__ = ["CaseRun", "solve_case", "run_case", "run_cases", "scaled_path", "format_table",
-           "TABLE_KEYS"]
+           "format_value", "TABLE_KEYS"]
 
 #: keys of every row of ``relocate cases --json`` (a machine with loops adds
 #: ``max_constraint_residual``)
@@ -119,15 +119,57 @@ def solve_case(name: str, plant: Plant | None = None, *, simulate: bool = True,
             extra["weights"] = list(output["weights"])
     else:
         output = plant.output(case.output)[0]
-    inv = plant.invert(_scaled(output, case.scale), case.method, case.approach, tol=tol,
-                       grid_dt=grid_dt)
+    if case.nearest:
+        inv, extra["nearest"] = _nearest(plant, _scaled(output, case.scale), case, tol,
+                                         grid_dt)
+    else:
+        inv = plant.invert(_scaled(output, case.scale), case.method, case.approach, tol=tol,
+                           grid_dt=grid_dt)
     sim = None
     if simulate and inv.ok:
         sim = plant.simulate(inv, feedback=feedback, bandwidth_hz=bandwidth_hz, rtol=sim_rtol)
     summary = {"case": name, **plant.summary(inv, sim), "output": case.label or case.output,
                "title": case.title, "paper": case.paper, **extra}
+    if case.nearest and extra["nearest"]["found"] is None:
+        summary["message"] = ("no invertible output found along the searched families; "
+                              f"the requested output: {summary['message']}")
     summary["seconds"] = time.perf_counter() - t_start
     return CaseRun(name, inv, sim, summary, opt)
+
+
+def format_value(value) -> str:
+    """Gamma or the weights on one line, 4 significant digits."""
+    return np.array2string(np.asarray(value, float), precision=4, separator=", ",
+                           max_line_width=10_000)
+
+
+def _nearest_note(n: dict) -> str:
+    """One line on a nearest-invertible search: every family's find and its distance."""
+    parts = []
+    for f in n["families"].values():
+        if not f["found"]:
+            parts.append(f"{f['family']}: none found")
+        elif f["family"] == "scale":
+            parts.append(f"scale s = {f['scale']:.6g} (distance {f['distance']:.3g})")
+        else:
+            parts.append(f"{f['line'].split()[0]} moved by {100 * f['move']:+.4g} % "
+                         f"(distance {f['distance']:.3g})")
+    if n["found"] is None:
+        return "nearest invertible output: none found; " + "; ".join(parts)
+    if n["found"]["family"] is None:
+        return "the requested output is invertible"
+    return (f"nearest invertible output: {n['found']['family']} "
+            f"{n['key']} = {format_value(n['found']['value'])}; " + "; ".join(parts))
+
+
+def _nearest(plant: Plant, output, case, tol, grid_dt):
+    """A ``nearest`` case's inverse: the nearest invertible output's (the requested
+    output's when none was found) and the search's summary."""
+    from ..plant.nearest import nearest_invertible
+
+    res = nearest_invertible(plant, output, case.method, case.approach, tol=tol,
+                             grid_dt=grid_dt)
+    return (res.found if res.found is not None else res.requested), res.summary()
 
 
 def run_case(name: str, system=None, modes: int | None = None,
@@ -175,4 +217,6 @@ def format_table(rows: list[dict]) -> str:
     notes = [f"{r['case']}: {r['message']}" for r in rows if r.get("message")]
     notes += [f"{r['case']}: weights {', '.join(f'{w:.4g}' for w in r['weights'])}"
               for r in rows if r.get("weights")]
+    notes += [f"{r['case']}: {_nearest_note(r['nearest'])}" for r in rows
+              if r.get("nearest")]
     return "\n".join(out + ([""] + notes if notes else []))

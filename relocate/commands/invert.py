@@ -11,11 +11,12 @@ import numpy as np
 
 from ..inversion.stable import STABLE_TOL
 from ..outputs import read_output_file
+from ..plant.nearest import FAMILIES, MAX_MOVE, MOVE_STEP, NEAREST_RESOLUTION, SCAN_STEP
 from ..report import write_json
 from ..simulation.tree import PID_BANDWIDTH_HZ
 from ._args import positive_int
 
-__all__ = ["register", "run", "output_choice", "format_inversion"]
+__all__ = ["register", "run", "output_choice", "format_inversion", "format_nearest"]
 
 #: exit code for a computation that ran but failed (diverged, solver gave up)
 EXIT_FAILED = 1
@@ -66,6 +67,36 @@ def register(subparsers) -> None:
     p.add_argument("--json", type=Path, default=None, help="write the summary as JSON")
     p.add_argument("--plot", type=Path, default=None,
                    help="plot e_ip, e_op, e_abs over time (mm) into this image file")
+    g = p.add_argument_group(
+        "nearest invertible output",
+        "--nearest-invertible: when the requested output has no inverse by --method along "
+        "the whole path, search the stated families for the nearest output that has one "
+        "(relocate.plant.nearest): 'scale' (the elastic part Gamma or w times s in (0, 1], "
+        "a grid of step --scan-step, then bisection to --resolution) and 'entry' (one "
+        "non-zero entry moved by a relative m, |m| <= --max-move, grid --move-step, "
+        "bisection to --resolution). The found output is inverted (and with --simulate "
+        "verified) and written by --csv/--plot. --json adds the key 'nearest': "
+        "requested {value, status, message, verdict, lambda_reached, max_e_inverse_m}, "
+        "families {scale|entry: {found, line, value, scale, entry, move, distance "
+        "(relative Frobenius norm), bracket, verdict, max_e_inverse_m, trials, "
+        "exhausted}}, found (the nearest family's entry), trials (every inversion: line, "
+        "t, parameter, distance, status, message, lambda_reached, max_error_m, seconds), "
+        "options, seconds")
+    g.add_argument("--nearest-invertible", action="store_true",
+                   help="search the nearest invertible output (see above)")
+    g.add_argument("--resolution", type=float, default=NEAREST_RESOLUTION,
+                   help=f"bisection resolution in s or m (default {NEAREST_RESOLUTION:g})")
+    g.add_argument("--families", default=",".join(FAMILIES),
+                   help=f"comma-separated families to search (default {','.join(FAMILIES)})")
+    g.add_argument("--scan-step", type=float, default=SCAN_STEP,
+                   help=f"grid step of the scale s (default {SCAN_STEP:g})")
+    g.add_argument("--max-move", type=float, default=MAX_MOVE,
+                   help=f"largest relative move of one entry (default {MAX_MOVE:g})")
+    g.add_argument("--move-step", type=float, default=MOVE_STEP,
+                   help=f"grid step of the move m (default {MOVE_STEP:g})")
+    g.add_argument("--entries", default=None,
+                   help="comma-separated entries the entry family moves, 1-based (21 for "
+                   "Gamma_21, 3 for w_3; default every non-zero entry)")
     p.set_defaults(func=run)
 
 
@@ -155,12 +186,28 @@ def run(args) -> int:
     plant = make_plant(args.system, args.modes, args.reduction)
     output = output_choice(args.output)
     plant.check_inversion(output, args.method, args.approach, args.dt)
-    inv = plant.invert(output, args.method, args.approach, tol=args.tol, grid_dt=args.dt)
+    nearest = None
+    if args.nearest_invertible:
+        nearest = _nearest(args, plant, output)
+        print(format_nearest(nearest.summary()))
+        if nearest.found is None:
+            if args.json:
+                write_json(args.json, {"system": plant.name,
+                                       "nearest": nearest.summary()})
+            print("relocate: error: no invertible output found along the searched "
+                  "families (see the trials above)", file=sys.stderr)
+            return EXIT_FAILED
+        inv = nearest.found
+    else:
+        inv = plant.invert(output, args.method, args.approach, tol=args.tol,
+                           grid_dt=args.dt)
     sim = None
     if args.simulate and inv.ok:
         sim = plant.simulate(inv, feedback=not args.no_feedback,
                              bandwidth_hz=args.bandwidth)
     summary = {"system": plant.name, **plant.summary(inv, sim)}
+    if nearest is not None:
+        summary["nearest"] = nearest.summary()
     if args.simulate:  # a prediction says how trustworthy its model is
         summary["fidelity"] = plant.fidelity_note()
     print(format_inversion(summary))
@@ -191,3 +238,60 @@ def run(args) -> int:
         print(f"relocate: error: simulation failed: {sim.message}", file=sys.stderr)
         return EXIT_FAILED
     return 0
+
+
+def _nearest(args, plant, output):
+    """The search of --nearest-invertible with the command's options (ValueError for bad
+    ones)."""
+    from ..plant.nearest import nearest_invertible
+
+    families = tuple(f.strip() for f in args.families.split(",") if f.strip())
+    entries = (None if args.entries is None else
+               [e.strip() for e in args.entries.split(",") if e.strip()])
+
+    def progress(trial):
+        print(f"  {trial.line} {trial.parameter:.6g}: {trial.status} "
+              f"({trial.seconds:.1f} s)", file=sys.stderr, flush=True)
+
+    return nearest_invertible(plant, output, args.method, args.approach,
+                              families=families, resolution=args.resolution,
+                              scan_step=args.scan_step, max_move=args.max_move,
+                              move_step=args.move_step, entries=entries, tol=args.tol,
+                              grid_dt=args.dt, progress=progress)
+
+
+def _family_line(f: dict) -> str:
+    if not f["found"]:
+        more = " (stopped by the trial limit)" if f["exhausted"] else ""
+        return f"  {f['family']}: none found ({f['trials']} inversions){more}"
+    what = (f"s = {f['scale']:.6g} (not invertible at {f['bracket'][1]:.6g})"
+            if f["family"] == "scale" else
+            f"{f['line'].split()[0]} moved by {100 * f['move']:+.4g} % (not invertible at "
+            f"{100 * f['bracket'][1]:+.4g} %)")
+    return (f"  {f['family']}: {what}, distance {f['distance']:.4g}, inverse model max e "
+            f"{_mm(f['max_e_inverse_m'])}, {f['verdict']} ({f['trials']} inversions)")
+
+
+def format_nearest(n: dict) -> str:
+    """The text ``relocate invert --nearest-invertible`` prints for
+    relocate.plant.nearest.NearestResult.summary."""
+    from ..cases.runner import format_value
+
+    req = n["requested"]
+    if req["status"] == "ok":
+        return (f"requested output: invertible ({req['verdict']}, inverse model max e "
+                f"{_mm(req['max_e_inverse_m'])}); it is its own nearest invertible output")
+    lam = req.get("lambda_reached")
+    reach = f"; the continuation reached {100 * lam:.3g} % of the path" if lam else ""
+    lines = [f"requested output: no inverse ({req['status']}{reach}): {req['message']}",
+             f"nearest invertible output (families {', '.join(n['options']['families'])}, "
+             f"resolution {n['options']['resolution']:g}):"]
+    lines += [_family_line(f) for f in n["families"].values()]
+    found = n["found"]
+    if found is None:
+        lines.append("nearest: none found")
+    else:
+        lines.append(f"nearest: {found['family']} ({found['line']}), distance "
+                     f"{found['distance']:.4g}, {n['key']} = "
+                     f"{format_value(found['value'])}")
+    return "\n".join(lines)
