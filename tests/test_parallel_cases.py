@@ -115,12 +115,16 @@ def test_p1_rigid_output_millimetres_to_centimetres(p1):
     assert abs(s["max_e_abs_m"] - s["max_e_inverse_m"]) < 1e-5
 
 
-def test_p2_minimum_phase_and_better_than_p1(p1, p2):
+def test_p2_minimum_phase_and_at_least_five_times_better_than_p1(p1, p2):
+    """REFERENCE.md section 3: P1 >= 5 P2 must hold. The paper's factor of more than ten
+    belongs to its parameters; on this model the stability boundary of the zero dynamics
+    caps it at 6-8 (README, test_the_stability_boundary_of_the_uniform_weights), and 5
+    asks the case's small swarm to get most of the way to that boundary."""
     s = p2.summary
     assert s["status"] == "ok", s["message"]
     assert s["verdict"] == "minimum_phase" and s["margin"] < 0
     assert len(s["weights"]) == 6 and all(-1 <= w <= 1 for w in s["weights"])
-    assert s["max_e_abs_m"] < p1.summary["max_e_abs_m"]
+    assert 5 * s["max_e_abs_m"] <= p1.summary["max_e_abs_m"]
     # the optimizer's best f is the inverse model's max e of the same weights (Eq. (21))
     f = s["optimization"]["best_cost_m"]
     assert f == pytest.approx(s["max_e_inverse_m"], rel=1e-4)
@@ -137,6 +141,24 @@ def test_p2_minimum_phase_and_better_than_p1(p1, p2):
     "preset's 0.30 kg, 9.6x with 0.60 kg (examples/parallel_heavy_tip.yaml)."))
 def test_p2_ten_times_better_than_p1(p1, p2):
     assert p2.summary["max_e_abs_m"] * 10 <= p1.summary["max_e_abs_m"]
+
+
+def test_the_stability_boundary_of_the_uniform_weights(problem):
+    """The boundary that caps P1/P2 (README, P1-P4): with all six weights 0.70 the
+    output is minimum phase, with all 0.73 it is not, with the largest real parts the
+    README prints (the zero dynamics at the start configuration, secant frame)."""
+    import re
+
+    text = " ".join(README.read_text().split())
+    m = re.search(r"with all six weights ([\d.]+) the output is minimum phase \(largest Re "
+                  r"([-\d.]+) 1/s\).*?with all ([\d.]+) it is not \(([\d.]+) 1/s\)", text)
+    assert m, "the README's sentence on the boundary"
+    w_in, re_in, w_out, re_out = float(m[1]), m[2], float(m[3]), m[4]
+    inside = servo_zero_dynamics(problem.family.base, np.full(6, w_in))
+    outside = servo_zero_dynamics(problem.family.base, np.full(6, w_out))
+    assert inside.verdict == "minimum_phase" and outside.verdict == "non_minimum_phase"
+    assert_printed(inside.margin, re_in, what=f"largest Re at w = {w_in}")
+    assert_printed(outside.margin, re_out, what=f"largest Re at w = {w_out}")
 
 
 @pytest.mark.parametrize("name", ["P3", "P4"])
