@@ -15,10 +15,11 @@ from __future__ import annotations
 from ..systems import resolve
 from .base import INVERSE_DT, METHODS, Inverse, Plant
 from .loops import LoopPlant
+from .nearest import nearest_invertible
 from .tree import TreePlant
 
 __all__ = ["make_plant", "Plant", "Inverse", "TreePlant", "LoopPlant", "METHODS",
-           "INVERSE_DT"]
+           "INVERSE_DT", "nearest_invertible"]
 
 
 def make_plant(system="serial", modes: int | None = None,

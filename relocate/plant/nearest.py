@@ -16,16 +16,21 @@ machine with loops) and any inversion method:
     |m| <= ``max_move`` (a few per cent, as the paper did); distance |m X_ij| / ||X||_F.
 
 "Invertible" means what the plant's inversion says: ``Plant.invert(output, method)`` is
-``ok`` (for ``stable`` a bounded solution of the two-point BVP along the whole path; for
-``classical`` a forward integration that stays bounded). Nothing is inferred from the
-eigenvalues alone.
+``ok``. For ``stable`` that is a bounded solution of the two-point BVP along the whole
+path. For ``classical`` the output must also be minimum phase (paper Sec. 2.2: forward
+integration gives a bounded inverse only then). A forward integration of unstable
+internal dynamics can finish the horizon without diverging and still be useless: all six
+weights of the parallel machine at 0.715 (largest Re +8.6 1/s) integrate to the end with
+peak car forces of 750 N, a hundred times P1's. Such a trial is reported as
+``non_minimum_phase``.
 
-The search. Every family is walked on a grid of its parameter (``scan_step`` in s,
-``move_step`` in m), all grid points of all families in the order of their distance
-from the requested output, best first; once an invertible grid point is found, the
-interval between it and its family's previous grid point (not invertible) is bisected
-to ``resolution`` in the family's parameter, and only grid points nearer than the best
-found so far are tried after that. The result is the nearest invertible output on the
+The search. Each family is searched on its own, on a grid of its parameter
+(``scan_step`` in s, ``move_step`` in m), its grid points (of every entry and sign, for
+the entry family) in the order of their distance from the requested output, nearest
+first. Once an invertible grid point is found, the interval between it and the previous
+grid point of its line (not invertible) is bisected to ``resolution`` in the family's
+parameter, and only grid points nearer than the best found so far are tried after that.
+The answer is the nearest of the families' finds: the nearest invertible output on the
 grid of the stated families, refined to the resolution. It is the nearest in the sense of
 that search only: the bisection assumes that invertibility changes once inside the last
 grid interval (a window narrower than the grid step can be missed), and outputs off
@@ -104,6 +109,7 @@ class Trial:
 
     @property
     def ok(self) -> bool:
+        """Whether the inversion of this trial succeeded."""
         return self.status == "ok"
 
     def as_dict(self) -> dict:
@@ -206,7 +212,8 @@ def _lines(X: np.ndarray, key: str, families, scan_step: float, max_move: float,
         unknown = sorted(set(entries or ()) - seen)
         if unknown:
             raise ValueError(f"entries {unknown} are not non-zero entries of the output "
-                             f"({symbol}_ij, 1-based; non-zero: {sorted(seen)})")
+                             f"({symbol}_{'ij' if X.ndim == 2 else 'i'}, 1-based; non-zero: "
+                             f"{', '.join(sorted(seen))})")
         out["entry"] = lines
     return out
 
@@ -362,8 +369,16 @@ def nearest_invertible(plant: Plant, output, method: str = "stable",
                list(entries), "max_trials": int(max_trials)}
 
     def invert(value) -> Inverse:
-        return plant.invert({**desc, key: value.tolist()}, method, approach, tol=tol,
-                            grid_dt=grid_dt)
+        inv = plant.invert({**desc, key: value.tolist()}, method, approach, tol=tol,
+                           grid_dt=grid_dt)
+        zd = inv.zero_dynamics
+        if method == "classical" and inv.ok and zd.verdict != "minimum_phase":
+            inv.status = "non_minimum_phase"
+            inv.message = (f"the forward integration ran to the end, but the zero dynamics "
+                           f"are {zd.verdict} (largest Re {zd.margin:.4g} 1/s): the internal "
+                           "dynamics grow, and a classical inverse is bounded only for a "
+                           "minimum-phase output")
+        return inv
 
     requested = invert(X)
     trials: list[Trial] = []

@@ -1,0 +1,332 @@
+"""The nearest invertible output (relocate.plant.nearest; issue 14, part A): the search
+itself on synthetic lines and a stand-in plant whose invertibility is known, and the
+README's subsection "S2: the nearest invertible output" pinned on the paper's reduction
+(2 bare modes per arm).
+
+``PAPER_SYSTEM`` names the system with the paper's reduction: the preset ``serial`` until
+it becomes ``arm`` x 3, then ``serial-paper`` (``RELOCATE_PAPER_SYSTEM`` overrides it);
+the fixture checks that it really is 2 bare modes, so pointing it elsewhere fails loudly.
+
+Tolerances. The search is deterministic (same inversions, same bits); what the README
+prints of it is checked where it can fail independently of the search's path: the found
+output is invertible and the bracket's other end, one resolution away, is not (two
+inversions each). Its distance and error are compared at their printed digits: the
+inverse model's max e moves by 0.03 mm per 1e-3 of s and by 0.02 mm per 1e-3 of the move
+of Gamma_11 (measured, 2026-12-15), so a found point one resolution off would show in the
+printed digits, and the printed digits of the bracket are those of the resolution.
+"""
+
+from __future__ import annotations
+
+import os
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from readme_tables import assert_printed, numbers, table_after
+
+from relocate.cli import main
+from relocate.plant import make_plant
+from relocate.plant.nearest import Line, nearest_invertible, search_lines
+
+PAPER_SYSTEM = os.environ.get("RELOCATE_PAPER_SYSTEM", "serial")
+SECTION = "#### S2: the nearest invertible output"
+
+
+# ------------------------------------------------------------ the search on known lines
+def _known(thresholds):
+    """``invertible(line, t)``: True for t >= thresholds[line.name]; records the calls."""
+    calls = []
+
+    def invertible(line, t):
+        calls.append((line.name, t))
+        return t >= thresholds[line.name], t
+
+    return invertible, calls
+
+
+def _line(name, per_t, step=0.01, t_max=0.05):
+    return Line("entry", name, np.zeros(1), step, t_max, per_t)
+
+
+def test_search_finds_the_nearest_threshold_to_the_resolution():
+    lines = [_line("a", 1.0), _line("b", 0.1, t_max=0.5), _line("c", 0.5)]
+    invertible, calls = _known({"a": 0.0137, "b": 0.3141, "c": 1.0})
+    best, n, exhausted = search_lines(lines, invertible, resolution=1e-3)
+    line, t, t_fail, payload = best
+    # a's 0.0137 is distance 0.0137; b's 0.3141 x 0.1 = 0.03141: a is the nearest
+    assert line.name == "a" and not exhausted and n == len(calls)
+    assert t_fail < 0.0137 <= t and t - t_fail <= 1e-3 and payload == t
+    # best first: the other lines are walked up to the distance of a's first invertible
+    # grid point (0.02), and after its bisection no further
+    per_t = {"a": 1.0, "b": 0.1, "c": 0.5}
+    assert max(tt * per_t[ln] for ln, tt in calls) <= 0.02 + 1e-12
+    assert ("b", 0.19) in calls and ("b", 0.2) not in calls and ("c", 0.04) not in calls
+
+
+def test_search_misses_a_window_narrower_than_the_grid_and_stops_at_the_limit():
+    """The stated limitation: the grid is walked, a window between two grid points is
+    not seen; and max_trials ends the search with ``exhausted``."""
+    line = _line("w", 1.0)
+
+    def window(ln, t):
+        return 0.0212 <= t <= 0.0288, t
+
+    best, n, exhausted = search_lines([line], window, resolution=1e-3)
+    assert best is None and n == 5 and not exhausted
+    invertible, _ = _known({"w": 0.045})
+    best, n, exhausted = search_lines([line], invertible, max_trials=3)
+    assert best is None and n == 3 and exhausted
+    with pytest.raises(ValueError, match="resolution"):
+        search_lines([line], invertible, resolution=0.0)
+
+
+class _StandIn:
+    """A plant whose output {"gamma": G} is invertible when G[0, 0] <= 0.95 G0[0, 0] or
+    G[1, 1] >= 1.02 G0[1, 1] (stable: a stalled continuation otherwise)."""
+
+    G0 = np.array([[20.0, 0.0], [5.0, 50.0]])
+
+    def __init__(self):
+        self.calls = 0
+
+    def output(self, choice):
+        if choice == "geometric":
+            choice = {"gamma": self.G0}
+        return {"gamma": np.asarray(choice["gamma"], float).tolist()}, "gamma", None
+
+    def invert(self, desc, method, approach, tol=None, grid_dt=None):
+        self.calls += 1
+        G = np.asarray(desc["gamma"])
+        ok = G[0, 0] <= 0.95 * self.G0[0, 0] + 1e-12 or G[1, 1] >= 1.02 * self.G0[1, 1] - 1e-12
+        return SimpleNamespace(ok=ok, status="ok" if ok else "singular_decoupling",
+                               message="" if ok else "stalled", info={"lambda_reached":
+                               1.0 if ok else 0.5}, max_error=1e-3 if ok else np.inf,
+                               zero_dynamics=SimpleNamespace(verdict="non_minimum_phase"))
+
+
+def test_nearest_invertible_reports_each_family_and_the_nearest():
+    plant = _StandIn()
+    res = nearest_invertible(plant, "geometric", resolution=1e-3)
+    s = res.summary()
+    assert s["requested"]["status"] == "singular_decoupling"
+    assert s["requested"]["lambda_reached"] == 0.5
+    scale, entry = s["families"]["scale"], s["families"]["entry"]
+    norm = np.linalg.norm(_StandIn.G0)
+    # the scale s: G[0, 0] <= 0.95 G0[0, 0] <=> s <= 0.95 (G[1, 1] falls with s)
+    assert 0.95 - 1e-3 <= scale["scale"] <= 0.95 and scale["bracket"][1] > 0.95
+    assert scale["distance"] == pytest.approx(1 - scale["scale"])
+    # single entries: Gamma_11 -5 % (distance 1/norm) or Gamma_22 +2 % (1/norm): a tie
+    # broken by the order of the lines; both are at 1 / ||G0||
+    assert entry["distance"] == pytest.approx(1.0 / norm, abs=1e-3 * 50 / norm)
+    assert entry["line"] in ("Gamma_11 -", "Gamma_22 +")
+    assert s["found"] == entry and s["found"]["distance"] < scale["distance"]
+    np.testing.assert_allclose(np.asarray(s["found"]["value"]) - _StandIn.G0,
+                               res.value(res.best) - _StandIn.G0)
+    assert plant.calls == 1 + len(s["trials"]) == 1 + scale["trials"] + entry["trials"]
+    # an invertible request is its own answer, without a search
+    plant = _StandIn()
+    res = nearest_invertible(plant, {"gamma": 0.9 * _StandIn.G0})
+    assert res.found is res.requested and plant.calls == 1
+    assert res.summary()["found"]["distance"] == 0.0
+    # bad options are one-line ValueErrors
+    for kw, text in (({"families": ("shear",)}, "families"), ({"resolution": -1}, "resolution"),
+                     ({"entries": ["12"]}, "not non-zero entries"),
+                     ({"max_move": 0.005}, "move_step <= max_move")):
+        with pytest.raises(ValueError, match=text):
+            nearest_invertible(_StandIn(), "geometric", **kw)
+    with pytest.raises(ValueError, match="rigid output"):
+        nearest_invertible(_StandIn(), {"gamma": np.zeros((2, 2))})
+
+
+# ------------------------------------------------------------ the README, paper's reduction
+@pytest.fixture(scope="module")
+def paper():
+    plant = make_plant(PAPER_SYSTEM)
+    assert (plant.spec.reduction, plant.spec.modes) == ("bare", 2), (
+        f"{PAPER_SYSTEM!r} is not the paper's reduction (2 bare modes per arm): set "
+        "RELOCATE_PAPER_SYSTEM")
+    return plant
+
+
+def _plant(reduction: str, paper_plant):
+    if reduction.startswith("bare 2"):
+        return paper_plant
+    assert reduction == "arm 3", reduction
+    return make_plant(PAPER_SYSTEM, modes=3, reduction="arm")
+
+
+def _rows():
+    return {(r["reduction"], r["family"]): r for r in table_after(SECTION)}
+
+
+def _gamma_of(plant, row):
+    """The output a README row names: scale s x geometric, or one entry moved by m; and
+    the other end of its bracket."""
+    G = plant.gamma("geometric")
+    found, fail = numbers(row["found"]), numbers(row["not invertible at"])
+    if row["family"] == "scale":
+        return G * float(found[0]), G * float(fail[0])
+    i, j = (int(c) - 1 for c in found[0])
+    moved = []
+    for text in (found[1], fail[0]):
+        X = G.copy()
+        X[i, j] *= 1 + float(text) / 100
+        moved.append(X)
+    return moved
+
+
+@pytest.mark.parametrize("reduction, family", [
+    ("bare 2 (paper)", "scale"), ("bare 2 (paper)", "entry"),
+    pytest.param("arm 3", "scale", marks=pytest.mark.slow),
+    pytest.param("arm 3", "entry", marks=pytest.mark.slow)])
+def test_readme_brackets_of_the_nearest_invertible_output(paper, reduction, family):
+    """Each row: the found output is invertible along the whole path, with the printed
+    distance, inverse-model error and verification-simulation error (joint PID); the
+    printed other end of the bracket (one resolution nearer) is not invertible. (The
+    arm-3 rows' failing ends take 30 s each, hence slow; their trial counts come from the
+    README's 14.5-min run of the whole search, which no test repeats.)"""
+    plant = _plant(reduction, paper)
+    row = _rows()[(reduction, family)]
+    G_found, G_fail = _gamma_of(plant, row)
+    G = plant.gamma("geometric")
+    found = plant.invert({"gamma": G_found}, "stable")
+    assert found.ok, found.message
+    assert_printed(np.linalg.norm(G_found - G) / np.linalg.norm(G), row["distance"],
+                   what=f"{family} distance")
+    assert_printed(found.max_error, numbers(row["inverse model max e"])[0], scale=1e3,
+                   what=f"{family} max e (mm)")
+    sim = plant.simulate(found)
+    assert sim.ok, sim.message
+    assert_printed(sim.max_e_abs, numbers(row["simulation max e_abs"])[0], scale=1e3,
+                   what=f"{family} simulation (mm)")
+    fail = plant.invert({"gamma": G_fail}, "stable")
+    assert fail.status == "singular_decoupling", (fail.status, fail.message)
+
+
+def test_readme_scale_family_search(paper):
+    """The scale family's search (7 inversions) ends where the README says."""
+    res = nearest_invertible(paper, "geometric", families=("scale",))
+    f = res.summary()["families"]["scale"]
+    row = _rows()[("bare 2 (paper)", "scale")]
+    assert f["found"]
+    assert_printed(f["scale"], numbers(row["found"])[0], what="s*")
+    assert_printed(f["bracket"][1], numbers(row["not invertible at"])[0], what="s fail")
+    assert f["bracket"][1] - f["scale"] <= 1e-3
+    assert f["trials"] == int(row["inversions"])
+
+
+@pytest.mark.slow
+def test_readme_entry_family_search_and_s2_star(paper):
+    """The whole search of case S2* (both families, about 30 inversions, 1-2 min): the
+    nearest is the README's, and its verification simulation's error is printed; S2* is
+    below S3's printed error (the paper's ordering S2 < S3, README)."""
+    from relocate.cases import solve_case
+
+    run = solve_case("S2*", paper)
+    s = run.summary
+    assert s["status"] == "ok", s["message"]
+    n = s["nearest"]
+    rows = _rows()
+    for fam in ("scale", "entry"):
+        f, row = n["families"][fam], rows[("bare 2 (paper)", fam)]
+        assert f["found"] and f["trials"] == int(row["inversions"]), fam
+        assert_printed(f["distance"], row["distance"], what=f"{fam} distance")
+    row = rows[("bare 2 (paper)", "entry")]
+    assert n["found"]["family"] == "entry" and n["found"]["line"].startswith(
+        "Gamma_" + numbers(row["found"])[0].lstrip("_"))
+    assert_printed(s["max_e_abs_m"], numbers(row["simulation max e_abs"])[0], scale=1e3,
+                   what="S2* simulation (mm)")
+    s3 = next(r for r in table_after("### Serial manipulator: cases S1-S3") if r["case"] == "S3")
+    assert s["max_e_abs_m"] * 1e3 < float(numbers(s3["max e_abs (simulation)"])[0])
+
+
+def test_readme_paper_variation_stalls_where_the_readme_says(paper):
+    """The paper's own variation (Gamma_21 13.500 -> 13.375, Gamma_22 88.897 -> 92.5,
+    as relative moves of this model's geometric Gamma) has no bounded inverse either: the
+    continuation stalls at the printed share of the path."""
+    import re
+
+    from readme_tables import README
+
+    text = " ".join(README.read_text().split())
+    head = text.index(SECTION)
+    m = re.search(r"paper's own variation[^.]*?stalls at ([\d.]+) % of the path", text[head:])
+    assert m, "the README's sentence on the paper's variation"
+    G = paper.gamma("geometric")
+    G[1, 0] *= 13.375 / 13.500
+    G[1, 1] *= 92.5 / 88.897
+    inv = paper.invert({"gamma": G}, "stable")
+    assert inv.status == "singular_decoupling"
+    assert_printed(100 * inv.info["lambda_reached"], m.group(1), what="stall (%)")
+
+
+# ------------------------------------------------------------ the command
+def test_cli_nearest_invertible_bad_input_is_one_line(capsys):
+    for argv, text in (
+            (["--families", "shear"], "families"),
+            (["--resolution", "0"], "resolution"),
+            (["--entries", "13"], "not non-zero entries")):
+        rc = main(["invert", "serial", "--output", "geometric", "--method", "stable",
+                   "--nearest-invertible", *argv])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and "Traceback" not in err and len(err.splitlines()) == 1, err
+        assert err.startswith("relocate: error:") and text in err, err
+
+
+def test_cli_nearest_invertible_json(tmp_path, capsys):
+    """An invertible request (0.97 x geometric) is its own nearest: one inversion, the
+    JSON's ``nearest`` says so."""
+    import json
+
+    from relocate.outputs import geometric_gamma
+
+    plant = make_plant("serial")
+    f = tmp_path / "g.json"
+    f.write_text(json.dumps({"gamma": (0.97 * geometric_gamma(plant.system)).tolist()}))
+    out = tmp_path / "n.json"
+    rc = main(["invert", "serial", "--output", str(f), "--method", "stable",
+               "--nearest-invertible", "--json", str(out)])
+    printed = capsys.readouterr().out
+    assert rc == 0 and "its own nearest invertible output" in printed
+    n = json.loads(out.read_text())["nearest"]
+    assert n["found"]["distance"] == 0.0 and n["trials"] == []
+    assert n["requested"]["status"] == "ok"
+
+
+# ------------------------------------------------------------ the parallel machine
+@pytest.fixture(scope="module")
+def parallel():
+    return make_plant("parallel")
+
+
+def test_parallel_weights_lines_and_an_invertible_request(parallel):
+    """The same search on the weights of Eq. (57): the entry family's lines are named
+    w_i, and the exact output w = 1 (P4, stable) is its own nearest invertible output
+    after one inversion."""
+    res = nearest_invertible(parallel, "exact", "stable", families=("scale",))
+    assert res.key == "weights" and res.requested.ok and res.found is res.requested
+    assert res.trials == [] and res.summary()["found"]["distance"] == 0.0
+    with pytest.raises(ValueError, match=r"not non-zero entries .*w_i, 1-based; non-zero: 1, 2"):
+        nearest_invertible(parallel, "exact", "stable", entries=["7"])
+
+
+@pytest.mark.slow
+def test_readme_parallel_weights_scaled_until_invertible(parallel):
+    """README: all six weights 0.73 have no bounded forward (classical) inversion; the
+    printed scale s of the search is invertible and minimum phase, the printed other end
+    of its bracket diverges (each classical inversion of the loop 10-80 s)."""
+    import re
+
+    from readme_tables import README
+
+    text = " ".join(README.read_text().split())
+    m = re.search(r"--families scale --scan-step 0\.01 --simulate` finds s = ([\d.]+) "
+                  r"\(w = ([\d.]+)[^)]*\), not invertible at s = ([\d.]+)", text)
+    assert m, "the README's sentence on the parallel machine"
+    s, w, s_fail = float(m[1]), m[2], float(m[3])
+    assert_printed(0.73 * s, w, what="w*")
+    ok = parallel.invert({"weights": [0.73 * s] * 6}, "classical")
+    assert ok.ok and ok.zero_dynamics.verdict == "minimum_phase", ok.message
+    fail = parallel.invert({"weights": [0.73 * s_fail] * 6}, "classical")
+    assert fail.status == "diverged", (fail.status, fail.message)
