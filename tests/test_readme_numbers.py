@@ -50,8 +50,9 @@ def readme_text():
 
 @pytest.fixture(scope="module")
 def serial_cases():
-    """``relocate cases serial`` (S1, S2, S2-0.97, S3 with its 100 x 50 swarm, seed 1)."""
-    return {name: run_case(name) for name in ("S1", "S2", "S2-0.97", "S3")}
+    """``relocate cases serial`` (S1, S2, S2* with its search, S2-0.97, S3 with its
+    100 x 50 swarm, seed 1)."""
+    return {name: run_case(name) for name in ("S1", "S2", "S2*", "S2-0.97", "S3")}
 
 
 # ------------------------------------------------------------------ Eq. (22)
@@ -100,8 +101,8 @@ def test_fidelity_table(fidelity_rows):
 # ------------------------------------------------------------------ cases S1-S3
 def test_serial_case_table(serial_cases):
     printed = {row["case"]: row for row in table_after("### Serial manipulator: cases S1-S3")}
-    assert list(printed) == ["S1", "S2", "S2-0.97", "S3"] == [c for c in CASES if
-                                                              c in printed]
+    assert list(printed) == ["S1", "S2", "S2*", "S2-0.97", "S3"] == [c for c in CASES if
+                                                                     c in printed]
     for name, row in printed.items():
         r = serial_cases[name]
         assert r["verdict"] == VERDICT[row["verdict"]], name
@@ -112,6 +113,12 @@ def test_serial_case_table(serial_cases):
             assert r["max_e_abs_m"] is None and row["peak T1, T2 (N m)"] == "-"
             continue
         assert r["status"] == "ok", (name, r["message"])
+        if name == "S2*":  # the found output, as the output cell names it
+            found = r["nearest"]["found"]
+            entry, move, dist = numbers(row["output"])
+            assert found["entry"] == [int(c) for c in entry]
+            assert_printed(100 * found["move"], move, what="S2* move (%)")
+            assert_printed(found["distance"], dist, what="S2* distance")
         assert cell.endswith(" mm")
         assert_printed(r["max_e_abs_m"], numbers(cell)[0], scale=1e3, what=f"{name} e_abs")
         for v, text in zip(r["peak_input"], numbers(row["peak T1, T2 (N m)"]), strict=True):

@@ -23,7 +23,8 @@ def register(subparsers) -> None:
         "cases", help="table of the reference cases S1, S2, ... on a system",
         description="Run the registered reference cases of the system's machine type "
         "(serial: S1 Gamma = 0, classical inversion; S2 geometric Gamma, stable inversion; "
-        "S2-0.97; S3 Gamma from the swarm. Parallel: P1-P4) and print verdict, max e_abs "
+        "S2* the nearest invertible output to it, found by the program; S2-0.97; S3 Gamma "
+        "from the swarm. Parallel: P1-P4) and print verdict, max e_abs "
         "of the verification simulation, peak inputs, run time.")
     p.add_argument("system", metavar="SYSTEM", nargs="?", default="serial",
                    help="a preset name (default serial) or a .json/.yaml spec file")
