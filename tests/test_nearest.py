@@ -315,18 +315,36 @@ def test_parallel_weights_lines_and_an_invertible_request(parallel):
 def test_readme_parallel_weights_scaled_until_invertible(parallel):
     """README: all six weights 0.73 have no bounded forward (classical) inversion; the
     printed scale s of the search is invertible and minimum phase, the printed other end
-    of its bracket diverges (each classical inversion of the loop 10-80 s)."""
+    of its bracket is not minimum phase; and the unstable output whose forward
+    integration finishes (each classical inversion of the loop 10-80 s)."""
     import re
 
     from readme_tables import README
 
     text = " ".join(README.read_text().split())
     m = re.search(r"--families scale --scan-step 0\.01 --simulate` finds s = ([\d.]+) "
-                  r"\(w = ([\d.]+)[^)]*\), not invertible at s = ([\d.]+)", text)
+                  r"\(w = ([\d.]+), minimum phase, largest Re ([-\d.]+) 1/s\), not "
+                  r"invertible at s = ([\d.]+) .*? its inverse model's error is ([\d.]+) mm",
+                  text)
     assert m, "the README's sentence on the parallel machine"
-    s, w, s_fail = float(m[1]), m[2], float(m[3])
+    s, w, s_fail = float(m[1]), m[2], float(m[4])
     assert_printed(0.73 * s, w, what="w*")
     ok = parallel.invert({"weights": [0.73 * s] * 6}, "classical")
     assert ok.ok and ok.zero_dynamics.verdict == "minimum_phase", ok.message
+    assert_printed(ok.zero_dynamics.margin, m[3], what="largest Re at w*")
+    assert_printed(ok.max_error, m[5], scale=1e3, what="w* error (mm)")
+    # the other end: not minimum phase (its forward integration may still finish)
     fail = parallel.invert({"weights": [0.73 * s_fail] * 6}, "classical")
-    assert fail.status == "diverged", (fail.status, fail.message)
+    assert fail.zero_dynamics.verdict == "non_minimum_phase"
+    # why the minimum-phase condition: an unstable output whose integration finishes
+    m = re.search(r"stopped at s = ([\d.]+) \(w = ([\d.]+)\)\. That output is not minimum "
+                  r"phase \(largest Re \+([\d.]+) 1/s\), yet its forward integration runs "
+                  r"to the end of the horizon, with ([\d.]+) mm and car forces up to "
+                  r"([\d.]+) N", text)
+    assert m, "the README's sentence on the unstable output"
+    raw = parallel.invert({"weights": [0.73 * float(m[1])] * 6}, "classical")
+    assert raw.ok and raw.zero_dynamics.verdict == "non_minimum_phase"
+    assert_printed(0.73 * float(m[1]), m[2], what="w")
+    assert_printed(raw.zero_dynamics.margin, m[3], what="largest Re")
+    assert_printed(raw.max_error, m[4], scale=1e3, what="error (mm)")
+    assert_printed(max(raw.peak_input), m[5], what="peak force (N)")
