@@ -139,8 +139,12 @@ def solve_case(name: str, plant: Plant | None = None, *, simulate: bool = True,
 
 def format_value(value) -> str:
     """Gamma or the weights on one line, 4 significant digits."""
-    return np.array2string(np.asarray(value, float), precision=4, separator=", ",
-                           max_line_width=10_000)
+    a = np.asarray(value, float)
+
+    def row(r):
+        return "[" + ", ".join(f"{v:.4g}" for v in r) + "]"
+
+    return row(a) if a.ndim == 1 else "[" + ", ".join(row(r) for r in a) + "]"
 
 
 def _nearest_note(n: dict) -> str:
@@ -152,7 +156,7 @@ def _nearest_note(n: dict) -> str:
         elif f["family"] == "scale":
             parts.append(f"scale s = {f['scale']:.6g} (distance {f['distance']:.3g})")
         else:
-            parts.append(f"{f['line'].split()[0]} moved by {100 * f['move']:+.4g} % "
+            parts.append(f"{f['line'].split()[0]} moved by {100 * f['move']:+.6g} % "
                          f"(distance {f['distance']:.3g})")
     if n["found"] is None:
         return "nearest invertible output: none found; " + "; ".join(parts)

@@ -266,8 +266,8 @@ def _family_line(f: dict) -> str:
         return f"  {f['family']}: none found ({f['trials']} inversions){more}"
     what = (f"s = {f['scale']:.6g} (not invertible at {f['bracket'][1]:.6g})"
             if f["family"] == "scale" else
-            f"{f['line'].split()[0]} moved by {100 * f['move']:+.4g} % (not invertible at "
-            f"{100 * f['bracket'][1]:+.4g} %)")
+            f"{f['line'].split()[0]} moved by {100 * f['move']:+.6g} % (not invertible at "
+            f"{100 * f['bracket'][1]:+.6g} %)")
     return (f"  {f['family']}: {what}, distance {f['distance']:.4g}, inverse model max e "
             f"{_mm(f['max_e_inverse_m'])}, {f['verdict']} ({f['trials']} inversions)")
 
