@@ -241,6 +241,31 @@ def test_readme_entry_family_search_and_s2_star(paper):
     assert s["max_e_abs_m"] * 1e3 < float(numbers(s3["max e_abs (simulation)"])[0])
 
 
+@pytest.mark.slow
+def test_readme_no_single_move_of_the_other_entries_solves(paper):
+    """README: the entry family restricted to Gamma_12, 21, 22, 23, 24 (the 1 % grid up
+    to +/-5 %, 50 inversions, about 3 min) finds nothing; every trial stalls, within the
+    printed range of the path."""
+    import re
+
+    from readme_tables import README
+
+    text = " ".join(README.read_text().split())
+    m = re.search(r"--entries 12,21,22,23,24`: the 1 % grid up to \+/-5 %, (\d+) inversions,"
+                  r" .*? all stall, at ([\d.]+) to ([\d.]+) % of the path", text)
+    assert m, "the README's sentence on the other entries"
+    res = nearest_invertible(paper, "geometric", families=("entry",),
+                             entries=["12", "21", "22", "23", "24"])
+    s = res.summary()
+    f = s["families"]["entry"]
+    assert res.found is None and not f["found"] and not f["exhausted"]
+    assert f["trials"] == len(s["trials"]) == int(m[1])
+    assert {t["status"] for t in s["trials"]} == {"singular_decoupling"}
+    lams = [100 * t["lambda_reached"] for t in s["trials"]]
+    assert_printed(min(lams), m[2], what="smallest stall (%)")
+    assert_printed(max(lams), m[3], what="largest stall (%)")
+
+
 def test_readme_paper_variation_stalls_where_the_readme_says(paper):
     """The paper's own variation (Gamma_21 13.500 -> 13.375, Gamma_22 88.897 -> 92.5,
     as relative moves of this model's geometric Gamma) has no bounded inverse either: the
