@@ -56,20 +56,52 @@ SERIAL_CASES = ("S1", "S2", "S2-0.97", "S3")
 
 @pytest.fixture(scope="module")
 def serial_cases():
-    """``relocate cases serial`` (S1, S2, S2-0.97, S3 with its 100 x 50 swarm, seed 1) on
-    the default model."""
-    return {name: run_case(name, "serial") for name in SERIAL_CASES}
+    """``relocate cases serial`` on the default model: S1, S2, S2-0.97, S3 with its 100 x 50
+    swarm, seed 1, and S2* from the bracket its search ended with (the search itself,
+    14.5 min on this model, is not rerun: tests/test_nearest.py runs it on the paper's
+    model and checks this model's bracket)."""
+    cases = {name: run_case(name, "serial") for name in SERIAL_CASES}
+    cases["S2*"] = _s2_star_from_its_bracket("serial")
+    return cases
 
 
 @pytest.fixture(scope="module")
 def paper_cases():
-    """``relocate cases serial-paper``: the same cases on the paper's model."""
-    return {name: run_case(name, "serial-paper") for name in SERIAL_CASES}
+    """``relocate cases serial-paper``: the same cases on the paper's model, S2* with its
+    search."""
+    return {name: run_case(name, "serial-paper") for name in (*SERIAL_CASES, "S2*")}
 
 
 @pytest.fixture(scope="module")
 def cases_of(serial_cases, paper_cases):
     return {"serial": serial_cases, "serial-paper": paper_cases}
+
+
+def _s2_star_from_its_bracket(system: str) -> dict:
+    """Case S2*'s summary on ``system`` from the README's nearest-invertible table: the
+    found entry move (printed to its bisection digits) inverted and simulated as the
+    case does, and the other end of the bracket not invertible."""
+    from relocate.plant import make_plant
+
+    row = next(r for r in table_after("#### S2: the nearest invertible output")
+               if r["reduction"] == "arm 3" and r["family"] == "entry")
+    entry, move = numbers(row["found"])
+    other = numbers(row["not invertible at"])[-1]
+    plant = make_plant(system)
+    G0 = geometric_gamma(plant.system)
+    i, j = int(entry[0]) - 1, int(entry[1]) - 1
+    gammas = []
+    for m in (float(move), float(other)):
+        G = G0.copy()
+        G[i, j] *= 1 + m / 100
+        gammas.append(G)
+    inv = plant.invert({"gamma": gammas[0].tolist()}, "stable")
+    summary = {"case": "S2*", **plant.summary(inv, plant.simulate(inv) if inv.ok else None)}
+    assert not plant.invert({"gamma": gammas[1].tolist()}, "stable").ok
+    summary["nearest"] = {"found": {
+        "entry": [i + 1, j + 1], "move": float(move) / 100,
+        "distance": float(np.linalg.norm(gammas[0] - G0) / np.linalg.norm(G0))}}
+    return summary
 
 
 # ------------------------------------------------------------------ Eq. (22)
@@ -136,8 +168,8 @@ CASE_TABLES = {"serial": "### Serial manipulator: cases S1-S3",
 @pytest.mark.parametrize("system", list(CASE_TABLES))
 def test_serial_case_table(cases_of, system):
     printed = {row["case"]: row for row in table_after(CASE_TABLES[system])}
-    assert list(printed) == ["S1", "S2", "S2-0.97", "S3"] == [c for c in CASES if
-                                                              c in printed]
+    assert list(printed) == ["S1", "S2", "S2*", "S2-0.97", "S3"] == [c for c in CASES if
+                                                                     c in printed]
     for name, row in printed.items():
         r = cases_of[system][name]
         assert r["verdict"] == VERDICT[row["verdict"]], name
@@ -148,6 +180,12 @@ def test_serial_case_table(cases_of, system):
             assert r["max_e_abs_m"] is None and row["peak T1, T2 (N m)"] == "-"
             continue
         assert r["status"] == "ok", (name, r["message"])
+        if name == "S2*":  # the found output, as the output cell names it
+            found = r["nearest"]["found"]
+            entry, move, dist = numbers(row["output"])
+            assert found["entry"] == [int(c) for c in entry]
+            assert_printed(100 * found["move"], move, what="S2* move (%)")
+            assert_printed(found["distance"], dist, what="S2* distance")
         assert cell.endswith(" mm")
         assert_printed(r["max_e_abs_m"], numbers(cell)[0], scale=1e3, what=f"{name} e_abs")
         for v, text in zip(r["peak_input"], numbers(row["peak T1, T2 (N m)"]), strict=True):
