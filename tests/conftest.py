@@ -39,6 +39,16 @@ def serial_spec():
 
 
 @pytest.fixture(scope="session")
+def s2_star_paper():
+    """Case S2* with its whole search on the paper's model (``serial-paper``, 1-2 min): a
+    CaseRun shared by the README's case table and the nearest-invertible tests."""
+    from relocate.cases import solve_case
+    from relocate.plant import make_plant
+
+    return solve_case("S2*", make_plant("serial-paper"))
+
+
+@pytest.fixture(scope="session")
 def serial(serial_spec):
     """The built serial flexible multibody system (f = 6)."""
     return serial_spec.build()

@@ -217,14 +217,11 @@ def test_readme_scale_family_search(paper):
 
 
 @pytest.mark.slow
-def test_readme_entry_family_search_and_s2_star(paper):
+def test_readme_entry_family_search_and_s2_star(s2_star_paper):
     """The whole search of case S2* (both families, about 30 inversions, 1-2 min): the
     nearest is the README's, and its verification simulation's error is printed; S2* is
     below S3's printed error (the paper's ordering S2 < S3, README)."""
-    from relocate.cases import solve_case
-
-    run = solve_case("S2*", paper)
-    s = run.summary
+    s = s2_star_paper.summary
     assert s["status"] == "ok", s["message"]
     n = s["nearest"]
     rows = _rows()
@@ -237,7 +234,8 @@ def test_readme_entry_family_search_and_s2_star(paper):
         "Gamma_" + numbers(row["found"])[0].lstrip("_"))
     assert_printed(s["max_e_abs_m"], numbers(row["simulation max e_abs"])[0], scale=1e3,
                    what="S2* simulation (mm)")
-    s3 = next(r for r in table_after("### Serial manipulator: cases S1-S3") if r["case"] == "S3")
+    s3 = next(r for r in table_after("On the paper's model (`relocate cases")
+              if r["case"] == "S3")
     assert s["max_e_abs_m"] * 1e3 < float(numbers(s3["max e_abs (simulation)"])[0])
 
 
@@ -292,7 +290,8 @@ def test_cli_nearest_invertible_bad_input_is_one_line(capsys):
             (["--families", "shear"], "families"),
             (["--resolution", "0"], "resolution"),
             (["--entries", "13"], "not non-zero entries")):
-        rc = main(["invert", "serial", "--output", "geometric", "--method", "stable",
+        # on the paper's model Gamma_13 is zero (2 shape functions per arm)
+        rc = main(["invert", PAPER_SYSTEM, "--output", "geometric", "--method", "stable",
                    "--nearest-invertible", *argv])
         err = capsys.readouterr().err.strip()
         assert rc == 2 and "Traceback" not in err and len(err.splitlines()) == 1, err

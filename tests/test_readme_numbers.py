@@ -66,10 +66,11 @@ def serial_cases():
 
 
 @pytest.fixture(scope="module")
-def paper_cases():
+def paper_cases(s2_star_paper):
     """``relocate cases serial-paper``: the same cases on the paper's model, S2* with its
-    search."""
-    return {name: run_case(name, "serial-paper") for name in (*SERIAL_CASES, "S2*")}
+    search (conftest)."""
+    return {**{name: run_case(name, "serial-paper") for name in SERIAL_CASES},
+            "S2*": s2_star_paper.summary}
 
 
 @pytest.fixture(scope="module")
