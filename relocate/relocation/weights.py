@@ -12,25 +12,30 @@ trajectory; any Re >= 0 gives DEFAULT_COST with reason ``unstable_zero_dynamics`
 
 Step 2 (Eq. (20), (21)): classical inversion, i.e. forward integration of the
 differential part of the index-1 form Eq. (54) (the internal states x = [q_e, qd_e],
-driven coordinates s1, s2, alpha, beta solved from xi(q, t) = 0 at every evaluation) from
-rest at t0 to the horizon, for *all* step-1-feasible candidates together by
-relocate.integrate.integrate_batch (Dormand-Prince 5(4), per-candidate step control, one
-right-hand-side call per stage for the whole batch; each row of the batch carries its own
-weight vector). f(w) = max_t e(t) on the GRID_DT (1 ms) grid, with e(t) = |r_d(t) -
-r_ef(q)| and r_ef the end-effector of the full deformed kinematics of the inverse model's
-q (tree.point), r_d the desired path. Before t0 the output is at rest and x = 0 stays
-put, so e = 0 there.
+driven coordinates s1, s2, alpha, beta solved from xi(q, t) = 0 at every evaluation)
+from rest at t0 to the horizon by Dormand-Prince 5(4) with per-candidate step control.
+The default engine (``compiled``, relocate.inversion.servo_compiled) integrates one
+candidate after another in one numba loop, the right-hand side (Newton on the servo- and
+loop constraints, the projected dynamics Eq. (50)) in relocate.inversion.servo_kernels;
+the reference (``batched``) integrates all step-1-feasible candidates together by
+relocate.integrate.integrate_batch over ServoConstraintInversion (one array-code call
+per stage for the whole batch, each row with its own weight vector). Both take the same
+steps; f agrees to rounding (tests/test_weights_compiled.py). ``nfev`` counts the
+compiled engine's per-candidate calls and the reference's batched calls. f(w) = max_t
+e(t) on the GRID_DT (1 ms) grid, with e(t) = |r_d(t) - r_ef(q)| and r_ef the
+end-effector of the full deformed kinematics of the inverse model's q (tree.point), r_d
+the desired path. Before t0 the output is at rest and x = 0 stays put, so e = 0 there.
 
 Stiffness. Eq. (54) is integrated with an explicit method, and for this machine the step
 size is bound by stability, not accuracy: the stiff eigenvalues of the linearized zero
 dynamics (the higher arm modes, damped by the stiffness-proportional material damping)
-limit RK45 to h < 3.3 / rho. Measured with the preset: w = 0 (P1, spectral radius
-rho = 963 1/s) takes 563 accepted steps on [t0, horizon] at rtol = 1e-6 and 638 at
-rtol = 1e-8 (f equal to 1e-10 relative); random feasible weights 550-700 steps; near the
-stability boundary, where the best weights lie, rho grows to ~1e4 1/s and a candidate
-needs ~4500 steps (about 60 s of the batch). Candidates beyond ``max_steps`` get reason
-``step_limit`` (DEFAULT_COST); each candidate's rho and step count are reported in
-``Criterion.extra`` (``spectral_radius``, ``nsteps``).
+limit RK45 to h < 3.3 / rho. Measured with the preset: w = 0 (P1, spectral radius rho =
+963 1/s) takes 563 accepted steps on [t0, horizon] at rtol = 1e-6 and 638 at rtol = 1e-8
+(f equal to 1e-10 relative); random feasible weights 550-700 steps; near the stability
+boundary, where the best weights lie, rho grows to ~1e4 1/s and a candidate needs ~4500
+steps (about 60 s of the batched reference, ~0.2 s compiled). Candidates beyond
+``max_steps`` get reason ``step_limit`` (DEFAULT_COST); each candidate's rho and step
+count are reported in ``Criterion.extra`` (``spectral_radius``, ``nsteps``).
 
 Failures are values: a Newton failure of the algebraic part (AssemblyError), a singular
 driven block of Xi (SingularConstraintError) or a singular projected system
@@ -48,6 +53,7 @@ import numpy as np
 
 from ..integrate import integrate_batch
 from ..inversion.servo import SERVO_DIVERGENCE_BOUND, ServoConstraintInversion
+from ..inversion.servo_compiled import compiled_supported, integrate_weights
 from ..inversion.servo_setup import closed_form_start, parallel_servo
 from ..model.constraints import EVALUATION_ERRORS
 from ..zero_dynamics import servo_batch_margins
@@ -134,7 +140,8 @@ def _rowwise(fn, n_rows, width, *args) -> np.ndarray:
 def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
                      rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
                      max_steps: int = MAX_STEPS, default: float = DEFAULT_COST,
-                     bound: float = SERVO_DIVERGENCE_BOUND) -> Criterion:
+                     bound: float = SERVO_DIVERGENCE_BOUND,
+                     engine: str = "compiled") -> Criterion:
     """The two-step criterion for a batch of weight vectors (P, n_w) of Eq. (57).
 
     Parameters
@@ -149,6 +156,9 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
     max_steps : accepted steps per candidate (beyond: ``step_limit``)
     default : criterion value of infeasible candidates (m)
     bound : |q_e| beyond which the internal dynamics count as diverged
+    engine : ``compiled`` (relocate.inversion.servo_compiled: each candidate in machine
+        code, default) or ``batched`` (all candidates in one integrate_batch of array
+        code, the reference); the same method and step control
 
     Returns
     -------
@@ -158,6 +168,8 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
     ``t_blowup``, ``nfev``; ``extra`` holds ``spectral_radius`` (P,) and ``nsteps`` (P,)
     (accepted steps, 0 where not integrated).
     """
+    if engine not in ("compiled", "batched"):
+        raise ValueError(f"engine must be 'compiled' or 'batched', not {engine!r}")
     W = np.atleast_2d(np.asarray(weights, float))
     P = W.shape[0]
     family = ServoFamily(system, trajectory, frame)
@@ -175,58 +187,13 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
     nsteps = np.zeros(P, dtype=int)
     feas = np.flatnonzero(reason == "ok")
     nfev = 0
-    n_i = base.n_i
-    internal = base.internal
-    tree = system.tree
     if feas.size:
-        Wf = W[feas]
-        t0, t1 = trajectory.t0, trajectory.horizon
-        n_grid = int(round((t1 - t0) / grid_dt))
-        tg = t0 + grid_dt * np.arange(n_grid + 1)
-        rdg = trajectory.end_effector(tg)
-
-        def qdd_rows(rows, t, x, members):
-            inv = family.inverse(Wf[members[rows]])
-            st = inv.evaluate(t[rows], x[rows])
-            return st.qdd[:, internal]
-
-        # singular at rest at t0 (the analogue of a singular decoupling matrix)
-        z = np.zeros((feas.size, 2 * n_i))
-        qdd0 = _rowwise(qdd_rows, feas.size, n_i, np.full(feas.size, t0), z,
-                        np.arange(feas.size))
-        sing = ~np.all(np.isfinite(qdd0), axis=1)
-        run = np.flatnonzero(~sing)
-        emax = np.zeros(feas.size)
-
-        def rhs(t, x, idx):
-            with np.errstate(all="ignore"):
-                out = _rowwise(qdd_rows, x.shape[0], n_i, t, x, run[idx])
-            return np.concatenate([x[:, n_i:], out], axis=1)
-
-        def ee_rows(rows, k, x, members):
-            inv = family.inverse(Wf[members[rows]])
-            q, _ = inv.solve_driven(x[rows, :n_i], x[rows, n_i:], tg[k[rows]])
-            return tree.point(q).r
-
-        def observer(k, x, idx):
-            members = run[idx]
-            r = _rowwise(ee_rows, x.shape[0], 2, k, x, members)
-            e = np.linalg.norm(rdg[k] - r, axis=1)
-            np.maximum.at(emax, members, np.where(np.isfinite(e), e, np.inf))
-
-        def stop(x, idx):
-            return np.max(np.abs(x[:, :n_i]), axis=1) > bound
-
-        st = np.full(feas.size, -1)
-        tb = np.full(feas.size, np.nan)
-        if run.size:
-            res = integrate_batch(rhs, np.zeros((run.size, 2 * n_i)), t0, t1,
-                                  grid_dt=grid_dt, observer=observer, stop=stop, rtol=rtol,
-                                  atol=atol, max_steps=max_steps)
-            nfev = res.nfev
-            st[run] = res.status
-            tb[run] = res.t_stop
-            nsteps[feas[run]] = res.nsteps
+        fast = engine == "compiled" and compiled_supported(base) and np.ndim(atol) == 0
+        step2 = _step2_compiled if fast else _step2_batched
+        sing, st, tb, ns, emax, nfev = step2(family, W[feas], rtol=rtol, atol=atol,
+                                             grid_dt=grid_dt, max_steps=max_steps,
+                                             bound=bound)
+        nsteps[feas] = ns
         r = np.where(sing, "singular_decoupling",
                      np.where(st == 0, "ok", np.where(st == 2, "step_limit", "diverged")))
         # a finished candidate whose end-effector could not be evaluated on the grid
@@ -238,6 +205,73 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
     crit = Criterion(cost, reason.astype(str), margin, ev, t_blowup, nfev)
     crit.extra = {"spectral_radius": np.abs(ev).max(axis=(1, 2)), "nsteps": nsteps}
     return crit
+
+
+def _step2_compiled(family, Wf, *, rtol, atol, grid_dt, max_steps, bound):
+    """Step 2 of the feasible weights Wf in the compiled engine
+    (relocate.inversion.servo_compiled): ``(singular, status, t_stop, nsteps, emax,
+    nfev)``, each per candidate but nfev."""
+    st, tb, ns, emax, nfev = integrate_weights(family.base, Wf, grid_dt=grid_dt, rtol=rtol,
+                                               atol=atol, max_steps=max_steps, bound=bound)
+    sing = st == 4
+    return sing, np.where(sing, -1, st), tb, ns, emax, nfev
+
+
+def _step2_batched(family, Wf, *, rtol, atol, grid_dt, max_steps, bound):
+    """Step 2 of the feasible weights Wf in array code, all candidates in one
+    integrate_batch (the reference of the compiled engine); returns as _step2_compiled."""
+    system, trajectory, base = family.system, family.trajectory, family.base
+    n_i, internal, tree = base.n_i, base.internal, system.tree
+    P = Wf.shape[0]
+    nsteps = np.zeros(P, dtype=int)
+    nfev = 0
+    t0, t1 = trajectory.t0, trajectory.horizon
+    n_grid = int(round((t1 - t0) / grid_dt))
+    tg = t0 + grid_dt * np.arange(n_grid + 1)
+    rdg = trajectory.end_effector(tg)
+
+    def qdd_rows(rows, t, x, members):
+        inv = family.inverse(Wf[members[rows]])
+        st = inv.evaluate(t[rows], x[rows])
+        return st.qdd[:, internal]
+
+    # singular at rest at t0 (the analogue of a singular decoupling matrix)
+    z = np.zeros((P, 2 * n_i))
+    qdd0 = _rowwise(qdd_rows, P, n_i, np.full(P, t0), z, np.arange(P))
+    sing = ~np.all(np.isfinite(qdd0), axis=1)
+    run = np.flatnonzero(~sing)
+    emax = np.zeros(P)
+
+    def rhs(t, x, idx):
+        with np.errstate(all="ignore"):
+            out = _rowwise(qdd_rows, x.shape[0], n_i, t, x, run[idx])
+        return np.concatenate([x[:, n_i:], out], axis=1)
+
+    def ee_rows(rows, k, x, members):
+        inv = family.inverse(Wf[members[rows]])
+        q, _ = inv.solve_driven(x[rows, :n_i], x[rows, n_i:], tg[k[rows]])
+        return tree.point(q).r
+
+    def observer(k, x, idx):
+        members = run[idx]
+        r = _rowwise(ee_rows, x.shape[0], 2, k, x, members)
+        e = np.linalg.norm(rdg[k] - r, axis=1)
+        np.maximum.at(emax, members, np.where(np.isfinite(e), e, np.inf))
+
+    def stop(x, idx):
+        return np.max(np.abs(x[:, :n_i]), axis=1) > bound
+
+    st = np.full(P, -1)
+    tb = np.full(P, np.nan)
+    if run.size:
+        res = integrate_batch(rhs, np.zeros((run.size, 2 * n_i)), t0, t1, grid_dt=grid_dt,
+                              observer=observer, stop=stop, rtol=rtol, atol=atol,
+                              max_steps=max_steps)
+        nfev = res.nfev
+        st[run] = res.status
+        tb[run] = res.t_stop
+        nsteps[run] = res.nsteps
+    return sing, st, tb, nsteps, emax, nfev
 
 
 _WORKER_CACHE: dict = {}
@@ -253,6 +287,7 @@ class WeightsObjective:
         Sec. 7)
     frame : frame of the weights, ``secant`` (the paper's, default) or ``tangent``
     rtol, atol, grid_dt, max_steps, bound : step-2 settings (see module constants)
+    engine : step-2 engine, ``compiled`` (default) or ``batched`` (evaluate_weights)
 
     Notes
     -----
@@ -264,7 +299,8 @@ class WeightsObjective:
 
     def __init__(self, spec, lower=-1.0, upper=1.0, *, frame: str = "secant",
                  rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
-                 max_steps: int = MAX_STEPS, bound: float = SERVO_DIVERGENCE_BOUND):
+                 max_steps: int = MAX_STEPS, bound: float = SERVO_DIVERGENCE_BOUND,
+                 engine: str = "compiled"):
         from ..kinematics import desired_trajectories
 
         if not spec.loops:
@@ -282,7 +318,7 @@ class WeightsObjective:
             raise ValueError("weights: every lower bound must be finite and <= its upper bound")
         self.lower, self.upper = lo, hi
         self.settings = dict(rtol=rtol, atol=atol, grid_dt=grid_dt, max_steps=max_steps,
-                             bound=bound)
+                             bound=bound, engine=engine)
 
     @property
     def dimensions(self) -> int:

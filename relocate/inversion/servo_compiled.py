@@ -1,0 +1,267 @@
+"""The compiled engine of step 2 for the parallel manipulator's weights (case P2): the
+index-1 form Eq. (54) of every candidate output Eq. (57) integrated in machine code, with
+e(t) = |r_d - r_ef(q)| and f = max e(t) of Eq. (20), (21) on the output grid.
+
+The same method as relocate.integrate.integrate_batch (Dormand-Prince 5(4), scipy's RK45
+tableau and quartic dense output, per-member step control, step budget, divergence stop,
+step-collapse rule), one candidate after another in one compiled loop, each right-hand
+side the kernels of relocate.inversion.servo_kernels (Newton on the servo- and loop
+constraints, the projected dynamics). The batched array path of
+relocate.relocation.weights (engine ``batched``) stays as the reference that
+tests/test_weights_compiled.py compares this engine with.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..model._kernels import _point_position, dynamics_workspace
+from ..trajectory import _C9_TABLE
+from .classical_compiled import _A, _B, _C, _E, _P
+from .servo_kernels import _path, frames_workspace, servo_rhs, solve_driven
+
+__all__ = ["integrate_weights", "internal_rhs", "compiled_supported"]
+
+
+def compiled_supported(inv) -> bool:
+    """Whether the compiled kernels describe the inverse model ``inv`` (a
+    ServoConstraintInversion of servo_setup.parallel_servo): driven = the joint
+    coordinates, internal = the elastic ones, two inputs on the first rows, one loop, a
+    StraightLine path on the right branch."""
+    tree = inv.tree
+    return (inv.driven == list(range(tree.n_r)) and inv.output.m == 2
+            and inv.system.n_c == 2 and len(inv.system.loops) == 1
+            and inv._B.shape[1] == 2 and hasattr(inv.trajectory, "path")
+            and getattr(inv.trajectory, "branch", "right") == "right"
+            and type(inv.output).__name__ == "WeightedOutput")
+
+
+def _geometry(inv, nmax):
+    """The padded point data (output, loop a, loop b) and the closed-form start's data."""
+    system, tree, out = inv.system, inv.tree, inv.output
+    lp = system.loops[0]
+    pbody = np.array([out.body, lp.a.body, lp.b.body], dtype=np.int64)
+    pp0 = np.array([[out.x, 0.0], [lp.a.x, lp.a.y], [lp.b.x, lp.b.y]], float)
+    pS = np.zeros((3, 2, nmax))
+    for i, mp in ((1, lp.a), (2, lp.b)):
+        S = tree.bodies[mp.body].shape_at(mp.x, mp.y)[0]
+        pS[i, :, :S.shape[1]] = S
+    S_long = np.ascontiguousarray(tree.bodies[lp.b.body].shape_at(lp.b.x)[0], float)
+    S_short = np.ascontiguousarray(tree.bodies[lp.a.body].shape_at(lp.a.x)[0], float)
+    gl = (S_long, S_short, int(tree.e_slices[lp.b.body].start),
+          int(tree.e_slices[lp.a.body].start), float(lp.b.x), float(lp.a.x))
+    return pbody, pp0, pS, gl
+
+
+def _arguments(inv, weights):
+    """The compiled kernels' arguments: coefficients (P, n_w), geometry, path, tree
+    data, input matrix and the end-effector point."""
+    tree, out, traj = inv.tree, inv.output, inv.trajectory
+    data, body, p0, S = tree.kernel_data("end_effector")
+    pbody, pp0, pS, gl = _geometry(inv, data.C1.shape[2])
+    cw = np.ascontiguousarray(np.atleast_2d(out.coefficients(np.atleast_2d(weights))),
+                              dtype=float)
+    geo = (pbody, pp0, pS, int(out.e_slice.start), float(out.x), gl, float(inv.tol),
+           1e-10, int(inv.max_iter), float(inv.cond_max))
+    pth = traj.path
+    path = (np.asarray(pth.start, float), np.subtract(pth.end, pth.start).astype(float),
+            np.array([pth.t0, pth.tf - pth.t0], float), _C9_TABLE)
+    return cw, geo, path, data, np.ascontiguousarray(inv._B, dtype=float), (body, p0, S)
+
+
+def internal_rhs(inv, weights, t: float, x) -> np.ndarray:
+    """The compiled right-hand side of Eq. (54) at one state x (2 n_i,) for one weight
+    vector: what ServoConstraintInversion.internal_dynamics gives (for the tests)."""
+    cw, geo, path, data, Bin, _ = _arguments(inv, weights)
+    tree = data.arrays()
+    f, nb, nx = tree[18].shape[0], tree[0].shape[0], 4
+    ws = dynamics_workspace(nb, f, tree[11].shape[2])
+    sb = (frames_workspace(nb, f), np.zeros(f), np.zeros(f), np.zeros(f), np.zeros(nx),
+          np.zeros((nx, f)), np.zeros(nx), np.zeros((nb, nb)), np.zeros(nb), np.zeros(nb),
+          np.zeros(2), np.zeros((nb, nb)))
+    db = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((f, f)), np.zeros(f),
+          np.zeros(f), np.zeros((f + nx, f + nx)), np.zeros(f + nx), np.zeros(f + nx))
+    out = np.zeros(2 * (f - nb))
+    servo_rhs(float(t), np.asarray(x, float), cw[0], geo, path, tree, Bin, ws, sb, db, out)
+    return out
+
+
+def integrate_weights(inv, weights, *, grid_dt: float, rtol: float, atol: float,
+                      max_steps: int, bound: float, h0: float = 1e-4, h_max: float = 0.02):
+    """Step 2 for weight vectors (P, n_w) of the output of ``inv`` (its weights ignored)
+    from rest at the trajectory's t0 to its horizon.
+
+    Returns ``(status, t_stop, nsteps, emax, nfev)``, each (P,) but ``nfev`` (total
+    right-hand-side calls): ``status`` as relocate.integrate.BatchResult (0 finished,
+    1 |q_e| beyond ``bound``, 2 ``max_steps`` attempts used, 3 step size collapsed) and
+    4 where the right-hand side cannot be evaluated at rest at t0 (singular);
+    ``emax`` max e(t) over the grid points reached (m).
+    """
+    cw, geo, path, data, Bin, (body, p0, S) = _arguments(inv, weights)
+    t0, t1 = inv.trajectory.t0, inv.trajectory.horizon
+    n_grid = int(round((t1 - t0) / grid_dt))
+    P = cw.shape[0]
+    out_i = np.zeros((P, 3), dtype=np.int64)
+    out_f = np.zeros((P, 2))
+    _members(cw, geo, path, data.arrays(), Bin, body, p0, S, float(t0), float(t1),
+             float(grid_dt), n_grid, float(rtol), float(atol), float(h0), float(h_max),
+             int(max_steps), float(bound), _A, _B, _C, _E, _P, out_i, out_f)
+    return out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum())
+
+
+@numba.njit(cache=True)
+def _error(t, xs, cw, geo, path, tree, sb, db, body, p0, Sp, qg, rpos,
+           emax):  # pragma: no cover - compiled
+    """max(emax, e) with e = |r_d(t) - r_ef(q)|, q from the algebraic part at t (NaN
+    where it fails; NaN propagates)."""
+    y, yd, ydd = db[:3]
+    _path(t, path[0], path[1], path[2][0], path[2][1], path[3], y, yd, ydd)
+    if not solve_driven(xs, y, yd, cw, geo, tree, sb):
+        return np.nan
+    q = sb[1]
+    for j in range(q.shape[0]):
+        qg[0, j] = q[j]
+    _point_position(qg, tree[0], tree[1], tree[2], tree[3], tree[4], tree[5], tree[6],
+                    tree[7], tree[8], body, p0, Sp, rpos)
+    e = np.sqrt((y[0] - rpos[0, 0]) ** 2 + (y[1] - rpos[0, 1]) ** 2)
+    return e if (e > emax or e != e) else emax
+
+
+@numba.njit(cache=True)
+def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, cw, geo, path, tree, sb, db, body, p0,
+             Sp, qg, xs, rpos, emax):  # pragma: no cover - compiled
+    """max e(t) over the grid points in (ta, ta + ha], from the dense output."""
+    d = xa.shape[0]
+    k_lo = int(np.floor((ta - t0) / dt + 1e-9)) + 1
+    k_hi = min(int(np.floor((ta + ha - t0) / dt + 1e-9)), n_grid)
+    for kk in range(k_lo, k_hi + 1):
+        theta = (t0 + kk * dt - ta) / ha
+        for i in range(d):
+            a = 0.0
+            pw = 1.0
+            for p in range(P_.shape[1]):
+                pw *= theta
+                c = 0.0
+                for s in range(Kst.shape[0]):
+                    c += Kst[s, i] * P_[s, p]
+                a += c * pw
+            xs[i] = xa[i] + ha * a
+        emax = _error(t0 + dt * kk, xs, cw, geo, path, tree, sb, db, body, p0, Sp, qg,
+                      rpos, emax)
+        if emax != emax:
+            break
+    return emax
+
+
+@numba.njit(cache=True, nogil=True)  # a threading backend can run two at once
+def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, atol, h0,
+             h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i,
+             out_f):  # pragma: no cover - compiled
+    """Dormand-Prince 5(4) per candidate, the step control of integrate_batch.
+
+    This kernel is longer than the 110 lines the project allows a function: it is the
+    integrator's loop (stages, error norm, step-size control, dense output, stop rules)
+    with every buffer allocated once for all candidates, as in
+    relocate.inversion.classical_compiled._members; split, the pieces would pass a dozen
+    buffers each on the hottest path of the criterion."""
+    P = cw.shape[0]
+    f = tree[18].shape[0]
+    nb = tree[0].shape[0]
+    n_r = nb  # one joint coordinate per body, first in q
+    n_e = f - n_r
+    d = 2 * n_e
+    nx = 4
+    ns = C_.shape[0]
+    ws = dynamics_workspace(nb, f, tree[11].shape[2])
+    sb = (frames_workspace(nb, f), np.zeros(f), np.zeros(f), np.zeros(f), np.zeros(nx),
+          np.zeros((nx, f)), np.zeros(nx), np.zeros((n_r, n_r)), np.zeros(n_r),
+          np.zeros(n_r), np.zeros(2), np.zeros((n_r, n_r)))
+    db = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((f, f)), np.zeros(f),
+          np.zeros(f), np.zeros((f + nx, f + nx)), np.zeros(f + nx), np.zeros(f + nx))
+    Kst = np.zeros((ns + 1, d))
+    x = np.zeros(d)
+    xn = np.zeros(d)
+    xs = np.zeros(d)
+    fa = np.zeros(d)
+    qg = np.zeros((1, f))
+    rpos = np.zeros((1, 2))
+    h_min = 1e-10 * max(abs(t1 - t0), 1e-300)
+    for p in range(P):
+        c = cw[p]
+        x[:] = 0.0
+        t = t0
+        h = h0
+        status = -1
+        t_stop = np.nan
+        nsteps = 0
+        attempts = 0
+        nfev = 1
+        servo_rhs(t, x, c, geo, path, tree, Bin, ws, sb, db, fa)
+        emax = _error(t0, x, c, geo, path, tree, sb, db, body, p0, Sp, qg, rpos, 0.0)
+        for i in range(d):
+            if not np.isfinite(fa[i]):
+                status = 4
+        while status < 0:
+            ha = min(h, t1 - t)
+            Kst[0, :] = fa
+            for s in range(1, ns):
+                for i in range(d):
+                    a = 0.0
+                    for j in range(s):
+                        a += A_[s, j] * Kst[j, i]
+                    xs[i] = x[i] + ha * a
+                servo_rhs(t + C_[s] * ha, xs, c, geo, path, tree, Bin, ws, sb, db, Kst[s])
+            for i in range(d):
+                a = 0.0
+                for j in range(ns):
+                    a += B_[j] * Kst[j, i]
+                xn[i] = x[i] + ha * a
+            servo_rhs(t + ha, xn, c, geo, path, tree, Bin, ws, sb, db, Kst[ns])
+            nfev += ns
+            acc = 0.0
+            finite = True
+            for i in range(d):
+                e = 0.0
+                for j in range(ns + 1):
+                    e += E_[j] * Kst[j, i]
+                sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
+                acc += (ha * e / sc) ** 2
+                if not np.isfinite(xn[i]):
+                    finite = False
+            en = np.sqrt(acc / d)
+            bad = not (np.isfinite(en) and finite)
+            accept = en <= 1.0 and not bad
+            if bad:
+                fac = 0.2
+            elif en == 0.0:
+                fac = 10.0
+            else:
+                fac = min(max(0.9 * max(en, 1e-300) ** (-1.0 / 5.0), 0.2), 10.0)
+            if not accept:
+                fac = min(fac, 1.0)
+            h = min(ha * fac, h_max)
+            attempts += 1
+            if accept:
+                emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, c, geo, path, tree, sb,
+                                db, body, p0, Sp, qg, xs, rpos, emax)
+                t = t + ha
+                x[:] = xn
+                fa[:] = Kst[ns]
+                nsteps += 1
+                if t >= t1 - 1e-12 * max(1.0, abs(t1)):
+                    status = 0
+                    break
+            elif h < h_min:
+                status, t_stop = 3, t
+                break
+            if attempts >= max_steps:
+                status, t_stop = 2, t
+            if accept:
+                big = 0.0
+                for i in range(n_e):
+                    big = max(big, abs(x[i]))
+                if big > bound:
+                    status, t_stop = 1, t
+        out_i[p, 0], out_i[p, 1], out_i[p, 2] = status, nsteps, nfev
+        out_f[p, 0], out_f[p, 1] = t_stop, emax
