@@ -3,15 +3,18 @@ loop, measured in one run on both machines.
 
 For each machine (serial: the Gamma criterion, relocate.relocation.criterion, whose
 step 2 runs in compiled code, relocate.inversion.classical_compiled; parallel: the
-weights criterion of Eq. (57), relocate.relocation.weights, batched array code) on the
-same step-1-feasible candidates:
+weights criterion of Eq. (57), relocate.relocation.weights, whose step 2 runs in
+compiled code, relocate.inversion.servo_compiled) on the same step-1-feasible
+candidates:
 
 ``ratio``
     throughput of the engine (its default tolerances) over a per-candidate ``solve_ivp``
-    loop at the *same* rtol and atol (``reference_method``; serial: RK45, the engine's
-    own Dormand-Prince 5(4); parallel: Radau, the servo inversion's method, Eq. (54));
+    loop at the *same* rtol and atol (``reference_method``: RK45, the engine's own
+    Dormand-Prince 5(4); parallel: ServoConstraintInversion.classical of Eq. (54));
 ``ratio_dop853`` (serial)
     the same against the classical inversion's default method DOP853 at the same rtol;
+``ratio_radau`` (parallel)
+    the same against Radau, the servo inversion's default method (plant.invert);
 ``ratio_tight``
     the engine over the loop at a tight tolerance (rtol 1e-8, the cases' setting):
     this ratio includes the looser tolerance, the others do not;
@@ -24,8 +27,12 @@ optimisation (seed 1) with 1 worker and with 2 workers (loky processes and threa
 the compiled kernel releases the GIL). ``--reduction`` and ``--modes`` choose the serial
 model (default: the preset ``serial``).
 
-Usage: ``python benchmarks/bench_objective.py [--json] [--swarm] [--candidates N]
-[--reduction arm --modes 3]``.
+``--weights-swarm`` adds the same for the parallel machine's weights swarm (100 x 50,
+seed 1, 1 worker and 2 threads); ``--no-serial`` and ``--no-parallel`` skip a machine's
+ratios.
+
+Usage: ``python benchmarks/bench_objective.py [--json] [--swarm] [--weights-swarm]
+[--candidates N] [--reduction arm --modes 3] [--no-serial] [--no-parallel]``.
 """
 
 from __future__ import annotations
@@ -45,7 +52,7 @@ from relocate.inversion.classical import classical_inversion  # noqa: E402
 from relocate.plant import LoopPlant  # noqa: E402
 from relocate.relocation.criterion import SerialObjective  # noqa: E402
 from relocate.relocation.swarm import ParallelConfig, SwarmOptions, particle_swarm  # noqa: E402
-from relocate.relocation.weights import WeightsObjective  # noqa: E402
+from relocate.relocation.weights import ServoFamily, WeightsObjective  # noqa: E402
 from relocate.systems import preset  # noqa: E402
 from relocate.systems.presets import serial_spec  # noqa: E402
 from relocate.zero_dynamics import batch_margins, servo_batch_margins  # noqa: E402
@@ -136,11 +143,21 @@ def parallel_ratio(n: int, rng) -> dict:
     spec = preset("parallel")
     obj = WeightsObjective(spec)
     plant = LoopPlant(spec)
+    family = ServoFamily(obj.system, obj.trajectory)
     w = feasible_weights(obj, n, rng)
     rtol, atol = obj.settings["rtol"], obj.settings["atol"]
-    obj.evaluate(w[:1])  # warm up
+    obj.evaluate(w[:1])  # compiled and warm
 
-    def loop(rt, at):
+    def own(rt, at):  # the engine's method, Dormand-Prince 5(4), per candidate
+        def run():
+            f = []
+            for x in w:
+                r = family.inverse(x).classical(method="RK45", rtol=rt, atol=at)
+                f.append(float(np.max(r.e_abs)) if r.ok else np.nan)
+            return f
+        return run
+
+    def radau(rt, at):  # the servo inversion's stiff method (plant.invert)
         def run():
             f = []
             for x in w:
@@ -151,11 +168,13 @@ def parallel_ratio(n: int, rng) -> dict:
         return run
 
     return _compare(lambda: obj.evaluate(w),
-                    {"matched": loop(rtol, atol), "tight": loop(TIGHT_RTOL, 1e-10)},
-                    {"engine": "batched Dormand-Prince 5(4) (integrate_batch)",
+                    {"matched": own(rtol, atol), "radau": radau(rtol, atol),
+                     "tight": radau(TIGHT_RTOL, 1e-10)},
+                    {"engine": "compiled Dormand-Prince 5(4) (servo_compiled)",
                      "engine_rtol": rtol, "engine_atol": atol, "reference_rtol": rtol,
-                     "reference_atol": atol, "reference_method": "Radau",
-                     "reference_tight_rtol": TIGHT_RTOL, "reference_tight_method": "Radau"})
+                     "reference_atol": atol, "reference_method": "RK45",
+                     "reference_radau_rtol": rtol, "reference_tight_rtol": TIGHT_RTOL,
+                     "reference_tight_method": "Radau"})
 
 
 def _timed_swarm(obj, opts, parallel=None):
@@ -180,6 +199,24 @@ def swarm_times(obj, iterations: int = 50) -> dict:
             "best_f_m": r1.best_cost, "same_result": bool(same)}
 
 
+def weights_swarm_times(iterations: int = 50) -> dict:
+    """The parallel machine's weights swarm (100 x ``iterations``, seed 1, the bounds
+    [-1, 1] of case P2) with 1 worker and with 2 threads (the compiled loop releases
+    the GIL); wall and CPU time of this process."""
+    obj = WeightsObjective(preset("parallel"))
+    opts = SwarmOptions(particles=100, iterations=iterations, seed=1)
+    obj.evaluate(np.zeros((1, obj.dimensions)))  # compiled and warm
+    r1, t1, c1 = _timed_swarm(obj, opts)
+    r2, t2, c2 = _timed_swarm(obj, opts, ParallelConfig(workers=2, backend="threading"))
+    return {"particles": 100, "iterations": iterations, "one_worker_s": t1,
+            "one_worker_cpu_s": c1, "two_threads_s": t2, "two_threads_cpu_s": c2,
+            "speedup_threads": t1 / t2, "best_f_m": r1.best_cost,
+            "best_weights": [float(v) for v in r1.best_parameters],
+            "same_result": bool(r2.best_cost == r1.best_cost
+                                and np.array_equal(r2.best_parameters,
+                                                   r1.best_parameters))}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -190,14 +227,22 @@ def main(argv=None) -> int:
     ap.add_argument("--reduction", choices=("bare", "arm"), default=None)
     ap.add_argument("--modes", type=int, default=None, help="shape functions per part")
     ap.add_argument("--no-parallel", action="store_true", help="skip the parallel machine")
+    ap.add_argument("--weights-swarm", action="store_true",
+                    help="also time the parallel machine's weights swarm, 100 x 50, with 1 "
+                         "worker and 2 threads")
+    ap.add_argument("--no-serial", action="store_true", help="skip the serial machine")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
     obj = serial_objective(args.reduction, args.modes)
-    out = {"serial": serial_ratio(args.candidates, rng, obj)}
+    out = {}
+    if not args.no_serial:
+        out["serial"] = serial_ratio(args.candidates, rng, obj)
     if not args.no_parallel:
         out["parallel"] = parallel_ratio(max(2, args.candidates // 4), rng)
     if args.swarm:
         out["swarm"] = swarm_times(obj)
+    if args.weights_swarm:
+        out["weights_swarm"] = weights_swarm_times()
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
@@ -210,6 +255,7 @@ def main(argv=None) -> int:
               f"{r['candidates'] / r['engine_s']:.2f} candidates/s")
         for key, label in (("", f"{r['reference_method']}, rtol {r['reference_rtol']:g}"),
                            ("_dop853", f"DOP853, rtol {r.get('reference_dop853_rtol', 0):g}"),
+                           ("_radau", f"Radau, rtol {r.get('reference_radau_rtol', 0):g}"),
                            ("_tight", f"{r['reference_tight_method']}, rtol "
                                       f"{r['reference_tight_rtol']:g}")):
             if f"ratio{key}" in r:
@@ -223,6 +269,13 @@ def main(argv=None) -> int:
               f"workers {s['two_loky_workers_s']:.1f} s (x{s['speedup_loky']:.2f}), 2 threads "
               f"{s['two_threads_s']:.1f} s (x{s['speedup_threads']:.2f}), best f = "
               f"{s['best_f_m'] * 1e3:.4f} mm, same result: {s['same_result']}")
+    if args.weights_swarm:
+        s = out["weights_swarm"]
+        print(f"parallel weights swarm 100 x {s['iterations']}: 1 worker "
+              f"{s['one_worker_s']:.1f} s (CPU {s['one_worker_cpu_s']:.1f} s), 2 threads "
+              f"{s['two_threads_s']:.1f} s (CPU {s['two_threads_cpu_s']:.1f} s, "
+              f"x{s['speedup_threads']:.2f}), best f = {s['best_f_m'] * 1e3:.4f} mm, "
+              f"same result: {s['same_result']}")
     return 0
 
 

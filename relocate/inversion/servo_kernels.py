@@ -188,18 +188,23 @@ def _path(t, p0, dvec, t0, T, table, y, yd, ydd):  # pragma: no cover - compiled
     x = min(max(tau, 0.0), 1.0)
     inside = 0.0 < tau < 1.0
     nc = table.shape[1]
-    s = np.zeros(3)
+    s0 = s1 = s2 = 0.0
     for d in range(3):
         if d > 0 and not inside:
             continue
         v = table[d, nc - 1]
         for j in range(nc - 2, -1, -1):
             v = v * x + table[d, j]
-        s[d] = v
+        if d == 0:
+            s0 = v
+        elif d == 1:
+            s1 = v
+        else:
+            s2 = v
     for j in range(2):
-        y[j] = p0[j] + s[0] * dvec[j]
-        yd[j] = (s[1] / T) * dvec[j]
-        ydd[j] = (s[2] / T**2) * dvec[j]
+        y[j] = p0[j] + s0 * dvec[j]
+        yd[j] = (s1 / T) * dvec[j]
+        ydd[j] = (s2 / T**2) * dvec[j]
 
 
 @numba.njit(cache=True, inline="always")
@@ -369,7 +374,9 @@ def servo_rhs(t, x, cw, geo, path, tree, Bin, ws, sb, db, out):  # pragma: no co
      Gs, Kt, Dt, grav) = tree
     dynamics_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1,
                    I0, I1, Mt, Mee, G0, Gs, Kt, Dt, grav, ws, 0, M, k, g)
-    K[:, :] = 0.0
+    for i in range(f, f + nx):
+        for j in range(f, f + nx):
+            K[i, j] = 0.0
     for i in range(f):
         for j in range(f):
             K[i, j] = M[i, j]
