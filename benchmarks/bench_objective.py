@@ -58,6 +58,8 @@ from relocate.systems.presets import serial_spec  # noqa: E402
 from relocate.zero_dynamics import batch_margins, servo_batch_margins  # noqa: E402
 
 TIGHT_RTOL, TIGHT_ATOL = 1e-8, 1e-11
+#: the engines' largest step (s), relocate.integrate.integrate_batch's h_max
+H_MAX = 0.02
 
 
 def feasible_gammas(objective, n, rng):
@@ -149,10 +151,14 @@ def parallel_ratio(n: int, rng) -> dict:
     obj.evaluate(w[:1])  # compiled and warm
 
     def own(rt, at):  # the engine's method, Dormand-Prince 5(4), per candidate
+        # with the engine's largest step (integrate_batch's h_max): without it RK45 grows
+        # its step tenfold per step through the rest phase and lands in the motion with
+        # h ~ 1 s, where Newton fails on the wild stage states
         def run():
             f = []
             for x in w:
-                r = family.inverse(x).classical(method="RK45", rtol=rt, atol=at)
+                r = family.inverse(x).classical(method="RK45", rtol=rt, atol=at,
+                                                max_step=H_MAX)
                 f.append(float(np.max(r.e_abs)) if r.ok else np.nan)
             return f
         return run
@@ -173,8 +179,8 @@ def parallel_ratio(n: int, rng) -> dict:
                     {"engine": "compiled Dormand-Prince 5(4) (servo_compiled)",
                      "engine_rtol": rtol, "engine_atol": atol, "reference_rtol": rtol,
                      "reference_atol": atol, "reference_method": "RK45",
-                     "reference_radau_rtol": rtol, "reference_tight_rtol": TIGHT_RTOL,
-                     "reference_tight_method": "Radau"})
+                     "reference_max_step": H_MAX, "reference_radau_rtol": rtol,
+                     "reference_tight_rtol": TIGHT_RTOL, "reference_tight_method": "Radau"})
 
 
 def _timed_swarm(obj, opts, parallel=None):
