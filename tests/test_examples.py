@@ -17,9 +17,10 @@ from relocate.cases import run_cases
 from relocate.plant import make_plant
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-#: the swarms of the README's commands (``relocate cases FILE --particles N --iters K``)
+#: the swarms of the README's commands (``relocate cases FILE --particles N --iters K``
+#: [``--seed S``])
 TWO_LINK_SWARM = {"particles": 30, "iterations": 12}
-TWO_CAR_SWARM = {"particles": 12, "iterations": 4}
+TWO_CAR_SWARM = {"particles": 12, "iterations": 4, "seed": 0}
 VERDICT = {"minimum phase": "minimum_phase", "non-minimum phase": "non_minimum_phase"}
 
 

@@ -21,13 +21,13 @@ __all__ = ["Case", "CASES", "register_case", "get_case", "cases_for", "S3_OPTION
 #: Swarm of case S3 (paper Sec. 4: 100 particles; bounds +/- 20 % around Eq. (22)).
 S3_OPTIONS = {"particles": 100, "iterations": 50, "seed": 1}
 
-#: Particle swarm of case P2 (relocate.relocation.swarm, its default coefficients, seed
-#: 0), chosen so that P2 runs in a few minutes on two cores. Measured with the preset:
-#: 24 particles cost about 20 s per iteration on 2 workers (the batched RK45 of step 2 is
-#: stability-bound: 560 steps for w = 0, ~4500 near the stability boundary where the
-#: optimum lies, spectral radius ~1e4 1/s); seed 0 reaches f = 1.279 mm at iteration 7
-#: and keeps it to iteration 10, so 8 iterations.
-P2_SWARM = {"particles": 24, "iterations": 8, "seed": 0, "workers": 2}
+#: Particle swarm of case P2 (relocate.relocation.swarm, its default coefficients): the
+#: paper's 100 particles, 50 iterations, seed 1. Step 2 of the weights criterion runs in
+#: compiled code (relocate.inversion.servo_compiled); measured with the preset
+#: (benchmarks/bench_objective.py --weights-swarm): 69 s on 1 worker (CPU 66 s), best
+#: f = 1.0061 mm; 2 threads gave the same result in the same time on this shared
+#: 2-core machine, so 1 worker.
+P2_SWARM = {"particles": 100, "iterations": 50, "seed": 1, "workers": 1}
 
 
 @dataclass(frozen=True)

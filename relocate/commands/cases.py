@@ -35,11 +35,11 @@ def register(subparsers) -> None:
                    help="bare or arm reduction (default: the spec's)")
     p.add_argument("--particles", type=positive_int, default=None,
                    help="swarm size of the optimised cases (default: each case's own, "
-                   "S3 100, P2 24)")
+                   "S3 100, P2 100)")
     p.add_argument("--iters", type=positive_int, default=None,
-                   help="swarm iterations of the optimised cases (default: S3 50, P2 8)")
+                   help="swarm iterations of the optimised cases (default: S3 50, P2 50)")
     p.add_argument("--seed", type=int, default=None,
-                   help="seed of the optimised cases' swarm (default: S3 1, P2 0)")
+                   help="seed of the optimised cases' swarm (default: S3 1, P2 1)")
     p.add_argument("--json", action="store_true",
                    help="print a JSON list of objects with keys " + ", ".join(TABLE_KEYS)
                    + " (plus max_constraint_residual for a machine with loops, status and "
