@@ -171,7 +171,7 @@ def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, a
     n_r = nb  # one joint coordinate per body, first in q
     n_e = f - n_r
     d = 2 * n_e
-    nx = 4
+    nx = 4  # m + n_c: two outputs, one loop (compiled_supported)
     ns = C_.shape[0]
     ws = dynamics_workspace(nb, f, tree[11].shape[2])
     sb = (frames_workspace(nb, f), np.zeros(f), np.zeros(f), np.zeros(f), np.zeros(nx),

@@ -240,8 +240,10 @@ def _guess(qb, r, cw, e_out, x_out, gl, q_fill):  # pragma: no cover - compiled
 def _cond(X, Wk):  # pragma: no cover - compiled
     """The 2-norm condition number of the square X (s_max / s_min, inf if singular) by
     one-sided Jacobi (Hestenes) rotations of a copy Wk, which give the small singular
-    values to high relative accuracy without LAPACK's allocations (numpy.linalg.cond,
-    the reference's, agrees to rounding: tests/test_weights_compiled.py)."""
+    values to high relative accuracy without LAPACK's allocations (about 1 us per call
+    saved). numpy.linalg.cond, the reference's, agrees to 1e-7 up to condition numbers
+    of 1e9 (tests/test_weights_compiled.py), so both decide the limit alike but within
+    that much of it."""
     n = X.shape[0]
     for i in range(n):
         for j in range(n):
