@@ -99,8 +99,8 @@ def test_parallel_case_table(runs):
     printed_w = numbers(w_text[head:w_text.index(" from a swarm", head)])
     for v, text in zip(runs["P2"].summary["weights"], printed_w, strict=True):
         assert_printed(v, text, what="P2 weight")
-    # "P2 is 6.0 times better than P1"
-    assert_printed(runs["P1"].summary["max_e_abs_m"] / runs["P2"].summary["max_e_abs_m"], "6.0",
+    # "P2 is 7.6 times better than P1"
+    assert_printed(runs["P1"].summary["max_e_abs_m"] / runs["P2"].summary["max_e_abs_m"], "7.6",
                    what="P1 / P2")
 
 
@@ -131,8 +131,8 @@ def test_p2_minimum_phase_and_at_least_five_times_better_than_p1(p1, p2):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured, not met with the project's parameters: P1 7.66 mm; P2 1.28 mm with "
-    "P2_SWARM (6.0x), the best weights found by a targeted search 0.968 mm (7.9x). The "
+    "measured, not met with the project's parameters: P1 7.66 mm; P2 1.006 mm with "
+    "P2_SWARM (7.6x), the best weights found by a targeted search 0.968 mm (7.9x). The "
     "stability boundary of the zero dynamics (a pair near 100 rad/s crossing the "
     "imaginary axis; nearby a real eigenvalue passes through infinity, spectral radius "
     "~1e4 1/s at the optimum) caps w1 ~ 0.89, w2 ~ 0.76 within [-1, 1], leaving part of "
