@@ -67,6 +67,46 @@ def integrate_internal(system, trajectory, Gammas, *, grid_dt: float, rtol: floa
 
 
 @numba.njit(cache=True, inline="always")
+def dp_combine(x, ha, coef, Kst, n, out):  # pragma: no cover - compiled
+    """out = x + ha * sum_{j < n} coef[j] Kst[j]: a Runge-Kutta stage or the step."""
+    for i in range(x.shape[0]):
+        a = 0.0
+        for j in range(n):
+            a += coef[j] * Kst[j, i]
+        out[i] = x[i] + ha * a
+
+
+@numba.njit(cache=True, inline="always")
+def dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max):  # pragma: no cover - compiled
+    """Dormand-Prince 5(4)'s error norm (RMS, scipy's scale atol + rtol max(|x|, |xn|))
+    and step-size control, as integrate_batch: (accept the step, the next step size).
+    A non-finite trial step is rejected and the step shrinks by 5."""
+    d = x.shape[0]
+    acc = 0.0
+    finite = True
+    for i in range(d):
+        e = 0.0
+        for j in range(Kst.shape[0]):
+            e += E_[j] * Kst[j, i]
+        sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
+        acc += (ha * e / sc) ** 2
+        if not np.isfinite(xn[i]):
+            finite = False
+    en = np.sqrt(acc / d)
+    bad = not (np.isfinite(en) and finite)
+    accept = en <= 1.0 and not bad
+    if bad:
+        fac = 0.2
+    elif en == 0.0:
+        fac = 10.0
+    else:
+        fac = min(max(0.9 * max(en, 1e-300) ** (-1.0 / 5.0), 0.2), 10.0)
+    if not accept:
+        fac = min(fac, 1.0)
+    return accept, min(ha * fac, h_max)
+
+
+@numba.njit(cache=True, inline="always")
 def _output(t, coef, t0p, tfp, hnode, y, yd, ydd):  # pragma: no cover - compiled
     """y_d, yd_d, ydd_d at t from the quintic Hermite pieces (KinematicTrajectory)."""
     n = coef.shape[0]
@@ -241,42 +281,13 @@ def _members(G, coef, t0p, tfp, hnode, yg, rdg, body, p0, Sp, tree, t0, t1, dt, 
             ha = min(h, t1 - t)
             Kst[0, :] = fa
             for s in range(1, ns):
-                for i in range(d):
-                    a = 0.0
-                    for j in range(s):
-                        a += A_[s, j] * Kst[j, i]
-                    xs[i] = x[i] + ha * a
+                dp_combine(x, ha, A_[s], Kst, s, xs)
                 _rhs(t + C_[s] * ha, xs, Gp, coef, t0p, tfp, hnode, tree, ws, buf,
                      Kst[s])
-            for i in range(d):
-                a = 0.0
-                for j in range(ns):
-                    a += B_[j] * Kst[j, i]
-                xn[i] = x[i] + ha * a
+            dp_combine(x, ha, B_, Kst, ns, xn)
             _rhs(t + ha, xn, Gp, coef, t0p, tfp, hnode, tree, ws, buf, Kst[ns])
             nfev += ns
-            acc = 0.0
-            finite = True
-            for i in range(d):
-                e = 0.0
-                for j in range(ns + 1):
-                    e += E_[j] * Kst[j, i]
-                sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
-                acc += (ha * e / sc) ** 2
-                if not np.isfinite(xn[i]):
-                    finite = False
-            en = np.sqrt(acc / d)
-            bad = not (np.isfinite(en) and finite)
-            accept = en <= 1.0 and not bad
-            if bad:
-                fac = 0.2
-            elif en == 0.0:
-                fac = 10.0
-            else:
-                fac = min(max(0.9 * max(en, 1e-300) ** (-1.0 / 5.0), 0.2), 10.0)
-            if not accept:
-                fac = min(fac, 1.0)
-            h = min(ha * fac, h_max)
+            accept, h = dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max)
             attempts += 1
             if accept:
                 emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, body, p0, Sp,

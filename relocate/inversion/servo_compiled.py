@@ -18,7 +18,7 @@ import numpy as np
 
 from ..model._kernels import _point_position, dynamics_workspace
 from ..trajectory import _C9_TABLE
-from .classical_compiled import _A, _B, _C, _E, _P
+from .classical_compiled import _A, _B, _C, _E, _P, dp_combine, dp_control
 from .servo_kernels import _path, frames_workspace, servo_rhs, solve_driven
 
 __all__ = ["integrate_weights", "internal_rhs", "compiled_supported"]
@@ -206,41 +206,12 @@ def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, a
             ha = min(h, t1 - t)
             Kst[0, :] = fa
             for s in range(1, ns):
-                for i in range(d):
-                    a = 0.0
-                    for j in range(s):
-                        a += A_[s, j] * Kst[j, i]
-                    xs[i] = x[i] + ha * a
+                dp_combine(x, ha, A_[s], Kst, s, xs)
                 servo_rhs(t + C_[s] * ha, xs, c, geo, path, tree, Bin, ws, sb, db, Kst[s])
-            for i in range(d):
-                a = 0.0
-                for j in range(ns):
-                    a += B_[j] * Kst[j, i]
-                xn[i] = x[i] + ha * a
+            dp_combine(x, ha, B_, Kst, ns, xn)
             servo_rhs(t + ha, xn, c, geo, path, tree, Bin, ws, sb, db, Kst[ns])
             nfev += ns
-            acc = 0.0
-            finite = True
-            for i in range(d):
-                e = 0.0
-                for j in range(ns + 1):
-                    e += E_[j] * Kst[j, i]
-                sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
-                acc += (ha * e / sc) ** 2
-                if not np.isfinite(xn[i]):
-                    finite = False
-            en = np.sqrt(acc / d)
-            bad = not (np.isfinite(en) and finite)
-            accept = en <= 1.0 and not bad
-            if bad:
-                fac = 0.2
-            elif en == 0.0:
-                fac = 10.0
-            else:
-                fac = min(max(0.9 * max(en, 1e-300) ** (-1.0 / 5.0), 0.2), 10.0)
-            if not accept:
-                fac = min(fac, 1.0)
-            h = min(ha * fac, h_max)
+            accept, h = dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max)
             attempts += 1
             if accept:
                 emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, c, geo, path, tree, sb,
