@@ -127,7 +127,7 @@ def test_geometric_gamma_of_the_default_model(readme_text):
     G = geometric_gamma(make_plant("serial").system)
     assert G.shape == (2, 6)
     for marker in ("On the default model (`relocate describe serial`",
-                   "(the geometric Gamma of this model is"):
+                   "geometric Gamma of this model is"):
         printed = _matrix_after(marker, readme_text)
         for i, row in enumerate(printed):
             for j, text in enumerate(row):
