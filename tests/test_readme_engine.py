@@ -34,11 +34,28 @@ def s3_gammas():
 VERIFY_ROWS = {"S1": ("serial", "rigid", "classical"),
                "S3": ("serial", "S3", "classical"),
                "S2-0.97": ("serial", "S2-0.97", "stable"),
+               "S2*": ("serial", "S2*", "stable"),
                "S1 on `serial-paper`": ("serial-paper", "rigid", "classical"),
                "S3 on `serial-paper`": ("serial-paper", "S3", "classical"),
                "S2-0.97 on `serial-paper`": ("serial-paper", "S2-0.97", "stable"),
+               "S2* on `serial-paper`": ("serial-paper", "S2*", "stable"),
                "P1": ("parallel", "rigid", "classical"),
                "P4": ("parallel", "exact", "stable")}
+
+
+def _s2_star_gamma(system: str):
+    """Case S2*'s output on ``system`` as the README's nearest-invertible table prints it
+    (the entry family's move, to its bisection digits; pinned there by
+    tests/test_nearest.py and tests/test_readme_numbers.py)."""
+    from relocate.plant import make_plant
+
+    reduction = {"serial": "arm 3", "serial-paper": "bare 2 (paper)"}[system]
+    row = next(r for r in table_after("#### S2: the nearest invertible output")
+               if r["reduction"] == reduction and r["family"] == "entry")
+    entry, move = numbers(row["found"])
+    G = geometric_gamma(make_plant(system).system).copy()
+    G[int(entry[0]) - 1, int(entry[1]) - 1] *= 1 + float(move) / 100
+    return G
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +73,8 @@ def verified(s3_gammas, tmp_path_factory):
             system, output, method = VERIFY_ROWS[row]
             if output == "S3":
                 output = {"gamma": s3_gammas[system]}
+            elif output == "S2*":
+                output = {"gamma": _s2_star_gamma(system).tolist()}
             elif output == "S2-0.97":
                 output = {"gamma": (0.97 * geometric_gamma(make_plant(system).system)).tolist()}
             work = tmp_path_factory.mktemp("verify")
