@@ -144,6 +144,17 @@ class GammaParameterization:
         """The design vector of one Gamma."""
         return np.asarray(Gamma, float)[self.mask]
 
+    def to_data(self) -> list:
+        """base, mask, lower, upper as JSON-able lists (an objective's pickled state)."""
+        return [self.base.tolist(), self.mask.tolist(), self.lower.tolist(),
+                self.upper.tolist()]
+
+    @classmethod
+    def from_data(cls, data) -> GammaParameterization:
+        """The inverse of to_data."""
+        base, mask, lo, hi = (np.asarray(a) for a in data)
+        return cls(base.astype(float), mask.astype(bool), lo.astype(float), hi.astype(float))
+
 
 def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: float = ATOL,
                     grid_dt: float = GRID_DT, max_steps: int = MAX_STEPS,
@@ -304,10 +315,8 @@ class SerialObjective:
     # Pickled as data (the spec and the design space), rebuilt once per worker process:
     # joblib ships the evaluator with every chunk.
     def __getstate__(self):
-        p = self.parameterization
         return {"spec": self.spec.model_dump(mode="json"),
-                "param": [p.base.tolist(), p.mask.tolist(), p.lower.tolist(), p.upper.tolist()],
-                "settings": self.settings}
+                "param": self.parameterization.to_data(), "settings": self.settings}
 
     def __setstate__(self, state):
         key = json.dumps(state, sort_keys=True)
@@ -315,12 +324,9 @@ class SerialObjective:
         if cached is None:
             from ..systems import ManipulatorSpec
 
-            base, mask, lo, hi = (np.asarray(a) for a in state["param"])
-            cached = SerialObjective(
-                ManipulatorSpec.model_validate(state["spec"]),
-                GammaParameterization(base.astype(float), mask.astype(bool), lo.astype(float),
-                                      hi.astype(float)),
-                **state["settings"])
+            cached = SerialObjective(ManipulatorSpec.model_validate(state["spec"]),
+                                     GammaParameterization.from_data(state["param"]),
+                                     **state["settings"])
             _WORKER_CACHE.clear()
             _WORKER_CACHE[key] = cached
         self.__dict__.update(cached.__dict__)

@@ -170,9 +170,8 @@ class RobustObjective:
         return self.parameterization.lower, self.parameterization.upper
 
     def __getstate__(self):
-        p = self.parameterization
         return {"spec": self.spec.model_dump(mode="json"),
-                "param": [p.base.tolist(), p.mask.tolist(), p.lower.tolist(), p.upper.tolist()],
+                "param": self.parameterization.to_data(),
                 "robust": {k: v for k, v in self.robust.items() if k != "members"},
                 "settings": self.settings}
 
@@ -180,11 +179,9 @@ class RobustObjective:
         from ..systems import ManipulatorSpec
         from .criterion import GammaParameterization
 
-        base, mask, lo, hi = (np.asarray(a) for a in state["param"])
         r = json.loads(json.dumps(state["robust"]))
         self.__init__(ManipulatorSpec.model_validate(state["spec"]),
-                      GammaParameterization(base.astype(float), mask.astype(bool),
-                                            lo.astype(float), hi.astype(float)),
+                      GammaParameterization.from_data(state["param"]),
                       r.pop("ranges"), **r, **state["settings"])
 
     def evaluate_gammas(self, G) -> Criterion:
