@@ -74,14 +74,26 @@ def build_problem(request: dict):
 def robust_objective(plant: Plant, objective, meta: dict, request: dict):
     """``objective``, or with the request's ``robust`` options (ranges, ensemble,
     aggregate, margin, seed, bandwidth_hz; relocate.jobs.models.RobustOptions) the robust
-    criterion over the same design space (relocate.relocation.robust.RobustObjective).
-    ValueError where it does not apply (a machine with loops, the weights)."""
+    criterion over the same design space (relocate.relocation.robust.RobustObjective for
+    a tree's Gamma, relocate.relocation.robust_weights.RobustWeightsObjective for the
+    weights of a machine with loops, whose car PID has fixed gains: ``bandwidth_hz``
+    does not apply). ValueError where it does not apply."""
     rb = request.get("robust")
     if not rb:
         return objective
+    if plant.kind == "loops" and meta.get("parameters") == "weights":
+        from .relocation.robust_weights import RobustWeightsObjective
+
+        return RobustWeightsObjective(plant.spec, objective.lower, objective.upper,
+                                      dict(rb["ranges"]), ensemble=rb.get("ensemble"),
+                                      seed=int(rb.get("seed") or 0),
+                                      aggregate=rb.get("aggregate") or "worst",
+                                      margin=float(rb.get("margin") or 0.0),
+                                      frame=plant.frame)
     if plant.kind != "tree" or meta.get("parameters") != "gamma":
-        raise ValueError("robust applies to the Gamma of a serial manipulator (a tree), "
-                         f"not to {meta.get('parameters')!r} of {plant.name!r}")
+        raise ValueError("robust applies to the Gamma of a serial manipulator (a tree) "
+                         "and to the weights of a machine with loops, not to "
+                         f"{meta.get('parameters')!r} of {plant.name!r}")
     from .relocation.robust import RobustObjective
 
     return RobustObjective(plant.spec, objective.parameterization, dict(rb["ranges"]),

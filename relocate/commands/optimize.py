@@ -60,19 +60,31 @@ def register(sub):
 
 
 def around_bounds(args) -> dict:
-    """``--around FILE.json``: explicit bounds +/- ``--bounds`` (default 0.1, relative) of
-    the design entries of the file's Gamma (the geometric Gamma's non-zero entries)."""
+    """``--around FILE.json``: explicit bounds around the file's output: +/- ``--bounds``
+    (default 0.1, relative) of the design entries of its Gamma (the geometric Gamma's
+    non-zero entries); for the weights of a machine with loops, w +/- ``--bounds``
+    (absolute) within the paper's [-1, 1]."""
     import numpy as np
 
     from ..plant import make_plant
     from .invert import output_choice
 
-    if args.parameters != "gamma":
-        raise ValueError("--around applies to --parameters gamma")
     frac = 0.1 if args.bounds is None else args.bounds
     if not 0 < frac < 10:
         raise ValueError("--bounds must be in (0, 10)")
     plant = make_plant(args.system, args.modes, args.reduction)
+    choice = output_choice(args.around)
+    if plant.kind == "loops":
+        if not isinstance(choice, dict) or "weights" not in choice:
+            raise ValueError("--around on a machine with loops needs a JSON file with "
+                             "'weights' (e.g. a weights run's result.json)")
+        w = np.asarray(choice["weights"], float)
+        if w.shape != (plant.n_weights,) or not np.all(np.isfinite(w)):
+            raise ValueError(f"--around: 'weights' must be {plant.n_weights} finite numbers")
+        return {"lower": np.clip(w - frac, -1, 1).tolist(),
+                "upper": np.clip(w + frac, -1, 1).tolist()}
+    if args.parameters != "gamma":
+        raise ValueError("--around applies to --parameters gamma")
     objective = plant.objective("gamma")[0]
     G = plant.gamma(output_choice(args.around))
     p = objective.parameterization.parameters(G)

@@ -88,7 +88,8 @@ def internal_rhs(inv, weights, t: float, x) -> np.ndarray:
 
 
 def integrate_weights(inv, weights, *, grid_dt: float, rtol: float, atol: float,
-                      max_steps: int, bound: float, h0: float = 1e-4, h_max: float = 0.02):
+                      max_steps: int, bound: float, h0: float = 1e-4, h_max: float = 0.02,
+                      record: bool = False):
     """Step 2 for weight vectors (P, n_w) of the output of ``inv`` (its weights ignored)
     from rest at the trajectory's t0 to its horizon.
 
@@ -96,7 +97,9 @@ def integrate_weights(inv, weights, *, grid_dt: float, rtol: float, atol: float,
     right-hand-side calls): ``status`` as relocate.integrate.BatchResult (0 finished,
     1 |q_e| beyond ``bound``, 2 ``max_steps`` attempts used, 3 step size collapsed) and
     4 where the right-hand side cannot be evaluated at rest at t0 (singular);
-    ``emax`` max e(t) over the grid points reached (m).
+    ``emax`` max e(t) over the grid points reached (m). With ``record``, a sixth entry:
+    the internal states x = [q_e, qd_e] on the grid t0 + k grid_dt, k = 0 .. n_grid,
+    (P, n_grid + 1, 2 n_e), from the dense output (NaN beyond where a candidate stopped).
     """
     cw, geo, path, data, Bin, (body, p0, S) = _arguments(inv, weights)
     t0, t1 = inv.trajectory.t0, inv.trajectory.horizon
@@ -104,10 +107,13 @@ def integrate_weights(inv, weights, *, grid_dt: float, rtol: float, atol: float,
     P = cw.shape[0]
     out_i = np.zeros((P, 3), dtype=np.int64)
     out_f = np.zeros((P, 2))
+    d = 2 * (data.K.shape[0] - data.parent.shape[0])
+    xrec = np.full((P, n_grid + 1, d) if record else (P, 0, d), np.nan)
     _members(cw, geo, path, data.arrays(), Bin, body, p0, S, float(t0), float(t1),
              float(grid_dt), n_grid, float(rtol), float(atol), float(h0), float(h_max),
-             int(max_steps), float(bound), _A, _B, _C, _E, _P, out_i, out_f)
-    return out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum())
+             int(max_steps), float(bound), _A, _B, _C, _E, _P, out_i, out_f, xrec)
+    out = (out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum()))
+    return (*out, xrec) if record else out
 
 
 @numba.njit(cache=True)
@@ -130,8 +136,9 @@ def _error(t, xs, cw, geo, path, tree, sb, db, body, p0, Sp, qg, rpos,
 
 @numba.njit(cache=True)
 def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, cw, geo, path, tree, sb, db, body, p0,
-             Sp, qg, xs, rpos, emax):  # pragma: no cover - compiled
-    """max e(t) over the grid points in (ta, ta + ha], from the dense output."""
+             Sp, qg, xs, rpos, emax, xrec):  # pragma: no cover - compiled
+    """max e(t) over the grid points in (ta, ta + ha], from the dense output; the states
+    there into ``xrec`` (n_grid + 1, d) unless it has no rows."""
     d = xa.shape[0]
     k_lo = int(np.floor((ta - t0) / dt + 1e-9)) + 1
     k_hi = min(int(np.floor((ta + ha - t0) / dt + 1e-9)), n_grid)
@@ -147,6 +154,8 @@ def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, cw, geo, path, tree, sb, db, b
                     c += Kst[s, i] * P_[s, p]
                 a += c * pw
             xs[i] = xa[i] + ha * a
+        if xrec.shape[0] > 0:
+            xrec[kk, :] = xs
         emax = _error(t0 + dt * kk, xs, cw, geo, path, tree, sb, db, body, p0, Sp, qg,
                       rpos, emax)
         if emax != emax:
@@ -156,8 +165,8 @@ def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, cw, geo, path, tree, sb, db, b
 
 @numba.njit(cache=True, nogil=True)  # a threading backend can run two at once
 def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, atol, h0,
-             h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i,
-             out_f):  # pragma: no cover - compiled
+             h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i, out_f,
+             xrec):  # pragma: no cover - compiled
     """Dormand-Prince 5(4) per candidate, the step control of integrate_batch.
 
     This kernel is longer than the 110 lines the project allows a function: it is the
@@ -199,6 +208,8 @@ def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, a
         nfev = 1
         servo_rhs(t, x, c, geo, path, tree, Bin, ws, sb, db, fa)
         emax = _error(t0, x, c, geo, path, tree, sb, db, body, p0, Sp, qg, rpos, 0.0)
+        if xrec.shape[1] > 0:
+            xrec[p, 0, :] = x
         for i in range(d):
             if not np.isfinite(fa[i]):
                 status = 4
@@ -215,7 +226,7 @@ def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, a
             attempts += 1
             if accept:
                 emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, c, geo, path, tree, sb,
-                                db, body, p0, Sp, qg, xs, rpos, emax)
+                                db, body, p0, Sp, qg, xs, rpos, emax, xrec[p])
                 t = t + ha
                 x[:] = xn
                 fa[:] = Kst[ns]
