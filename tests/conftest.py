@@ -38,14 +38,37 @@ def serial_spec():
     return preset("serial-paper")
 
 
-@pytest.fixture(scope="session")
-def s2_star_paper():
-    """Case S2* with its whole search on the paper's model (``serial-paper``, 1-2 min): a
-    CaseRun shared by the README's case table and the nearest-invertible tests."""
-    from relocate.cases import solve_case
-    from relocate.plant import make_plant
+def once_per_run(tmp_path_factory, worker_id: str, name: str, compute):
+    """``compute()`` (a JSON-able result) computed once per test run, also when
+    pytest-xdist runs the session on several workers: the first worker to get here
+    computes it under a file lock and leaves it as JSON in the run's shared temporary
+    folder, the others read it (pytest-xdist's documented pattern; a session fixture is
+    otherwise computed once per worker)."""
+    import fcntl
+    import json
 
-    return solve_case("S2*", make_plant("serial-paper"))
+    from relocate.report import to_jsonable
+
+    if worker_id == "master":  # not distributed
+        return json.loads(json.dumps(to_jsonable(compute())))
+    root = tmp_path_factory.getbasetemp().parent
+    path = root / f"{name}.json"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not path.is_file():
+            path.write_text(json.dumps(to_jsonable(compute())))
+        return json.loads(path.read_text())
+
+
+@pytest.fixture(scope="session")
+def s2_star_paper(tmp_path_factory, worker_id):
+    """Case S2*'s summary with its whole search on the paper's model (``serial-paper``,
+    1-2 min), shared by the README's case table and the nearest-invertible tests and
+    computed once per run (once_per_run)."""
+    from relocate.cases import run_case
+
+    return once_per_run(tmp_path_factory, worker_id, "s2_star_paper",
+                        lambda: run_case("S2*", "serial-paper"))
 
 
 @pytest.fixture(scope="session")

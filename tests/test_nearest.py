@@ -221,7 +221,7 @@ def test_readme_entry_family_search_and_s2_star(s2_star_paper):
     """The whole search of case S2* (both families, about 30 inversions, 1-2 min): the
     nearest is the README's, and its verification simulation's error is printed; S2* is
     below S3's printed error (the paper's ordering S2 < S3, README)."""
-    s = s2_star_paper.summary
+    s = s2_star_paper
     assert s["status"] == "ok", s["message"]
     n = s["nearest"]
     rows = _rows()

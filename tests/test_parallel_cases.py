@@ -203,12 +203,14 @@ def test_exact_output_forward_integration_diverges(problem, p4):
 
 
 def test_p4_stable_inversion_converges_under_mode_refinement(p4):
-    """The servo BVP with 14 long-arm shape functions (zero-dynamics eigenvalues down to
-    about -8e4 1/s on the 1 ms mesh) still solves, and its u_d agrees with the default
-    6 shape functions' to 1e-4 of the peak force (measured: 6e-5 N of 6.6 N)."""
+    """The servo BVP with 10 long-arm shape functions (stiffer zero dynamics on the same
+    1 ms mesh) still solves, and its u_d agrees with the default 6 shape functions' to
+    1e-4 of the peak force. Measured difference to the default: 7.0e-5 N with 8, 5.8e-5 N
+    with 10 and 6.2e-5 N with 14 shape functions, of 6.6 N: converged from 8 on (14 takes
+    twice the 48 s of 10)."""
     from relocate.systems.parallel import parallel_spec
 
-    fine = LoopPlant(parallel_spec(14, 3)).invert("exact", "stable", approach="servo")
+    fine = LoopPlant(parallel_spec(10, 3)).invert("exact", "stable", approach="servo")
     assert fine.ok, fine.message
     assert np.max(fine.e_abs) < 1e-9
     coarse = p4.inverse

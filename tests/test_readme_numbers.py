@@ -70,7 +70,7 @@ def paper_cases(s2_star_paper):
     """``relocate cases serial-paper``: the same cases on the paper's model, S2* with its
     search (conftest)."""
     return {**{name: run_case(name, "serial-paper") for name in SERIAL_CASES},
-            "S2*": s2_star_paper.summary}
+            "S2*": s2_star_paper}
 
 
 @pytest.fixture(scope="module")
