@@ -43,6 +43,7 @@ from ..model import (
     RigidPart,
 )
 from ..model.constraints import ConstrainedSystem, LoopClosure
+from ..model.quadratic import QuadraticSystem
 
 __all__ = [
     "Material",
@@ -223,6 +224,11 @@ class ManipulatorSpec(_Strict):
     material: Material = Material()
     modes: int = Field(2, ge=1, le=50, description="shape functions per elastic part")
     reduction: Literal["bare", "arm", "full"] = "bare"
+    kinematics: Literal["linear", "quadratic"] = Field(
+        "linear", description="deformation kinematics of the floating-frame model: "
+        "'linear' (p = p0 + S q_e, the paper's) or 'quadratic' (adds the axial "
+        "foreshortening -1/2 int (w')^2 dx of bent parts and the geometric stiffening that "
+        "comes with it; relocate.model.quadratic)")
     elements: int | None = Field(None, ge=1, le=400,
                                  description="override the element count of every elastic part")
     bodies: list[BodySpec] = Field(min_length=1, max_length=16)
@@ -272,9 +278,13 @@ class ManipulatorSpec(_Strict):
         return self
 
     def with_options(self, modes: int | None = None, reduction: str | None = None,
-                     elements: int | None = None) -> ManipulatorSpec:
-        """A copy with other modes / reduction / element count (validated again)."""
+                     elements: int | None = None,
+                     kinematics: str | None = None) -> ManipulatorSpec:
+        """A copy with other modes / reduction / element count / kinematics (validated
+        again)."""
         data = self.model_dump()
+        if kinematics is not None:
+            data["kinematics"] = kinematics
         if modes is not None:
             data["modes"] = modes
             for b in data["bodies"]:
@@ -324,6 +334,6 @@ class ManipulatorSpec(_Strict):
         ee = self.end_effector
         bi = names.index(ee.body)
         x = self.bodies[bi].length if ee.x is None else ee.x
-        return FlexibleMultibodySystem(
-            bodies, joints, {"end_effector": MarkedPoint(bi, x, ee.y)},
-            gravity=self.gravity, name=self.name)
+        cls = QuadraticSystem if self.kinematics == "quadratic" else FlexibleMultibodySystem
+        return cls(bodies, joints, {"end_effector": MarkedPoint(bi, x, ee.y)},
+                   gravity=self.gravity, name=self.name)
