@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["positive_int"]
+__all__ = ["positive_int", "add_kinematics", "KINEMATICS_HELP"]
 
 
 def positive_int(text: str) -> int:
@@ -30,3 +30,22 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value
+
+
+#: the help text of ``--kinematics`` (relocate.model.quadratic)
+KINEMATICS_HELP = ("deformation kinematics of the project's model: linear (p = p0 + S q_e, "
+                   "the paper's) or quadratic (adds the foreshortening of bent parts and its "
+                   "geometric stiffening; array path, slower); default: the spec's")
+
+
+def add_kinematics(parser, multiple: bool = False) -> None:
+    """Add ``--kinematics linear|quadratic`` to ``parser`` (``multiple``: one or more
+    values, each compared).
+
+    Parameters
+    ----------
+    parser : an argparse parser
+    multiple : whether the option takes several values (``nargs="+"``)
+    """
+    parser.add_argument("--kinematics", choices=("linear", "quadratic"), default=None,
+                        nargs="+" if multiple else None, help=KINEMATICS_HELP)

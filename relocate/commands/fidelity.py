@@ -7,7 +7,7 @@ import json
 
 from ..fidelity import fidelity_markdown, fidelity_summary, fidelity_table
 from ..systems import resolve
-from ._args import positive_int
+from ._args import add_kinematics, positive_int
 
 __all__ = ["register", "run"]
 
@@ -49,6 +49,7 @@ def register(subparsers) -> None:
                    help="with --engine: its time step (s, default 1e-4)")
     p.add_argument("--f-max", type=float, default=100.0,
                    help="with --engine: compare frequencies up to this (Hz, default 100)")
+    add_kinematics(p, multiple=True)
     p.set_defaults(func=run)
 
 
@@ -75,8 +76,10 @@ def run(args) -> int:
         from ..report import to_jsonable
         from ..verify.fidelity import engine_fidelity_markdown, run_engine_fidelity
 
+        kin = getattr(args, "kinematics", None) or [resolve(args.system).kinematics]
         engine = run_engine_fidelity(args.system, args.feedforward, args.modes,
-                                     args.engine_elements, args.step, args.f_max)
+                                     args.engine_elements, args.step, args.f_max,
+                                     kinematics=kin)
     if args.json:
         out = {} if rows is None else {"rows": rows, "summary": fidelity_summary(rows)}
         if engine is not None:

@@ -188,7 +188,8 @@ def _rel(a, b):
 def engine_fidelity(spec, q_r0, feedforwards=(), reductions=REDUCTIONS,
                     elements: int = DEFAULT_ELEMENTS, step: float = DEFAULT_STEP,
                     f_max: float = 100.0, n: int = 8, full_elements: int = 16,
-                    horizon: float | None = None, progress=None) -> dict:
+                    horizon: float | None = None, progress=None,
+                    kinematics=("linear",)) -> dict:
     """Every compared reduction against the engine: frequencies up to ``f_max`` and the
     open-loop end-effector response to each feedforward's inputs.
 
@@ -205,6 +206,9 @@ def engine_fidelity(spec, q_r0, feedforwards=(), reductions=REDUCTIONS,
     full_elements : element count of the project's unreduced model
     horizon : response horizon (default: each CSV's)
     progress : optional callable(str) told what runs
+    kinematics : the deformation kinematics of the project's model compared, each a row
+        per reduction (``linear``, ``quadratic``: relocate.model.quadratic; the
+        frequencies about the rest state are the same for both, the responses differ)
 
     Returns
     -------
@@ -230,13 +234,15 @@ def engine_fidelity(spec, q_r0, feedforwards=(), reductions=REDUCTIONS,
         eng["responses"][label] = {k: r[k] for k in ("status", "max_e_abs_m", "max_e_ip_m",
                                                      "max_e_op_m", "seconds")}
     rows = []
-    for red, m in reductions:
-        sp = (spec.with_options(reduction="full", elements=full_elements) if red == "full"
-              else spec.with_options(modes=m, reduction=red))
-        say(f"project model {red} {m if m else ''}")
+    settings = [(red, m, kin) for red, m in reductions for kin in kinematics]
+    for red, m, kin in settings:
+        sp = (spec.with_options(reduction="full", elements=full_elements, kinematics=kin)
+              if red == "full" else spec.with_options(modes=m, reduction=red, kinematics=kin))
+        say(f"project model {red} {m if m else ''} {kin}")
         pf = project_frequencies(sp, q_r0, n + 4)
         nl, nf = len(eng["locked_hz"]), len(eng["free_hz"])
-        row = {"reduction": red, "modes": m, "coordinates": pf["coordinates"],
+        row = {"reduction": red, "modes": m, "kinematics": kin,
+               "coordinates": pf["coordinates"],
                "elements": full_elements if red == "full" else None,
                "paper": red == "bare" and m == 2 and not spec.loops,
                "locked_hz": pf["locked_hz"][:nl], "free_hz": pf["free_hz"][:nf]}
@@ -273,7 +279,8 @@ def engine_fidelity(spec, q_r0, feedforwards=(), reductions=REDUCTIONS,
                 "rel_diff": diff / max(er["max_e_abs_m"], 1e-300),
                 "seconds": mr["seconds"]}
         rows.append(row)
-    ok = [r for r in rows if r["within_1pct"] and r["reduction"] != "full"]
+    ok = [r for r in rows if r["within_1pct"] and r["reduction"] != "full"
+          and r["kinematics"] == kinematics[0]]
     smallest = min(ok, key=lambda r: (r["coordinates"], r["modes"])) if ok else None
     return {"engine": eng, "rows": rows, "f_max": f_max,
             "smallest_within_1pct": None if smallest is None else
@@ -308,6 +315,8 @@ def engine_fidelity_markdown(result: dict) -> str:
              "| within 1 % |", "|" + " --- |" * 9]
     for r in result["rows"]:
         label = r["reduction"] + (" (paper)" if r["paper"] else "")
+        if r.get("kinematics", "linear") != "linear":
+            label += f", {r['kinematics']}"
         modes = f"all FE DOFs ({r['elements']} elements)" if r["modes"] is None \
             else str(r["modes"])
         mx = "-" if r["max_rel_err"] is None else f"{100 * r['max_rel_err']:.2g}"
@@ -338,6 +347,8 @@ def engine_fidelity_markdown(result: dict) -> str:
                 cells += [f"{1e3 * x['max_e_abs_m']:.4g}",
                           f"{1e3 * x['max_diff_m']:.3g} ({100 * x['rel_diff']:.2g} %)"]
             name = f"{r['reduction']} {r['modes'] if r['modes'] else ''}".strip()
+            if r.get("kinematics", "linear") != "linear":
+                name += f", {r['kinematics']}"
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     s = result["smallest_within_1pct"]
     lines += ["", "Smallest reduction with every compared frequency within 1 % of the "
@@ -346,7 +357,8 @@ def engine_fidelity_markdown(result: dict) -> str:
 
 
 def run_engine_fidelity(system, feedforwards=(), modes=(2, 3, 4, 6), elements=DEFAULT_ELEMENTS,
-                        step=DEFAULT_STEP, f_max=100.0, full_elements=16, progress=None):
+                        step=DEFAULT_STEP, f_max=100.0, full_elements=16, progress=None,
+                        kinematics=("linear",)):
     """``relocate fidelity SYSTEM --engine exudyn``: the settings bare x 2 (the paper's),
     arm x each of ``modes`` and the unreduced model against the engine.
 
@@ -363,6 +375,8 @@ def run_engine_fidelity(system, feedforwards=(), modes=(2, 3, 4, 6), elements=DE
     f_max : frequencies compared up to this (Hz)
     full_elements : element count of the unreduced model's row
     progress : optional callable(str)
+    kinematics : deformation kinematics of the project's model, a row each per setting
+        (``linear``, ``quadratic``)
 
     Returns
     -------
@@ -384,6 +398,7 @@ def run_engine_fidelity(system, feedforwards=(), modes=(2, 3, 4, 6), elements=DE
         q0 = start_configuration(spec)
     reductions = [("bare", 2)] + [("arm", int(m)) for m in modes] + [("full", None)]
     out = engine_fidelity(spec, q0, ffs, reductions, elements=elements, step=step,
-                          f_max=f_max, full_elements=full_elements, progress=progress)
+                          f_max=f_max, full_elements=full_elements, progress=progress,
+                          kinematics=tuple(kinematics))
     out["system"] = spec.name
     return out
