@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["positive_int", "add_kinematics", "KINEMATICS_HELP"]
+__all__ = ["positive_int", "add_kinematics", "with_kinematics", "KINEMATICS_HELP"]
 
 
 def positive_int(text: str) -> int:
@@ -49,3 +49,23 @@ def add_kinematics(parser, multiple: bool = False) -> None:
     """
     parser.add_argument("--kinematics", choices=("linear", "quadratic"), default=None,
                         nargs="+" if multiple else None, help=KINEMATICS_HELP)
+
+
+def with_kinematics(system, kinematics: str | None):
+    """``system`` (preset name, spec file, dict or ManipulatorSpec) unchanged when
+    ``kinematics`` is None, else its spec with that deformation kinematics.
+
+    Parameters
+    ----------
+    system : what the subcommand's SYSTEM argument names
+    kinematics : ``linear``, ``quadratic`` or None
+
+    Returns
+    -------
+    ``system`` or a ManipulatorSpec
+    """
+    if kinematics is None:
+        return system
+    from ..systems import resolve
+
+    return resolve(system).with_options(kinematics=kinematics)

@@ -14,7 +14,7 @@ from ..outputs import read_output_file
 from ..plant.nearest import FAMILIES, MAX_MOVE, MOVE_STEP, NEAREST_RESOLUTION, SCAN_STEP
 from ..report import write_json
 from ..simulation.tree import PID_BANDWIDTH_HZ
-from ._args import positive_int
+from ._args import add_kinematics, positive_int, with_kinematics
 
 __all__ = ["register", "run", "output_choice", "format_inversion", "format_nearest"]
 
@@ -51,6 +51,7 @@ def register(subparsers) -> None:
     p.add_argument("--reduction", choices=("bare", "arm"), default=None,
                    help="bare: clamped-free modes of each elastic part; arm: eigenmodes of "
                    "the whole arm (default: the spec's)")
+    add_kinematics(p)
     p.add_argument("--tol", type=float, default=STABLE_TOL,
                    help=f"BVP tolerance of the stable inversion (default {STABLE_TOL:g})")
     p.add_argument("--dt", type=float, default=1e-3,
@@ -183,7 +184,8 @@ def run(args) -> int:
 
     if args.dt <= 0 or args.tol <= 0:
         raise ValueError("--dt and --tol must be positive")
-    plant = make_plant(args.system, args.modes, args.reduction)
+    plant = make_plant(with_kinematics(args.system, getattr(args, "kinematics", None)),
+                       args.modes, args.reduction)
     output = output_choice(args.output)
     plant.check_inversion(output, args.method, args.approach, args.dt)
     nearest = None
