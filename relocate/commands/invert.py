@@ -218,6 +218,9 @@ def run(args) -> int:
         print(f"model: {fid['reduction']} reduction, shape functions {fid['shape_functions']}"
               f", largest frequency error {100 * fid['max_frequency_error']:.3g} % against "
               f"the {fid['reference']}")
+        if plant.spec.kinematics != "linear":
+            print(f"kinematics: {plant.spec.kinematics} (second-order deformation, "
+                  "relocate.model.quadratic)")
     if inv.ok and (sim is None or sim.ok):
         good = sim if sim is not None and sim.ok else None
         if args.csv:

@@ -10,6 +10,8 @@ import json
 import sys
 from pathlib import Path
 
+from ._args import add_kinematics, with_kinematics
+
 __all__ = ["register", "run", "robust_options", "around_bounds"]
 
 
@@ -37,6 +39,7 @@ def register(sub):
     p.add_argument("--parameters", choices=("gamma", "weights"), default="gamma")
     p.add_argument("--modes", type=int, default=None, help="shape functions per elastic part")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None)
+    add_kinematics(p)
     p.add_argument("--workers", type=int, default=1, help="joblib workers (default 1)")
     p.add_argument("--backend", choices=("loky", "threading", "sequential", "dask"),
                    default="loky")
@@ -122,8 +125,9 @@ def run(args) -> int:
 
     # a spec file is read here and goes into the request as data (run_task takes preset
     # names or inline specs only: the API must not open paths)
-    system = (args.system if args.system in PRESETS
-              else resolve(args.system).model_dump(mode="json"))
+    kinematics = getattr(args, "kinematics", None)
+    system = (args.system if args.system in PRESETS and kinematics is None
+              else resolve(with_kinematics(args.system, kinematics)).model_dump(mode="json"))
     request = {
         "kind": "optimize", "system": system, "modes": args.modes,
         "reduction": args.reduction, "parameters": args.parameters,
