@@ -1,0 +1,57 @@
+"""Issue 14 B: the open-loop gap between the project's model and the engine under S1's
+torques (rigid output, classical inversion on the default ``serial`` preset), for linear
+and for second-order (quadratic) deformation kinematics; and the ``--kinematics`` option
+of the subcommands."""
+
+from __future__ import annotations
+
+import pytest
+
+from relocate.cli import build_parser, main
+
+
+@pytest.fixture(scope="module")
+def s1_csv(tmp_path_factory):
+    """S1's feedforward on the default model (linear kinematics, as case S1), 10 s."""
+    path = tmp_path_factory.mktemp("s1") / "s1.csv"
+    assert main(["invert", "serial", "--output", "rigid", "--method", "classical",
+                 "--csv", str(path)]) == 0
+    return path
+
+
+def test_quadratic_kinematics_closes_the_gap_of_s1s_torques(s1_csv, capsys):
+    """Measured (8 ANCF elements, 1e-4 s; Radau rtol 1e-8): the largest distance of the
+    end-effectors under S1's torques is 16.3 mm for the linear model and 0.174 mm for the
+    quadratic one (engine's max e_abs 121.4 mm). The issue's goal is 3 mm; the linear
+    model misses it by a factor five, so the test can fail."""
+    from relocate.systems import resolve
+    from relocate.verify.engine import start_configuration
+    from relocate.verify.feedforward import read_feedforward
+    from relocate.verify.fidelity import engine_fidelity
+
+    spec = resolve("serial")
+    ff = read_feedforward(s1_csv, spec)
+    out = engine_fidelity(spec, start_configuration(spec), [("S1", ff)], [("arm", 3)],
+                          kinematics=("linear", "quadratic"))
+    gap = {r["kinematics"]: r["responses"]["S1"]["max_diff_m"] for r in out["rows"]}
+    assert gap["quadratic"] <= 3e-3  # the goal
+    assert gap["linear"] > 10e-3  # the gap the quadratic kinematics removes
+    assert gap["linear"] / gap["quadratic"] > 50  # measured 94
+    # the frequencies about the rest state do not depend on the kinematics
+    lin, quad = out["rows"]
+    assert lin["locked_hz"] == pytest.approx(quad["locked_hz"], rel=1e-12)
+    assert lin["free_hz"] == pytest.approx(quad["free_hz"], rel=1e-12)
+
+
+@pytest.mark.parametrize("command", [
+    ["invert", "serial", "--output", "rigid", "--method", "classical"],
+    ["optimize", "serial"],
+    ["fidelity", "serial"],
+])
+def test_the_subcommands_take_kinematics(command):
+    parser = build_parser()
+    assert parser.parse_args(command).kinematics is None  # the spec's
+    args = parser.parse_args(command + ["--kinematics", "quadratic"])
+    assert args.kinematics in ("quadratic", ["quadratic"])
+    with pytest.raises(SystemExit):
+        parser.parse_args(command + ["--kinematics", "cubic"])
