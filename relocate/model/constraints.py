@@ -142,7 +142,7 @@ def points_and_frames(tree: FlexibleMultibodySystem, q, qd, points):
             cache[key] = tree.bodies[mp.body].shape_at(mp.x, mp.y)
         S, Psi = cache[key]
         r, v, H, a = tree._point_on(frames[mp.body], np.array([mp.x, mp.y]), S, Psi, mp.body,
-                                    q, qd, tree._quadratic_term(mp))
+                                    q, qd, getattr(tree, "quadratic_term", lambda mp: None)(mp))
         out.append(PointKinematics(r, v, H, a))
     return out, frames
 

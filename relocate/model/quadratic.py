@@ -44,7 +44,7 @@ import numpy as np
 
 from .beam import ArmFE, ElasticPart, hermite
 from .body import E2, Body
-from .system import FlexibleMultibodySystem, MarkedPoint, _Frame
+from .system import FlexibleMultibodySystem, MarkedPoint, PointKinematics, _Frame
 
 __all__ = ["KINEMATICS", "foreshortening_matrix", "quadratic_term", "QuadraticSystem",
            "FORESHORTENING_GAUSS"]
@@ -126,11 +126,24 @@ class QuadraticSystem(FlexibleMultibodySystem):
                 np.zeros((0, 2, b.n_modes, b.n_modes))
             self._mass.append((m, p0, S, Q, J, Psi))
 
-    def _quadratic_term(self, mp: MarkedPoint):
+    def quadratic_term(self, mp: MarkedPoint):
+        """The second-order term Q (2, n, n) of a marked point (cached)."""
         key = (mp.body, mp.x, mp.y)
         if key not in self._Q_cache:
             self._Q_cache[key] = quadratic_term(self.bodies[mp.body], mp.x, mp.y)
         return self._Q_cache[key]
+
+    def point(self, q, qd=None, name="end_effector") -> PointKinematics:
+        """Position, velocity, Jacobian H and local acceleration of a marked point, with
+        the second-order term of its displacement."""
+        q, qd, single = self._batch(q, qd)
+        mp, S, Psi = self._marked(name)
+        fr = self._frames(q, qd)[mp.body]
+        r, v, H, a = self._point_on(fr, np.array([mp.x, mp.y]), S, Psi, mp.body, q, qd,
+                                    self.quadratic_term(mp))
+        if single:
+            return PointKinematics(r[0], v[0], H[0], a[0])
+        return PointKinematics(r, v, H, a)
 
     @property
     def kernel_data(self):

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._kernels import tree_data, tree_dynamics, tree_point_position
+from ._second_order import second_order_terms
 from .body import E2, Body
 
 __all__ = ["Joint", "MarkedPoint", "FlexibleMultibodySystem", "PointKinematics", "rot"]
@@ -154,8 +155,7 @@ class FlexibleMultibodySystem:
             else:
                 S, Psi = bodies[j.parent].shape_at(*j.at)
                 self._attach.append((np.array(j.at, float), S, Psi))
-        #: quadratic terms of the attachment points (None: linear kinematics)
-        self._attach_Q = [None] * len(joints)
+        self._attach_Q = [None] * len(joints)  # second-order terms (relocate.model.quadratic)
         self._K = np.zeros((self.f, self.f))
         self._D = np.zeros((self.f, self.f))
         for b, sl in zip(bodies, self.e_slices, strict=True):
@@ -201,36 +201,27 @@ class FlexibleMultibodySystem:
         return q, qd, single
 
     def _point_on(self, fr: _Frame, p0, S, Psi, body: int | None, q, qd, Q=None):
-        """Kinematics of a material point p = p0 + S q_e(body) in frame ``fr``.
-
-        ``Q``: optional (2, n, n), the quadratic term of the displacement field
-        (second-order kinematics, relocate.model.quadratic): p gets
-        ``-1/2 [q_e^T Q_0 q_e, q_e^T Q_1 q_e]``. None (the linear model) adds nothing.
-        """
+        """Kinematics of a material point p = p0 + S q_e(body) (+ Q's terms) in ``fr``."""
         nB = q.shape[0]
         if body is None or S is None or S.shape[1] == 0:
             pa = np.broadcast_to(p0, (nB, 2))
-            qe = qed = None
+            qe = qed = pdd = None
         else:
             sl = self.e_slices[body]
             qe, qed = q[:, sl], qd[:, sl]
-            pa = p0 + qe @ S.T
-            if Q is not None:
-                Qq = np.einsum("iab,Bb->Bia", Q, qe)  # (B, 2, n)
-                pa = pa - 0.5 * np.einsum("Bia,Ba->Bi", Qq, qe)
-                P = S[None] - Qq  # d p / d q_e  (B, 2, n)
-                pdd = -np.einsum("Bia,Ba->Bi", np.einsum("iab,Bb->Bia", Q, qed), qed)
+            dp, P, pdd = (0.0, S, None) if Q is None else second_order_terms(Q, S, qe, qed)
+            pa, S = p0 + qe @ S.T + dp, P  # S: d p / d q_e
         Apa = _mv(fr.A, pa)
         AEpa = Apa @ E2.T
         r = fr.R + Apa
         H = fr.JR + AEpa[:, :, None] * fr.Jth[:, None, :]
         a = fr.aR + fr.ath[:, None] * AEpa - (fr.w**2)[:, None] * Apa
         if qe is not None:
-            AS = fr.A @ S if Q is None else fr.A @ P
+            AS = fr.A @ S
             H = H.copy()
             H[:, :, self.e_slices[body]] += AS
             a = a + 2.0 * fr.w[:, None] * (_mv(AS, qed) @ E2.T)
-            if Q is not None:
+            if pdd is not None:
                 a = a + _mv(fr.A, pdd)
         v = _mv(H, qd)
         return r, v, H, a
@@ -374,18 +365,12 @@ class FlexibleMultibodySystem:
             self._point_cache[key] = self.bodies[mp.body].shape_at(mp.x, mp.y)
         return mp, *self._point_cache[key]
 
-    def _quadratic_term(self, mp: MarkedPoint):
-        """The quadratic term (2, n, n) of a marked point's displacement, or None: the
-        linear model has none (relocate.model.quadratic overrides this)."""
-        return None
-
     def point(self, q, qd=None, name: str | MarkedPoint = "end_effector") -> PointKinematics:
         """Position, velocity, Jacobian H and local acceleration of a marked point."""
         q, qd, single = self._batch(q, qd)
         mp, S, Psi = self._marked(name)
         fr = self._frames(q, qd)[mp.body]
-        r, v, H, a = self._point_on(fr, np.array([mp.x, mp.y]), S, Psi, mp.body, q, qd,
-                                    self._quadratic_term(mp))
+        r, v, H, a = self._point_on(fr, np.array([mp.x, mp.y]), S, Psi, mp.body, q, qd)
         if single:
             return PointKinematics(r[0], v[0], H[0], a[0])
         return PointKinematics(r, v, H, a)
