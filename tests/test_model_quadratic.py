@@ -287,3 +287,37 @@ def test_spinning_cantilever_stiffens_by_the_southwell_coefficient():
     np.testing.assert_allclose(out["linear"], -1.0, rtol=1e-6)
     # measured 0.193338 with 16 elements (0.193335 with 8); the reference has 4 digits
     np.testing.assert_allclose(out["quadratic"], SOUTHWELL_1 - 1.0, rtol=5e-4)
+
+
+def test_compiled_kernel_equals_the_array_reference(system, make_states, rng):
+    """``dynamics`` (relocate.model._quadratic_kernels) against ``_dynamics_numpy``:
+    the same sums in another order, so equal to rounding (measured below 2e-15)."""
+    q, qd = make_states(system, 20, rng)
+    for a, b in zip(system.dynamics(q, qd), system._dynamics_numpy(q, qd), strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * np.abs(b).max())
+
+
+def test_parallel_machine_tree_kernel_and_loop_closure():
+    """The parallel preset's cut tree (prismatic cars, the loop joint on the long arm's
+    rigid middle part): kernel = array code, and the loop-closure constraints use the
+    same second-order kinematics as the points (C = d c / dq by finite differences)."""
+    system = preset("parallel").with_options(kinematics="quadratic").build()
+    tree = system.tree
+    rng = np.random.default_rng(7)
+    q = np.zeros((3, tree.f))
+    q[:, :tree.n_r] = rng.uniform(-1, 1, (3, tree.n_r))
+    q[:, tree.n_r:] = 1e-2 * rng.standard_normal((3, tree.n_e))
+    qd = rng.standard_normal(q.shape)
+    for a, b in zip(tree.dynamics(q, qd), tree._dynamics_numpy(q, qd), strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * np.abs(b).max())
+    C = np.asarray(system.constraints(q).C)
+    h = 1e-6
+    C_fd = np.empty_like(C)
+    for j in range(tree.f):
+        e = np.zeros(tree.f)
+        e[j] = h
+        C_fd[..., j] = (system.residual(q + e) - system.residual(q - e)) / (2 * h)
+    np.testing.assert_allclose(C, C_fd, rtol=0, atol=1e-8 * np.abs(C_fd).max())
+    # and the residual differs from the linear model's at second order in q_e
+    lin = preset("parallel").build()
+    assert np.abs(system.residual(q) - lin.residual(q)).max() > 1e-7

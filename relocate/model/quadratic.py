@@ -33,15 +33,20 @@ The elastic strain energy stays ``1/2 q^T K q`` and the damping ``D qd`` (the us
 choice: the axial strain of an inextensible bending mode is of higher order), and in-plane
 gravity acts on the same mass points.
 
-Only the array (numpy) path exists: ``kernel_data`` is absent (it raises AttributeError),
-so compiled callers that test for it fall back to the array path, and those that need it
-fail loudly instead of silently running the linear kernels.
+``dynamics`` runs a compiled kernel of its own (relocate.model._quadratic_kernels; the
+array code ``_dynamics_numpy`` is its reference). ``kernel_data`` (the linear kernels'
+arrays, which relocate.inversion's compiled integrators take) is absent: it raises
+AttributeError, so compiled callers that test for it fall back to their array paths, and
+those that need it fail loudly instead of silently running the linear kinematics.
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
+from ._quadratic_kernels import quadratic_data, quadratic_dynamics
 from .beam import ArmFE, ElasticPart, hermite
 from .body import E2, Body
 from .system import FlexibleMultibodySystem, MarkedPoint, PointKinematics, _Frame
@@ -178,10 +183,21 @@ class QuadraticSystem(FlexibleMultibodySystem):
 
     def dynamics(self, q, qd):
         """``M(q)``, ``k(q, qd)``, ``g(q, qd)`` of Eq. (1) from the kinetic energy of the
-        quadratic displacement field (module docstring); shapes as the linear model's."""
-        return self._dynamics_numpy(q, qd)
+        quadratic displacement field (module docstring); shapes as the linear model's.
+        Evaluated by the compiled kernel of relocate.model._quadratic_kernels (the
+        recursion of ``_dynamics_numpy``, per member)."""
+        q, qd, single = self._batch(q, qd)
+        M, k, g = quadratic_dynamics(self._quadratic_data, q, qd)
+        if single:
+            return M[0], k[0], g[0]
+        return M, k, g
+
+    @functools.cached_property
+    def _quadratic_data(self):
+        return quadratic_data(self)
 
     def _dynamics_numpy(self, q, qd):
+        """``dynamics`` in array code over the batch: the reference of the kernel."""
         q, qd, single = self._batch(q, qd)
         nB, f = q.shape
         frames = self._frames(q, qd)
