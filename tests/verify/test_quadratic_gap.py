@@ -55,3 +55,24 @@ def test_the_subcommands_take_kinematics(command):
     assert args.kinematics in ("quadratic", ["quadratic"])
     with pytest.raises(SystemExit):
         parser.parse_args(command + ["--kinematics", "cubic"])
+
+
+def test_a_feedforward_designed_on_the_quadratic_model_is_verified_as_predicted(
+        s1_csv, tmp_path):
+    """S1 designed on each model, replayed open loop in the engine: the prediction of the
+    quadratic model is off by 0.013 mm (124.565 against 124.552 mm), that of the linear
+    model by 6.8 mm (128.2 against 121.4 mm)."""
+    import json
+
+    q_csv = tmp_path / "s1q.csv"
+    assert main(["invert", "serial", "--output", "rigid", "--method", "classical",
+                 "--kinematics", "quadratic", "--csv", str(q_csv)]) == 0
+    off = {}
+    for name, csv in (("linear", s1_csv), ("quadratic", q_csv)):
+        out = tmp_path / f"{name}.json"
+        assert main(["verify", "serial", "--feedforward", str(csv), "--no-feedback",
+                     "--json", str(out)]) == 0
+        v = json.loads(out.read_text())
+        off[name] = abs(v["predicted"]["max_e_abs_m"] - v["open_loop"]["max_e_abs_m"])
+    assert off["quadratic"] < 0.1e-3
+    assert off["linear"] > 5e-3
