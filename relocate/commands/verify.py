@@ -59,6 +59,11 @@ def register(subparsers) -> None:
                    help="write the engine's end-effector and errors as CSV")
     p.add_argument("--plot", type=Path, default=None,
                    help="plot the engine's errors over the project's prediction (mm)")
+    p.add_argument("--kinematics", choices=("linear", "quadratic"), nargs="+", default=None,
+                   help="also drive the project's model with each of these deformation "
+                   "kinematics open loop by the CSV's inputs and print the largest distance "
+                   "of its end-effector from the engine's (trees only; one more open-loop "
+                   "engine run)")
     p.set_defaults(func=run)
 
 
@@ -117,4 +122,19 @@ def run(args) -> int:
               + f" ({r['seconds']:.1f} s)")
     if summary.get("pid"):
         print(f"PID: {summary['pid']['gains']['label']}")
+    if getattr(args, "kinematics", None):
+        from ..verify.fidelity import response_gaps
+
+        gaps = response_gaps(spec, ff, args.kinematics, args.elements, args.step)
+        for kin in args.kinematics:
+            x = gaps[kin]
+            print(f"project's model, {kin} kinematics, open loop: " + (
+                f"max e_abs {_mm(x['max_e_abs_m'])}, largest distance from the engine "
+                f"{_mm(x['max_diff_m'])}" if x["status"] == "ok" else x["status"]))
+        if args.json:  # the summary gets the gaps
+            import json
+
+            data = json.loads(Path(args.json).read_text())
+            data["kinematics_gaps"] = gaps
+            Path(args.json).write_text(json.dumps(data, indent=2))
     return 1 if failed else 0

@@ -47,6 +47,7 @@ def test_quadratic_kinematics_closes_the_gap_of_s1s_torques(s1_csv, capsys):
     ["invert", "serial", "--output", "rigid", "--method", "classical"],
     ["optimize", "serial"],
     ["fidelity", "serial"],
+    ["verify", "serial", "--feedforward", "s1.csv"],
 ])
 def test_the_subcommands_take_kinematics(command):
     parser = build_parser()
@@ -67,12 +68,16 @@ def test_a_feedforward_designed_on_the_quadratic_model_is_verified_as_predicted(
     q_csv = tmp_path / "s1q.csv"
     assert main(["invert", "serial", "--output", "rigid", "--method", "classical",
                  "--kinematics", "quadratic", "--csv", str(q_csv)]) == 0
-    off = {}
+    off, gaps = {}, {}
     for name, csv in (("linear", s1_csv), ("quadratic", q_csv)):
         out = tmp_path / f"{name}.json"
         assert main(["verify", "serial", "--feedforward", str(csv), "--no-feedback",
-                     "--json", str(out)]) == 0
+                     "--json", str(out), "--kinematics", name]) == 0
         v = json.loads(out.read_text())
         off[name] = abs(v["predicted"]["max_e_abs_m"] - v["open_loop"]["max_e_abs_m"])
+        # the model it was designed on, driven open loop, against the engine: measured
+        # 16.3 mm (linear) and 0.147 mm (quadratic, under its own S1's torques)
+        gaps[name] = v["kinematics_gaps"][name]["max_diff_m"]
     assert off["quadratic"] < 0.1e-3
     assert off["linear"] > 5e-3
+    assert gaps["quadratic"] <= 3e-3 < 10e-3 < gaps["linear"]  # the issue's goal: 3 mm
