@@ -114,7 +114,8 @@ def quadratic_term(body: Body, x: float, y: float = 0.0) -> np.ndarray:
 class QuadraticSystem(FlexibleMultibodySystem):
     """FlexibleMultibodySystem with second-order deformation kinematics (module
     docstring). Same constructor, coordinates and interface; ``kinematics`` is
-    ``"quadratic"``. Dynamics, points, frames and energies are evaluated in array code.
+    ``"quadratic"``. ``dynamics`` is compiled (relocate.model._quadratic_kernels);
+    points, frames and energies are evaluated in array code.
     """
 
     kinematics = "quadratic"
@@ -152,8 +153,10 @@ class QuadraticSystem(FlexibleMultibodySystem):
 
     @property
     def kernel_data(self):
-        raise AttributeError("the compiled kernels implement linear kinematics only; "
-                             "QuadraticSystem has the array path")
+        """Absent: the linear kernels' arrays (relocate.model._kernels) do not hold the
+        second-order terms, so compiled callers must not run on them."""
+        raise AttributeError("the compiled kernels of relocate.model._kernels implement "
+                             "linear kinematics only")
 
     @property
     def _tree_data(self):
