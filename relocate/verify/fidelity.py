@@ -182,45 +182,16 @@ def model_response(spec, ff, horizon: float | None = None, rtol: float = 1e-8) -
 
 
 def response_gaps(spec, ff, kinematics=("linear", "quadratic"),
-                  elements: int = DEFAULT_ELEMENTS, step: float = DEFAULT_STEP,
-                  horizon: float | None = None) -> dict:
-    """The open-loop gap between the project's model and the engine under one
-    feedforward's inputs, for each deformation kinematics (issue 14 B).
-
-    Parameters
-    ----------
-    spec : ManipulatorSpec of a tree (the model's reduction is the spec's)
-    ff : Feedforward whose inputs drive both models from its start
-    kinematics : the project's kinematics compared (``linear``, ``quadratic``)
-    elements, step : the engine's elements per elastic part and time step (s)
-    horizon : end time (default: the CSV's)
-
-    Returns
-    -------
-    dict ``engine_max_e_abs_m`` and per kinematics ``max_e_abs_m`` (the model's, against
-    the desired path) and ``max_diff_m`` (largest distance of the end-effectors)
-    """
-    from .replay import replay
-
-    if spec.loops:
-        raise ValueError("response gaps are computed for trees only (the project's "
-                         "constrained simulation is not reused here)")
-    er = replay(spec, ff, gains=None, elements=elements, step=step, horizon=horizon)
-    if er["series"] is None:
-        raise RuntimeError(f"the engine run failed: {er.get('message', '')}")
-    k = er["series"]["t"].size
-    r_eng = np.stack([er["series"]["x"], er["series"]["y"]], 1)
-    out = {"engine_max_e_abs_m": er["max_e_abs_m"], "elements": elements, "step": step}
-    for kin in kinematics:
-        mr = model_response(spec.with_options(kinematics=kin), ff, horizon=horizon)
-        if mr["status"] != "ok":
-            out[kin] = {"status": mr["status"], "message": mr["message"]}
-            continue
-        _, _, e_mod = path_errors(ff.r_d[:k], mr["r"][:k], ff.direction)
-        out[kin] = {"status": "ok", "max_e_abs_m": float(e_mod.max()),
-                    "max_diff_m": float(np.linalg.norm(mr["r"][:k] - r_eng, axis=1).max()),
-                    "seconds": mr["seconds"]}
-    return out
+                  elements: int = DEFAULT_ELEMENTS, step: float = DEFAULT_STEP) -> dict:
+    """``engine_fidelity``'s response columns for one Feedforward ``ff`` on the spec's own
+    reduction, a row per deformation kinematics (trees only): ``engine_max_e_abs_m`` and,
+    per kinematics, ``status``, ``max_e_abs_m``, ``max_diff_m`` (the largest distance of
+    the model's end-effector from the engine's, both driven open loop from ff's start)."""
+    out = engine_fidelity(spec, ff.q[0], [("ff", ff)], [(spec.reduction, None)],
+                          elements=elements, step=step, kinematics=tuple(kinematics))
+    gaps = {"engine_max_e_abs_m": out["engine"]["responses"]["ff"]["max_e_abs_m"]}
+    gaps.update({r["kinematics"]: r["responses"]["ff"] for r in out["rows"]})
+    return gaps
 
 
 def _rel(a, b):
