@@ -34,6 +34,18 @@ def test_quadratic_kinematics_closes_the_gap_of_s1s_torques(s1_csv, capsys):
     out = engine_fidelity(spec, start_configuration(spec), [("S1", ff)], [("arm", 3)],
                           kinematics=("linear", "quadratic"))
     gap = {r["kinematics"]: r["responses"]["S1"]["max_diff_m"] for r in out["rows"]}
+    own = {r["kinematics"]: r["responses"]["S1"]["max_e_abs_m"] for r in out["rows"]}
+    # the README's table (issue 14 B) prints these, to its printed precision
+    from readme_tables import assert_printed, numbers, table_after
+
+    table = {r["model"]: r for r in table_after("#### Second-order deformation kinematics")}
+    assert_printed(out["engine"]["responses"]["S1"]["max_e_abs_m"],
+                   numbers(table["engine"]["S1: max e_abs"])[0], scale=1e3, what="engine")
+    for kin in ("linear", "quadratic"):
+        row = table[f"`arm` x 3 (default), {kin}"]
+        assert_printed(own[kin], numbers(row["S1: max e_abs"])[0], scale=1e3, what=kin)
+        assert_printed(gap[kin], numbers(row["S1: distance from the engine"])[0], scale=1e3,
+                       what=kin)
     assert gap["quadratic"] <= 3e-3  # the goal
     assert gap["linear"] > 10e-3  # the gap the quadratic kinematics removes
     assert gap["linear"] / gap["quadratic"] > 50  # measured 94
