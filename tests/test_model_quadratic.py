@@ -297,6 +297,17 @@ def test_compiled_kernel_equals_the_array_reference(system, make_states, rng):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * np.abs(b).max())
 
 
+@pytest.mark.parametrize("sys_name, i", CASES)
+def test_compiled_point_position_equals_the_array_point(request, make_states, rng,
+                                                        sys_name, i):
+    system = request.getfixturevalue(sys_name)
+    point = POINTS[sys_name][i]
+    q, _ = make_states(system, 10, rng)
+    r = system.point(q, None, point).r
+    np.testing.assert_allclose(system.point_position(q, point), r, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(system.point_position(q[0], point), r[0], rtol=0, atol=1e-14)
+
+
 def test_parallel_machine_tree_kernel_and_loop_closure():
     """The parallel preset's cut tree (prismatic cars, the loop joint on the long arm's
     rigid middle part): kernel = array code, and the loop-closure constraints use the

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-__all__ = ["QuadraticData", "quadratic_data", "quadratic_dynamics"]
+__all__ = ["QuadraticData", "quadratic_data", "quadratic_dynamics", "quadratic_point_position"]
 
 
 @dataclass(frozen=True)
@@ -140,6 +140,58 @@ def _material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout,
     out[3] = aR[1] - w * w * Ap1 + 2.0 * w * v0 + A[1, 0] * d0 + A[1, 1] * d1
 
 
+@numba.njit(cache=True, inline="always")
+def _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w, JR,
+            Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr):  # pragma: no cover - compiled
+    """Every body frame of one state, from the ground outwards: R, th, w, JR, Jth, aR, A
+    (the attachment points with their second-order terms; scratch Jk, out, jr)."""
+    nb, f = parent.shape[0], qb.shape[0]
+    for i in range(nb):  # frames
+        p = parent[i]
+        if p < 0:
+            _material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], 0, 0, I2, z2, z2f,
+                            zf, z2, 0.0, Jk, out)
+            for c in range(f):
+                jr[c] = 0.0
+            beta = 0.0
+        else:
+            _material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], e0[p], n[p], A[p],
+                            R[p], JR[p], Jth[p], aR[p], w[p], Jk, out)
+            beta = th[p]
+            for c in range(f):
+                jr[c] = Jth[p, c]
+            for a in range(n[p]):
+                jr[e0[p] + a] += Psi[i, a]
+                beta += Psi[i, a] * qb[e0[p] + a]
+        wb = 0.0
+        for c in range(f):
+            wb += jr[c] * qdb[c]
+        s, sd = qb[i], qdb[i]
+        for c in range(f):
+            JR[i, 0, c], JR[i, 1, c], Jth[i, c] = Jk[0, c], Jk[1, c], jr[c]
+        if prismatic[i]:
+            th[i] = beta + angle[i]
+            d0, d1 = np.cos(beta + axis[i]), np.sin(beta + axis[i])
+            R[i, 0], R[i, 1] = out[0] + d0 * s, out[1] + d1 * s
+            for c in range(f):
+                JR[i, 0, c] -= d1 * s * jr[c]
+                JR[i, 1, c] += d0 * s * jr[c]
+            JR[i, 0, i] += d0
+            JR[i, 1, i] += d1
+            aR[i, 0] = out[2] - wb * wb * s * d0 - 2.0 * wb * sd * d1
+            aR[i, 1] = out[3] - wb * wb * s * d1 + 2.0 * wb * sd * d0
+        else:
+            th[i] = beta + angle[i] + s
+            R[i, 0], R[i, 1], aR[i, 0], aR[i, 1] = out[0], out[1], out[2], out[3]
+            Jth[i, i] += 1.0
+        ct, st = np.cos(th[i]), np.sin(th[i])
+        A[i, 0, 0], A[i, 0, 1], A[i, 1, 0], A[i, 1, 1] = ct, -st, st, ct
+        wi = 0.0
+        for c in range(f):
+            wi += Jth[i, c] * qdb[c]
+        w[i] = wi
+
+
 @numba.njit(cache=True)
 def _batch(q, qd, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, kb, m, p0, Sk, Qk,
            rb, J, Psir, K, D, grav, Mo, ko, go):  # pragma: no cover - compiled
@@ -154,50 +206,8 @@ def _batch(q, qd, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, kb, m, p
         for i in range(f):
             for j in range(f):
                 g[i] -= K[i, j] * qb[j] + D[i, j] * qdb[j]
-        for i in range(nb):  # frames
-            p = parent[i]
-            if p < 0:
-                _material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], 0, 0, I2, z2, z2f,
-                                zf, z2, 0.0, Jk, out)
-                for c in range(f):
-                    jr[c] = 0.0
-                beta = 0.0
-            else:
-                _material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], e0[p], n[p], A[p],
-                                R[p], JR[p], Jth[p], aR[p], w[p], Jk, out)
-                beta = th[p]
-                for c in range(f):
-                    jr[c] = Jth[p, c]
-                for a in range(n[p]):
-                    jr[e0[p] + a] += Psi[i, a]
-                    beta += Psi[i, a] * qb[e0[p] + a]
-            wb = 0.0
-            for c in range(f):
-                wb += jr[c] * qdb[c]
-            s, sd = qb[i], qdb[i]
-            for c in range(f):
-                JR[i, 0, c], JR[i, 1, c], Jth[i, c] = Jk[0, c], Jk[1, c], jr[c]
-            if prismatic[i]:
-                th[i] = beta + angle[i]
-                d0, d1 = np.cos(beta + axis[i]), np.sin(beta + axis[i])
-                R[i, 0], R[i, 1] = out[0] + d0 * s, out[1] + d1 * s
-                for c in range(f):
-                    JR[i, 0, c] -= d1 * s * jr[c]
-                    JR[i, 1, c] += d0 * s * jr[c]
-                JR[i, 0, i] += d0
-                JR[i, 1, i] += d1
-                aR[i, 0] = out[2] - wb * wb * s * d0 - 2.0 * wb * sd * d1
-                aR[i, 1] = out[3] - wb * wb * s * d1 + 2.0 * wb * sd * d0
-            else:
-                th[i] = beta + angle[i] + s
-                R[i, 0], R[i, 1], aR[i, 0], aR[i, 1] = out[0], out[1], out[2], out[3]
-                Jth[i, i] += 1.0
-            ct, st = np.cos(th[i]), np.sin(th[i])
-            A[i, 0, 0], A[i, 0, 1], A[i, 1, 0], A[i, 1, 1] = ct, -st, st, ct
-            wi = 0.0
-            for c in range(f):
-                wi += Jth[i, c] * qdb[c]
-            w[i] = wi
+        _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w, JR,
+                Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr)
         for kk in range(m.shape[0]):  # mass points
             b = kb[kk]
             _material_point(qb, qdb, p0[kk, 0], p0[kk, 1], Sk[kk], Qk[kk], e0[b], n[b], A[b],
@@ -220,3 +230,33 @@ def _batch(q, qd, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, kb, m, p
             for r in range(f):
                 for c in range(f):
                     M[r, c] += J[j] * jr[r] * jr[c]
+
+
+def quadratic_point_position(data: QuadraticData, q, body: int, p0, S, Q):
+    """Positions (B, 2) of the material point p0 + S q_e - 1/2 [q_e^T Q_c q_e] of
+    ``body`` (S: 2 x n_body, Q: 2 x n_body x n_body) for a batch of states q (B, f)."""
+    q = np.ascontiguousarray(q, dtype=float)
+    nmax = data.S.shape[2]
+    Sp, Qp = np.zeros((2, nmax)), np.zeros((2, nmax, nmax))
+    k = np.shape(S)[1]
+    Sp[:, :k], Qp[:, :k, :k] = S, Q
+    out = np.empty((q.shape[0], 2))
+    _points(q, *data.arrays()[:10], int(body), float(p0[0]), float(p0[1]), Sp, Qp, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _points(q, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body, x, y, Sp, Qp,
+            res):  # pragma: no cover - compiled
+    nb, f = parent.shape[0], q.shape[1]
+    R, th, w = np.zeros((nb, 2)), np.zeros(nb), np.zeros(nb)
+    JR, Jth, aR = np.zeros((nb, 2, f)), np.zeros((nb, f)), np.zeros((nb, 2))
+    A = np.zeros((nb, 2, 2))
+    I2, z2, zf, z2f = np.eye(2), np.zeros(2), np.zeros(f), np.zeros((2, f))
+    Jk, out, jr = np.zeros((2, f)), np.zeros(4), np.zeros(f)
+    for bb in range(q.shape[0]):
+        _frames(q[bb], zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w,
+                JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr)
+        _material_point(q[bb], zf, x, y, Sp, Qp, e0[body], n[body], A[body], R[body],
+                        JR[body], Jth[body], aR[body], w[body], Jk, out)
+        res[bb, 0], res[bb, 1] = out[0], out[1]

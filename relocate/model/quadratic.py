@@ -46,7 +46,7 @@ import functools
 
 import numpy as np
 
-from ._quadratic_kernels import quadratic_data, quadratic_dynamics
+from ._quadratic_kernels import quadratic_data, quadratic_dynamics, quadratic_point_position
 from .beam import ArmFE, ElasticPart, hermite
 from .body import E2, Body
 from .system import FlexibleMultibodySystem, MarkedPoint, PointKinematics, _Frame
@@ -114,8 +114,8 @@ def quadratic_term(body: Body, x: float, y: float = 0.0) -> np.ndarray:
 class QuadraticSystem(FlexibleMultibodySystem):
     """FlexibleMultibodySystem with second-order deformation kinematics (module
     docstring). Same constructor, coordinates and interface; ``kinematics`` is
-    ``"quadratic"``. ``dynamics`` is compiled (relocate.model._quadratic_kernels);
-    points, frames and energies are evaluated in array code.
+    ``"quadratic"``. ``dynamics`` and ``point_position`` are compiled
+    (relocate.model._quadratic_kernels); ``point``, frames and energies are array code.
     """
 
     kinematics = "quadratic"
@@ -226,8 +226,13 @@ class QuadraticSystem(FlexibleMultibodySystem):
         return M, k, g
 
     def point_position(self, q, name="end_effector") -> np.ndarray:
-        """Position r (B, 2) of a marked point (array path: ``point(q).r``)."""
-        return self.point(q, None, name).r
+        """Only the position r (B, 2) of a marked point (``point(q).r``), by the compiled
+        kernel (relocate.model._quadratic_kernels)."""
+        q, _, single = self._batch(q)
+        mp, S, _ = self._marked(name)
+        r = quadratic_point_position(self._quadratic_data, q, mp.body, (mp.x, mp.y), S,
+                                     self.quadratic_term(mp))
+        return r[0] if single else r
 
     def potential_energy(self, q):
         """Elastic strain energy 1/2 q^T K q plus the potential of in-plane gravity on the
