@@ -126,6 +126,10 @@ def run(args) -> int:
     # a spec file is read here and goes into the request as data (run_task takes preset
     # names or inline specs only: the API must not open paths)
     kinematics = getattr(args, "kinematics", None)
+    if kinematics == "quadratic" and resolve(args.system).loops:
+        raise ValueError("--kinematics quadratic: the swarm's engines for machines with "
+                         "loops (relocate.inversion.servo_compiled) take the linear "
+                         "kernels only; invert and verify support it")
     system = (args.system if args.system in PRESETS and kinematics is None
               else resolve(with_kinematics(args.system, kinematics)).model_dump(mode="json"))
     request = {

@@ -93,3 +93,11 @@ def test_a_feedforward_designed_on_the_quadratic_model_is_verified_as_predicted(
     assert off["quadratic"] < 0.1e-3
     assert off["linear"] > 5e-3
     assert gaps["quadratic"] <= 3e-3 < 10e-3 < gaps["linear"]  # the issue's goal: 3 mm
+
+
+def test_optimize_refuses_quadratic_kinematics_on_a_machine_with_loops(capsys):
+    """The weights swarm of the parallel machine runs compiled kernels of the linear
+    model only: refused with a one-line error (exit code 2), not a traceback."""
+    assert main(["optimize", "parallel", "--parameters", "weights", "--kinematics",
+                 "quadratic", "--particles", "2", "--iters", "1"]) == 2
+    assert "--kinematics quadratic" in capsys.readouterr().err
