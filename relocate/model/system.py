@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._kernels import tree_data, tree_dynamics, tree_point_position
+from ._second_order import second_order_terms
 from .body import E2, Body
 
 __all__ = ["Joint", "MarkedPoint", "FlexibleMultibodySystem", "PointKinematics", "rot"]
@@ -154,6 +155,7 @@ class FlexibleMultibodySystem:
             else:
                 S, Psi = bodies[j.parent].shape_at(*j.at)
                 self._attach.append((np.array(j.at, float), S, Psi))
+        self._attach_Q = [None] * len(joints)  # second-order terms (relocate.model.quadratic)
         self._K = np.zeros((self.f, self.f))
         self._D = np.zeros((self.f, self.f))
         for b, sl in zip(bodies, self.e_slices, strict=True):
@@ -198,16 +200,17 @@ class FlexibleMultibodySystem:
         qd = np.zeros_like(q) if qd is None else np.atleast_2d(np.asarray(qd, dtype=float))
         return q, qd, single
 
-    def _point_on(self, fr: _Frame, p0, S, Psi, body: int | None, q, qd):
-        """Kinematics of a material point p = p0 + S q_e(body) in frame ``fr``."""
+    def _point_on(self, fr: _Frame, p0, S, Psi, body: int | None, q, qd, Q=None):
+        """Kinematics of a material point p = p0 + S q_e(body) (+ Q's terms) in ``fr``."""
         nB = q.shape[0]
         if body is None or S is None or S.shape[1] == 0:
             pa = np.broadcast_to(p0, (nB, 2))
-            qe = qed = None
+            qe = qed = pdd = None
         else:
             sl = self.e_slices[body]
             qe, qed = q[:, sl], qd[:, sl]
-            pa = p0 + qe @ S.T
+            dp, P, pdd = (0.0, S, None) if Q is None else second_order_terms(Q, S, qe, qed)
+            pa, S = p0 + qe @ S.T + dp, P  # S: d p / d q_e
         Apa = _mv(fr.A, pa)
         AEpa = Apa @ E2.T
         r = fr.R + Apa
@@ -218,6 +221,8 @@ class FlexibleMultibodySystem:
             H = H.copy()
             H[:, :, self.e_slices[body]] += AS
             a = a + 2.0 * fr.w[:, None] * (_mv(AS, qed) @ E2.T)
+            if pdd is not None:
+                a = a + _mv(fr.A, pdd)
         v = _mv(H, qd)
         return r, v, H, a
 
@@ -234,7 +239,7 @@ class FlexibleMultibodySystem:
             par = ground if jt.parent < 0 else frames[jt.parent]
             pbody = None if jt.parent < 0 else jt.parent
             p0, S, Psi = self._attach[i]
-            P, _, JP, aP = self._point_on(par, p0, S, Psi, pbody, q, qd)
+            P, _, JP, aP = self._point_on(par, p0, S, Psi, pbody, q, qd, self._attach_Q[i])
             # attachment frame angle beta = theta_p + Psi q_e(parent)
             Jb = par.Jth.copy()
             beta = par.th.copy()
