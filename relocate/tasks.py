@@ -58,7 +58,8 @@ def plant_of(request: dict) -> Plant:
     system = request.get("system", "serial")
     if isinstance(system, str) and system not in PRESETS:
         raise ValueError(f"unknown preset {system!r}; presets: {', '.join(PRESETS)}")
-    return make_plant(system, request.get("modes"), request.get("reduction"))
+    return make_plant(system, request.get("modes"), request.get("reduction"),
+                      request.get("kinematics"))
 
 
 def build_problem(request: dict):

@@ -332,3 +332,19 @@ def test_parallel_machine_tree_kernel_and_loop_closure():
     # and the residual differs from the linear model's at second order in q_e
     lin = preset("parallel").build()
     assert np.abs(system.residual(q) - lin.residual(q)).max() > 1e-7
+
+
+def test_requests_and_results_name_the_kinematics():
+    """A request's ``kinematics`` builds the model it names, the fidelity note of every
+    result says which kinematics made its numbers, and the weights criterion (linear in
+    q_e) refuses the quadratic model with the reason."""
+    from relocate.model.quadratic import QuadraticSystem
+    from relocate.tasks import plant_of, validate_request
+
+    plant = plant_of({"system": "serial-paper", "kinematics": "quadratic"})
+    assert isinstance(plant.system, QuadraticSystem)
+    assert plant.fidelity_note()["kinematics"] == "quadratic"
+    assert plant_of({"system": "serial-paper"}).fidelity_note()["kinematics"] == "linear"
+    with pytest.raises(ValueError, match="takes the linear kinematics only"):
+        validate_request({"kind": "optimize", "system": "parallel", "parameters": "weights",
+                          "kinematics": "quadratic"})

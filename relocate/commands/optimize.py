@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from ._args import add_kinematics, with_kinematics
+from ._args import add_kinematics
 
 __all__ = ["register", "run", "robust_options", "around_bounds"]
 
@@ -137,16 +137,12 @@ def run(args) -> int:
 
     # a spec file is read here and goes into the request as data (run_task takes preset
     # names or inline specs only: the API must not open paths)
-    kinematics = getattr(args, "kinematics", None)
-    if kinematics == "quadratic" and resolve(args.system).loops:
-        raise ValueError("--kinematics quadratic: the swarm's engines for machines with "
-                         "loops (relocate.inversion.servo_compiled) take the linear "
-                         "kernels only; invert and verify support it")
-    system = (args.system if args.system in PRESETS and kinematics is None
-              else resolve(with_kinematics(args.system, kinematics)).model_dump(mode="json"))
+    system = (args.system if args.system in PRESETS
+              else resolve(args.system).model_dump(mode="json"))
     request = {
         "kind": "optimize", "system": system, "modes": args.modes,
-        "reduction": args.reduction, "parameters": args.parameters,
+        "reduction": args.reduction, "kinematics": args.kinematics,
+        "parameters": args.parameters,
         "bounds": (around_bounds(args) if args.around else
                    None if args.bounds is None else {"relative": args.bounds}),
         "options": {"particles": args.particles, "iterations": args.iters, "seed": args.seed,

@@ -215,6 +215,9 @@ class JobRequest(_Strict):
                               description="shape functions per elastic part (override)")
     reduction: Literal["bare", "arm"] | None = Field(
         None, description="modal reduction (override of the spec's)")
+    kinematics: Literal["linear", "quadratic"] | None = Field(
+        None, description="deformation kinematics of the model (override of the spec's): "
+        "'linear', the paper's, or 'quadratic' with the foreshortening of bent parts")
     parameters: Literal["gamma", "weights"] = Field(
         "gamma", description="the output parameterization that is optimized")
     bounds: BoundsChoice | None = Field(

@@ -23,11 +23,11 @@ __all__ = ["make_plant", "Plant", "Inverse", "TreePlant", "LoopPlant", "METHODS"
 
 
 def make_plant(system="serial", modes: int | None = None,
-               reduction: str | None = None) -> Plant:
+               reduction: str | None = None, kinematics: str | None = None) -> Plant:
     """The plant of ``system`` (a preset name, a spec file path, a spec dict or a
-    ManipulatorSpec; relocate.systems.resolve) with the shape-function count and the
-    reduction overridden if given: a LoopPlant for a spec with kinematic loops, else a
-    TreePlant."""
-    spec = resolve(system, modes=modes, reduction=reduction)
+    ManipulatorSpec; relocate.systems.resolve) with the shape-function count, the
+    reduction and the deformation kinematics (``linear``, ``quadratic``) overridden if
+    given: a LoopPlant for a spec with kinematic loops, else a TreePlant."""
+    spec = resolve(system, modes=modes, reduction=reduction, kinematics=kinematics)
     return LoopPlant(spec) if spec.loops else TreePlant(spec)
 

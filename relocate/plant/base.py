@@ -152,11 +152,12 @@ class Plant(ABC):
     # --------------------------------------------------------- shared behaviour
     def fidelity_note(self, n: int = 4) -> dict:
         """How far the plant's modal model is from the unreduced finite-element model of
-        the same spec: its reduction, shape functions per body and elastic coordinates,
-        and the largest relative error of its ``n`` lowest locked- and free-joint natural
-        frequencies at the start of the test path (relocate.verify.fidelity
-        .project_frequencies; for a machine with loops with the loop's constraints). The
-        engine's verification is the independent check (kind ``verify``)."""
+        the same spec: its deformation kinematics (``linear``, ``quadratic``), reduction,
+        shape functions per body and elastic coordinates, and the largest relative error
+        of its ``n`` lowest locked- and free-joint natural frequencies at the start of the
+        test path (relocate.verify.fidelity.project_frequencies; for a machine with loops
+        with the loop's constraints). The engine's verification is the independent check
+        (kind ``verify``)."""
         from ..kinematics import start_configuration
         from ..verify.fidelity import project_frequencies
 
@@ -166,7 +167,7 @@ class Plant(ABC):
         errors = [abs(a / b - 1.0) for key in ("locked_hz", "free_hz")
                   for a, b in zip(reduced[key], full[key], strict=False) if b > 0]
         tree = getattr(self.system, "tree", self.system)
-        return {"reduction": self.spec.reduction,
+        return {"kinematics": self.spec.kinematics, "reduction": self.spec.reduction,
                 "shape_functions": [int(b.n_modes) for b in tree.bodies],
                 "elastic_coordinates": reduced["coordinates"],
                 "reference": f"unreduced FE model ({full['coordinates']} elastic "

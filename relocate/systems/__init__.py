@@ -10,8 +10,10 @@ __all__ = ["PRESETS", "preset", "serial_spec", "ManipulatorSpec", "SpecError", "
            "resolve"]
 
 
-def resolve(name_or_path, modes=None, reduction=None, elements=None) -> ManipulatorSpec:
-    """A spec from a preset name, a JSON/YAML path or a dict, with optional overrides."""
+def resolve(name_or_path, modes=None, reduction=None, elements=None,
+            kinematics=None) -> ManipulatorSpec:
+    """A spec from a preset name, a JSON/YAML path or a dict, with optional overrides
+    (shape functions, reduction, element count, deformation kinematics)."""
     if isinstance(name_or_path, ManipulatorSpec):
         spec = name_or_path
     elif isinstance(name_or_path, dict):
@@ -23,6 +25,7 @@ def resolve(name_or_path, modes=None, reduction=None, elements=None) -> Manipula
     else:
         raise KeyError(f"unknown preset {name_or_path!r}; presets: {', '.join(PRESETS)}, "
                        "or give a .json/.yaml file")
-    if modes is not None or reduction is not None or elements is not None:
-        spec = spec.with_options(modes=modes, reduction=reduction, elements=elements)
+    if any(v is not None for v in (modes, reduction, elements, kinematics)):
+        spec = spec.with_options(modes=modes, reduction=reduction, elements=elements,
+                                 kinematics=kinematics)
     return spec

@@ -100,4 +100,4 @@ def test_optimize_refuses_quadratic_kinematics_on_a_machine_with_loops(capsys):
     model only: refused with a one-line error (exit code 2), not a traceback."""
     assert main(["optimize", "parallel", "--parameters", "weights", "--kinematics",
                  "quadratic", "--particles", "2", "--iters", "1"]) == 2
-    assert "--kinematics quadratic" in capsys.readouterr().err
+    assert "takes the linear kinematics only" in capsys.readouterr().err
