@@ -93,13 +93,32 @@ def test_parallel_payload_table():
 def test_engine_replay_of_the_varied_payload(plant, inverses, tmp_path):
     """The engine (8 ANCF elements, 1e-4 s, the README's settings) replays the nominal
     optimum's feedforward on the spec with the varied payload."""
+    _check_engine_validation(plant, inverses["nominal"], "Validation against the engine",
+                             tmp_path)
+
+
+@pytest.mark.slow
+def test_engine_replay_of_the_varied_payload_on_the_quadratic_model(tmp_path):
+    """The same on the quadratic model (issue 14 B): the feedforward designed on it,
+    the varied machines' prediction on it, and the engine; the issue's 20 % holds."""
+    plant = make_plant("serial", kinematics="quadratic")
+    inv = plant.invert({"gamma": _outputs()["nominal"].tolist()}, "classical")
+    assert inv.ok, inv.message
+    ratios = _check_engine_validation(plant, inv, "Validation on the quadratic model",
+                                      tmp_path)
+    assert all(abs(r - 1) <= 0.2 for r in ratios)
+
+
+def _check_engine_validation(plant, inv, marker, tmp_path):
+    """The table after ``marker``: the project's prediction (the varied machines under
+    ``inv``'s feedforward, batched) and the engine's replay (relocate verify of the
+    varied spec), with the PID and open loop; returns the ratios."""
     from relocate.report import write_csv
     from relocate.verify.feedforward import read_feedforward
     from relocate.verify.report import verify_feedforward
 
-    inv = inverses["nominal"]
     csv = write_csv(tmp_path / "s3.csv", plant.columns(inv, plant.simulate(inv)))
-    rows = table_after("Validation against the engine")
+    rows = table_after(marker)
     factors = [float(r["payload factor"]) for r in rows]
     systems = [vary_spec(plant.spec, "payload", f).build() for f in factors]
     n = len(systems)
@@ -108,6 +127,7 @@ def test_engine_replay_of_the_varied_payload(plant, inverses, tmp_path):
                               feedback=False).max_e_abs
     pid = simulate_rows(systems, ff, np.arange(n), np.zeros(n, int),
                         plant.trajectory).max_e_abs
+    ratios = []
     for j, (r, f) in enumerate(zip(rows, factors, strict=True)):
         spec = vary_spec(plant.spec, "payload", f)
         out = verify_feedforward(spec, read_feedforward(csv, spec))
@@ -118,5 +138,36 @@ def test_engine_replay_of_the_varied_payload(plant, inverses, tmp_path):
                            what=f"project, {key} at x{f}")
             assert_printed(engine[key], numbers(r[f"engine, {key}"])[0], scale=1e3,
                            what=f"engine, {key} at x{f}")
-            assert_printed(project[key] / engine[key],
-                           numbers(r[f"project / engine, {key}"])[0], what=f"ratio at x{f}")
+            ratios.append(project[key] / engine[key])
+            assert_printed(ratios[-1], numbers(r[f"project / engine, {key}"])[0],
+                           what=f"ratio at x{f}")
+    return ratios
+
+
+def _weights_block() -> dict:
+    text = README.read_text()
+    start = text.index("The weights of the parallel table")
+    block = re.search(r"```json\n(.*?)\n```", text[start:], re.S).group(1)
+    return {k: np.array(v, float) for k, v in json.loads(block).items()}
+
+
+@pytest.mark.slow
+def test_parallel_robust_weights_table():
+    """The parallel machine's P2 weights and the robust weights (printed, 5 decimals):
+    the error of each nominal feedforward with the car PID at payload x0.8, x1.0 and
+    x1.2, recomputed by the robust criterion (its nominal member equals LoopPlant.invert +
+    simulate to 1e-12, tests/test_robust_weights.py), and the worst case the README
+    states."""
+    from relocate.relocation.robust_weights import RobustWeightsObjective
+
+    W = _weights_block()
+    rob = RobustWeightsObjective(make_plant("parallel").spec, ranges={"payload": 0.2})
+    crit = rob.evaluate(np.stack(list(W.values())))
+    assert list(crit.reason) == ["ok", "ok"]
+    rows = table_after("| payload factor | P2 (swarm) | robust weights |")
+    column = {m["payload"]: k for k, m in enumerate(rob.members)}
+    for r in rows:
+        k = column[float(r["payload factor"])]
+        for j, name in enumerate(("P2 (swarm)", "robust weights")):
+            assert_printed(crit.extra["members"][j, k], numbers(r[name])[0], scale=1e3,
+                           what=f"{name} at x{r['payload factor']}")

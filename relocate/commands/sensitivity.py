@@ -8,6 +8,7 @@ from pathlib import Path
 
 from ..report import write_json
 from ..simulation.tree import PID_BANDWIDTH_HZ
+from ._args import add_kinematics
 
 __all__ = ["register", "run"]
 
@@ -35,6 +36,7 @@ def register(subparsers) -> None:
                    help="factors of a parameter's nominal value, e.g. payload=0.7:1.3:7")
     p.add_argument("--modes", type=int, default=None, help="shape functions per elastic part")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None)
+    add_kinematics(p)
     p.add_argument("--no-feedback", action="store_true", help="feedforward only, no PID")
     p.add_argument("--bandwidth", type=float, default=None, metavar="HZ",
                    help=f"joint PID bandwidth (default {PID_BANDWIDTH_HZ:g} Hz)")
@@ -60,7 +62,7 @@ def run(args) -> int:
         ranges[name] = values
     if args.bandwidth is not None and not args.bandwidth > 0:
         raise ValueError("--bandwidth must be positive")
-    plant = make_plant(args.system, args.modes, args.reduction)
+    plant = make_plant(args.system, args.modes, args.reduction, args.kinematics)
     check_ranges(plant, ranges)
     outputs = [output_choice(c) for c in args.output or ["rigid"]]
     for output in outputs:  # every output checked before the first runs
