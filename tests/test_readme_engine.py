@@ -204,3 +204,45 @@ def test_engine_fidelity_table_of_the_parallel_machine(verified):
     result = run_engine_fidelity("parallel", [("P1", verified("P1")[1] / "inversion.csv")],
                                  modes=(3, 6))
     _check_engine_frequency_table(result, "The parallel machine (`relocate fidelity parallel")
+
+
+def test_second_order_kinematics_gap_table(verified):
+    """Issue 14 B's table: S1's and S3's torques (the default model's CSVs of the
+    verification table) drive the engine and the project's model open loop, on `arm` x 3
+    and `bare` x 2 with linear and quadratic kinematics; every cell at its printed
+    precision, and the issue's goals (S1 <= 3 mm, an optimum <= 0.15 mm) on the default
+    reduction, where the linear model misses them (16.3 and 0.72 mm measured)."""
+    from relocate.systems import resolve
+    from relocate.verify.engine import start_configuration
+    from relocate.verify.feedforward import read_feedforward
+    from relocate.verify.fidelity import engine_fidelity
+
+    spec = resolve("serial")
+    ffs = [(label, read_feedforward(verified(label)[1] / "inversion.csv", spec))
+           for label in ("S1", "S3")]
+    out = engine_fidelity(spec, start_configuration(spec), ffs, [("arm", 3), ("bare", 2)],
+                          kinematics=("linear", "quadratic"))
+    names = {("arm", "linear"): "`arm` x 3 (default), linear",
+             ("arm", "quadratic"): "`arm` x 3 (default), quadratic",
+             ("bare", "linear"): "`bare` x 2 (paper's modes), linear",
+             ("bare", "quadratic"): "`bare` x 2 (paper's modes), quadratic"}
+    table = {r["model"]: r for r in table_after("#### Second-order deformation kinematics")}
+    assert set(table) == {"engine", *names.values()}
+    gaps = {}
+    for label in ("S1", "S3"):
+        assert_printed(out["engine"]["responses"][label]["max_e_abs_m"],
+                       numbers(table["engine"][f"{label}: max e_abs"])[0], scale=1e3,
+                       what=f"engine {label}")
+        for r in out["rows"]:
+            row = table[names[(r["reduction"], r["kinematics"])]]
+            resp = r["responses"][label]
+            assert_printed(resp["max_e_abs_m"], numbers(row[f"{label}: max e_abs"])[0],
+                           scale=1e3, what=f"{row['model']} {label}")
+            assert_printed(resp["max_diff_m"],
+                           numbers(row[f"{label}: distance from the engine"])[0],
+                           scale=1e3, what=f"{row['model']} {label} distance")
+            gaps[(r["reduction"], r["kinematics"], label)] = resp["max_diff_m"]
+    assert gaps[("arm", "quadratic", "S1")] <= 3e-3 < gaps[("arm", "linear", "S1")]
+    assert gaps[("arm", "quadratic", "S3")] <= 0.15e-3 < gaps[("arm", "linear", "S3")]
+    lin, quad = (r for r in out["rows"] if r["reduction"] == "arm")
+    assert lin["locked_hz"] == pytest.approx(quad["locked_hz"], rel=1e-12)

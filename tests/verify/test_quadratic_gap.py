@@ -1,7 +1,7 @@
-"""Issue 14 B: the open-loop gap between the project's model and the engine under S1's
-torques (rigid output, classical inversion on the default ``serial`` preset), for linear
-and for second-order (quadratic) deformation kinematics; and the ``--kinematics`` option
-of the subcommands."""
+"""Issue 14 B: a feedforward designed on the quadratic model is verified in the engine as
+predicted, and the ``--kinematics`` option of the subcommands. (The README's table of
+the open-loop gaps under S1's and S3's torques, linear and quadratic, is pinned in
+tests/test_readme_engine.py beside the verification table whose CSVs it uses.)"""
 
 from __future__ import annotations
 
@@ -17,42 +17,6 @@ def s1_csv(tmp_path_factory):
     assert main(["invert", "serial", "--output", "rigid", "--method", "classical",
                  "--csv", str(path)]) == 0
     return path
-
-
-def test_quadratic_kinematics_closes_the_gap_of_s1s_torques(s1_csv, capsys):
-    """Measured (8 ANCF elements, 1e-4 s; Radau rtol 1e-8): the largest distance of the
-    end-effectors under S1's torques is 16.3 mm for the linear model and 0.174 mm for the
-    quadratic one (engine's max e_abs 121.4 mm). The issue's goal is 3 mm; the linear
-    model misses it by a factor five, so the test can fail."""
-    from relocate.systems import resolve
-    from relocate.verify.engine import start_configuration
-    from relocate.verify.feedforward import read_feedforward
-    from relocate.verify.fidelity import engine_fidelity
-
-    spec = resolve("serial")
-    ff = read_feedforward(s1_csv, spec)
-    out = engine_fidelity(spec, start_configuration(spec), [("S1", ff)], [("arm", 3)],
-                          kinematics=("linear", "quadratic"))
-    gap = {r["kinematics"]: r["responses"]["S1"]["max_diff_m"] for r in out["rows"]}
-    own = {r["kinematics"]: r["responses"]["S1"]["max_e_abs_m"] for r in out["rows"]}
-    # the README's table (issue 14 B) prints these, to its printed precision
-    from readme_tables import assert_printed, numbers, table_after
-
-    table = {r["model"]: r for r in table_after("#### Second-order deformation kinematics")}
-    assert_printed(out["engine"]["responses"]["S1"]["max_e_abs_m"],
-                   numbers(table["engine"]["S1: max e_abs"])[0], scale=1e3, what="engine")
-    for kin in ("linear", "quadratic"):
-        row = table[f"`arm` x 3 (default), {kin}"]
-        assert_printed(own[kin], numbers(row["S1: max e_abs"])[0], scale=1e3, what=kin)
-        assert_printed(gap[kin], numbers(row["S1: distance from the engine"])[0], scale=1e3,
-                       what=kin)
-    assert gap["quadratic"] <= 3e-3  # the goal
-    assert gap["linear"] > 10e-3  # the gap the quadratic kinematics removes
-    assert gap["linear"] / gap["quadratic"] > 50  # measured 94
-    # the frequencies about the rest state do not depend on the kinematics
-    lin, quad = out["rows"]
-    assert lin["locked_hz"] == pytest.approx(quad["locked_hz"], rel=1e-12)
-    assert lin["free_hz"] == pytest.approx(quad["free_hz"], rel=1e-12)
 
 
 @pytest.mark.parametrize("command", [
