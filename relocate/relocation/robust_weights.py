@@ -40,7 +40,7 @@ FEEDFORWARD_DT = 2.5e-4
 _WORKER_CACHE: dict = {}
 
 
-class RobustWeightsObjective:
+class RobustWeightsObjective(WeightsObjective):
     """The robust criterion of weight vectors (P, n_w) of Eq. (57).
 
     Parameters
@@ -67,36 +67,23 @@ class RobustWeightsObjective:
         ranges = dict(ranges or {})
         for name in ranges:
             check_name(spec, name)
-        self.nominal = WeightsObjective(spec, lower, upper, frame=frame)
-        self.spec, self.frame = spec, frame
-        self.lower, self.upper = self.nominal.lower, self.nominal.upper
+        super().__init__(spec, lower, upper, frame=frame)
         self.members = ensemble_members(ranges, ensemble, seed)
         systems = [vary_many(spec, m).build() for m in self.members[1:]]
-        self.member_systems = [self.nominal.system, *systems]
+        self.member_systems = [self.system, *systems]
         self.minimals = [parallel_minimal(s) for s in self.member_systems]
-        self.family = ServoFamily(self.nominal.system, self.nominal.trajectory, frame)
+        self.family = ServoFamily(self.system, self.trajectory, frame)
         self.robust = {"ranges": ranges, "ensemble": len(self.members), "seed": seed,
                        "aggregate": aggregate, "margin": float(margin),
                        "feedback": "car PID (relocate.simulation.loops.CarPID)",
-                       "members": self.members}
+                       "sim_rtol": float(sim_rtol), "members": self.members}
         self.sim_rtol = float(sim_rtol)
-        self.settings = {**self.nominal.settings, "sim_rtol": self.sim_rtol}
-
-    @property
-    def dimensions(self) -> int:
-        return self.lower.size
-
-    @property
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """The design space's lower and upper bounds."""
-        return self.lower, self.upper
 
     def __getstate__(self):
         return {"spec": self.spec.model_dump(mode="json"), "lower": self.lower.tolist(),
                 "upper": self.upper.tolist(), "frame": self.frame,
                 "robust": {k: v for k, v in self.robust.items()
-                           if k not in ("members", "feedback")},
-                "sim_rtol": self.sim_rtol}
+                           if k not in ("members", "feedback")}}
 
     def __setstate__(self, state):
         key = json.dumps(state, sort_keys=True)
@@ -107,8 +94,7 @@ class RobustWeightsObjective:
             r = dict(state["robust"])
             cached = RobustWeightsObjective(
                 ManipulatorSpec.model_validate(state["spec"]), state["lower"],
-                state["upper"], r.pop("ranges"), **r, frame=state["frame"],
-                sim_rtol=state["sim_rtol"])
+                state["upper"], r.pop("ranges"), **r, frame=state["frame"])
             _WORKER_CACHE.clear()
             _WORKER_CACHE[key] = cached
         self.__dict__.update(cached.__dict__)
@@ -120,7 +106,7 @@ class RobustWeightsObjective:
         finish."""
         from ..inversion.servo_compiled import integrate_weights
 
-        s, traj = self.nominal.settings, self.nominal.trajectory
+        s, traj = self.settings, self.trajectory
         w = np.asarray(w, float)[None]
         st, _, _, _, _, xrec = integrate_weights(
             self.family.base, w, grid_dt=FEEDFORWARD_DT, rtol=s["rtol"], atol=s["atol"],
@@ -148,7 +134,7 @@ class RobustWeightsObjective:
         if got is None:
             return np.full(K, np.nan)
         ff, q0, qd0 = got
-        traj = self.nominal.trajectory
+        traj = self.trajectory
         t_eval = np.linspace(0.0, float(traj.horizon), int(round(float(traj.horizon)
                                                                 / 1e-3)) + 1)
         e = np.full(K, np.nan)
@@ -165,7 +151,7 @@ class RobustWeightsObjective:
         the nominal member's error, ``members`` (P, K) (NaN where not run),
         ``criterion`` (P,) the nominal criterion f(w) of the inverse model itself."""
         W = np.atleast_2d(np.asarray(w, float))
-        crit = self.nominal.evaluate(W)
+        crit = super().evaluate(W)
         P, K = W.shape[0], len(self.members)
         reason = crit.reason.astype(object)
         reason[(reason == "ok") & (crit.margin > -self.robust["margin"])] = \
