@@ -33,7 +33,8 @@ The output of the parallel manipulator is Eq. (57),
 arm in a tangent frame clamped at its joint; the paper describes it in a secant frame
 through the loop joint, and its rigid output (w = 0, case P1) is the secant one. The
 weights are therefore taken in the secant frame by default (``frame="secant"``, mapped
-to the tangent-frame coefficients to first order in q_e, exact at w = 1). With the
+to the tangent-frame coefficients to first order in q_e, exact at w = 1; on the
+quadratic model with its second-order term, relocate.outputs.weighted). With the
 tangent frame's w = 0 the zero dynamics are unstable (real eigenvalues near +950 and
 +360 1/s for the preset): the arm's direction at its passive joint would be held through
 the loop force acting across the elastic link 1, a non-collocated output.

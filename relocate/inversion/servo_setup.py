@@ -39,15 +39,15 @@ def closed_form_start(system: ConstrainedSystem, trajectory):
     branch = getattr(trajectory, "branch", "right")
 
     def make(out):
-        c = out.coefficients()
-
         def guess(q, r):
-            d = np.sum(q[:, out.e_slice] * c, axis=-1)
-            rho = np.hypot(out.x, d)
+            # the output point in the arm's frame: [x, d], on the quadratic model
+            # [x - 1/2 q_e^T Q_w q_e, d] (WeightedOutput.local)
+            x, d = out.local(q[:, out.e_slice])
+            rho = np.hypot(x, d)
             ang = np.arcsin(np.clip(r[:, 1] / rho, -1.0, 1.0))  # alpha + atan(d / x)
             if branch == "left":
                 ang = np.pi - ang
-            alpha = ang - np.arctan2(d, out.x)
+            alpha = ang - np.arctan2(d, x)
             s1 = r[:, 0] - rho * np.cos(ang)
             s2, beta = deformed_closure(s1, alpha, S_long, q[:, sl_long], S_short,
                                         q[:, sl_short], lp.b.x, lp.a.x)
