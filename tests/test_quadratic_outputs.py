@@ -189,10 +189,20 @@ def test_zero_dynamics_about_rest_are_the_linear_models(qpar, lpar, target):
 
 
 @pytest.mark.slow
-def test_p4_on_the_quadratic_model_inverts_to_the_servo_tolerance():
+def test_p4_on_the_quadratic_model_inverts_to_the_servo_tolerance(tmp_path):
     """P4 (w = 1, servo-constraints, stable inversion, ~30 s): on the quadratic model
     its end-effector error is at the Newton tolerance of the servo-constraints (1e-12 m;
-    measured 1.4e-12 m), where the linear output left 6.8e-5 m (the foreshortening)."""
+    measured 1.4e-12 m), where the linear output left 6.8e-5 m (the foreshortening); and
+    the engine replays its feedforward within the issue's 0.03 mm, as the README prints
+    (8 ANCF elements, 1e-4 s, open loop and with the car PID, 20 s)."""
+    import re
+
+    from readme_tables import README, assert_printed
+
+    from relocate.report import write_csv
+    from relocate.verify.feedforward import read_feedforward
+    from relocate.verify.report import verify_feedforward
+
     plant = make_plant("parallel", kinematics="quadratic")
     inv = plant.invert("exact", "stable")
     assert inv.ok, inv.message
@@ -200,3 +210,13 @@ def test_p4_on_the_quadratic_model_inverts_to_the_servo_tolerance():
     assert np.max(inv.e_abs) < 1e-10
     assert np.max(inv.loop_residual) < 1e-11
     assert np.max(inv.output_residual) < 1e-11
+    csv = write_csv(tmp_path / "p4q.csv", plant.columns(inv))
+    out = verify_feedforward(plant.spec, read_feedforward(csv, plant.spec))
+    text = " ".join(README.read_text().split())
+    m = re.search(r"engine ([\d.]+) mm open loop and ([\d.]+) mm with the car PID \(goal "
+                  r"0\.03 mm", text)
+    assert m, "the README's sentence on P4's replay on the quadratic model"
+    for key, printed in (("open_loop", m[1]), ("pid", m[2])):
+        e = out[key]["max_e_abs_m"]
+        assert_printed(e, printed, scale=1e3, what=f"P4 quadratic, engine {key}")
+        assert e <= 0.03e-3  # the issue's goal

@@ -28,13 +28,15 @@ def compiled_supported(inv) -> bool:
     """Whether the compiled kernels describe the inverse model ``inv`` (a
     ServoConstraintInversion of servo_setup.parallel_servo): driven = the joint
     coordinates, internal = the elastic ones, two inputs on the first rows, one loop, a
-    StraightLine path on the right branch."""
+    StraightLine path on the right branch, and an output without the second-order term
+    of the quadratic kinematics (the kernels evaluate Eq. (57) linear in q_e)."""
     tree = inv.tree
     return (inv.driven == list(range(tree.n_r)) and inv.output.m == 2
             and inv.system.n_c == 2 and len(inv.system.loops) == 1
             and inv._B.shape[1] == 2 and hasattr(inv.trajectory, "path")
             and getattr(inv.trajectory, "branch", "right") == "right"
-            and type(inv.output).__name__ == "WeightedOutput")
+            and type(inv.output).__name__ == "WeightedOutput"
+            and getattr(inv.output, "Q", None) is None)  # no second-order term (linear)
 
 
 def _geometry(inv, nmax):

@@ -366,9 +366,9 @@ def build_weights_problem(spec, request: dict, frame: str = "secant"):
     """
     parameters = request.get("parameters", "gamma")
     if spec.kinematics != "linear":
-        raise ValueError(f"the weights criterion takes the linear kinematics only: the "
-                         f"output Eq. (57) and the compiled servo engine "
-                         f"(relocate.inversion.servo_compiled) are linear in q_e, not "
+        raise ValueError(f"the weights criterion takes the linear kinematics only: its "
+                         f"compiled servo engine (relocate.inversion.servo_compiled) "
+                         f"evaluates the output Eq. (57) linear in q_e, not "
                          f"{spec.kinematics!r}; invert and verify take it")
     if parameters != "weights":
         raise ValueError(f"parameters {parameters!r} are not available for system "
