@@ -25,9 +25,11 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numba.extending import overload
 from scipy.integrate._ivp.rk import RK45
 
 from ..model._kernels import _point_position, dynamics_state, dynamics_workspace
+from ..model._quadratic_kernels import quadratic_point_state, quadratic_state, quadratic_workspace
 
 __all__ = ["integrate_internal"]
 
@@ -49,7 +51,7 @@ def integrate_internal(system, trajectory, Gammas, *, grid_dt: float, rtol: floa
     1 |q_e| beyond ``bound``, 2 ``max_steps`` attempts used, 3 step size collapsed),
     ``emax`` max e(t) over the grid points reached (m).
     """
-    data, body, p0, S = system.kernel_data("end_effector")
+    model = model_data(system)
     t0p, tfp, hnode, coef = trajectory.pieces()
     t0, t1 = trajectory.t0, trajectory.horizon
     n_grid = int(round((t1 - t0) / grid_dt))
@@ -60,10 +62,103 @@ def integrate_internal(system, trajectory, Gammas, *, grid_dt: float, rtol: floa
     P = G.shape[0]
     out_i = np.zeros((P, 3), dtype=np.int64)  # status, nsteps, nfev
     out_f = np.zeros((P, 2))  # t_stop, emax
-    _members(G, coef, t0p, tfp, hnode, yg, rdg, body, p0, S, data.arrays(), float(t0),
+    _members(G, coef, t0p, tfp, hnode, yg, rdg, model, float(t0),
              float(t1), float(grid_dt), n_grid, float(rtol), float(atol), float(h0),
              float(h_max), int(max_steps), float(bound), _A, _B, _C, _E, _P, out_i, out_f)
     return out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum())
+
+
+def model_data(system):
+    """``(tree, point)``, the compiled model of ``system`` and its end-effector: for the
+    linear kinematics the arrays of relocate.model._kernels (``kernel_data``) and the
+    point ``(body, p0, S)``; for the quadratic kinematics (relocate.model.quadratic) those
+    of relocate.model._quadratic_kernels (``quadratic_kernel_data``) and ``(body, p0, S,
+    Q)``, the point's second-order term included. The kernels below dispatch on the
+    point's length at compile time, so each model gets its own machine code of the same
+    integrator loop."""
+    if hasattr(system, "quadratic_kernel_data"):
+        data, body, p0, S, Q = system.quadratic_kernel_data("end_effector")
+        return data.arrays(), (body, p0, S, Q)
+    data, body, p0, S = system.kernel_data("end_effector")
+    return data.arrays(), (body, p0, S)
+
+
+def _workspace(model, f):  # pragma: no cover - replaced by the overload in compiled code
+    """The dynamics' scratch arrays of ``model`` (model_data) for f coordinates."""
+    raise NotImplementedError("compiled only")
+
+
+def _dynamics(model, q, qd, ws, row0, M, k, g):  # pragma: no cover - compiled only
+    """M, k, g of ``model`` at the state q, qd (rows row0.. of M and k)."""
+    raise NotImplementedError("compiled only")
+
+
+def _point_model(model, ws):  # pragma: no cover - compiled only
+    """What ``_position`` needs of ``model``: the frame arrays, the point and, for the
+    quadratic model, the scratch ``ws`` (passed per grid point, so kept small)."""
+    raise NotImplementedError("compiled only")
+
+
+def _position(pm, qg, rpos):  # pragma: no cover - compiled only
+    """rpos[0] = the position of the point of ``pm`` (_point_model) at the state qg[0]."""
+    raise NotImplementedError("compiled only")
+
+
+def _is_quadratic(model):
+    """At compile time: whether a model_data tuple is the quadratic model's (its point
+    carries Q)."""
+    return len(model[1]) == 4
+
+
+@overload(_workspace)
+def _workspace_impl(model, f):  # pragma: no cover - compiled
+    if _is_quadratic(model):
+        return lambda model, f: quadratic_workspace(model[0][0].shape[0], f)
+    return lambda model, f: dynamics_workspace(model[0][0].shape[0], f,
+                                               model[0][11].shape[2])
+
+
+@overload(_dynamics, inline="always")
+def _dynamics_impl(model, q, qd, ws, row0, M, k, g):  # pragma: no cover - compiled
+    if _is_quadratic(model):
+        def quadratic(model, q, qd, ws, row0, M, k, g):
+            (parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, kb, m, p0, Sk, Qk, rb, J,
+             Psir, K, D, grav) = model[0]
+            quadratic_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, kb,
+                            m, p0, Sk, Qk, rb, J, Psir, K, D, grav, ws, row0, M, k, g)
+        return quadratic
+
+    def linear(model, q, qd, ws, row0, M, k, g):
+        (parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1, Mt, Mee,
+         G0, Gs, K, D, grav) = model[0]
+        dynamics_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0,
+                       C1, I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, row0, M, k, g)
+    return linear
+
+
+@overload(_point_model)
+def _point_model_impl(model, ws):  # pragma: no cover - compiled
+    if _is_quadratic(model):
+        return lambda model, ws: (model[0][:10], model[1], ws)
+    return lambda model, ws: (model[0][:9], model[1])
+
+
+@overload(_position)
+def _position_impl(pm, qg, rpos):  # pragma: no cover - compiled
+    if len(pm) == 3:  # quadratic: with the scratch
+        def quadratic(pm, qg, rpos):
+            parent, prismatic, angle, axis, at, S, Psi, Q, e0, n = pm[0]
+            body, p0, Sp, Qp = pm[1]
+            quadratic_point_state(qg[0], parent, prismatic, angle, axis, at, S, Psi, Q, e0,
+                                  n, body, p0[0], p0[1], Sp, Qp, pm[2], rpos[0])
+        return quadratic
+
+    def linear(pm, qg, rpos):
+        parent, prismatic, angle, axis, at, S, Psi, e0, n = pm[0]
+        body, p0, Sp = pm[1]
+        _point_position(qg, parent, prismatic, angle, axis, at, S, Psi, e0, n, body, p0, Sp,
+                        rpos)
+    return linear
 
 
 @numba.njit(cache=True, inline="always")
@@ -159,12 +254,10 @@ def _solve(N, r, sol):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def _rhs(t, x, Gp, coef, t0p, tfp, hnode, tree, ws, buf, out):  # pragma: no cover
+def _rhs(t, x, Gp, coef, t0p, tfp, hnode, model, ws, buf, out):  # pragma: no cover
     """x' = [qd_e, qdd_e] of Eq. (9) for one candidate Gamma ``Gp`` (m, f_e): the elastic
     rows (M_e T_e) qdd_e = g_e - k_e - M_er ydd of [M T_e, -B] (B_e = 0, so they do not
     involve u; singular exactly where the decoupling matrix is, B_r being regular)."""
-    (parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1, Mt, Mee, G0,
-     Gs, K, D, grav) = tree
     q, qd, y, yd, ydd, M, k, g, N, r, sol = buf
     n_r, n_e = Gp.shape
     _output(t, coef, t0p, tfp, hnode, y, yd, ydd)
@@ -176,8 +269,7 @@ def _rhs(t, x, Gp, coef, t0p, tfp, hnode, tree, ws, buf, out):  # pragma: no cov
         q[i], qd[i] = a, b
     for j in range(n_e):
         q[n_r + j], qd[n_r + j] = x[j], x[n_e + j]
-    dynamics_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1,
-                   I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, n_r, M, k, g)
+    _dynamics(model, q, qd, ws, n_r, M, k, g)
     for i in range(n_e):
         ie = n_r + i
         a = g[ie] - k[ie]
@@ -196,11 +288,9 @@ def _rhs(t, x, Gp, coef, t0p, tfp, hnode, tree, ws, buf, out):  # pragma: no cov
 
 
 @numba.njit(cache=True)
-def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, body, p0, Sp, tree, qg, xs,
-             rpos, emax):  # pragma: no cover - compiled
+def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, pm, qg, xs, rpos,
+             emax):  # pragma: no cover - compiled
     """max e(t) over the grid points in (ta, ta + ha], from the dense output."""
-    parent, prismatic, angle, axis, at, S, Psi, e0, n = tree[:9]
-    n_r, n_e = Gp.shape
     d = xa.shape[0]
     k_lo = int(np.floor((ta - t0) / dt + 1e-9)) + 1
     k_hi = min(int(np.floor((ta + ha - t0) / dt + 1e-9)), n_grid)
@@ -216,14 +306,12 @@ def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, body, p0, Sp, tre
                     c += Kst[s, i] * P_[s, p]
                 a += c * pw
             xs[i] = xa[i] + ha * a
-        emax = _error(kk, xs, Gp, yg, rdg, body, p0, Sp, parent, prismatic, angle, axis, at,
-                      S, Psi, e0, n, qg, rpos, emax)
+        emax = _error(kk, xs, Gp, yg, rdg, pm, qg, rpos, emax)
     return emax
 
 
 @numba.njit(cache=True)
-def _error(kk, xs, Gp, yg, rdg, body, p0, Sp, parent, prismatic, angle, axis, at, S, Psi,
-           e0, n, qg, rpos, emax):  # pragma: no cover - compiled
+def _error(kk, xs, Gp, yg, rdg, pm, qg, rpos, emax):  # pragma: no cover - compiled
     """max(emax, e) with e = |r_d - r_ef(q)| at grid point kk (NaN propagates)."""
     n_r, n_e = Gp.shape
     for i in range(n_r):
@@ -233,14 +321,14 @@ def _error(kk, xs, Gp, yg, rdg, body, p0, Sp, parent, prismatic, angle, axis, at
         qg[0, i] = a
     for j in range(n_e):
         qg[0, n_r + j] = xs[j]
-    _point_position(qg, parent, prismatic, angle, axis, at, S, Psi, e0, n, body, p0, Sp, rpos)
+    _position(pm, qg, rpos)
     e = np.sqrt((rdg[kk, 0] - rpos[0, 0]) ** 2 + (rdg[kk, 1] - rpos[0, 1]) ** 2)
     return e if (e > emax or e != e) else emax
 
 
 @numba.njit(cache=True, nogil=True)  # joblib's threading backend can run two at once
-def _members(G, coef, t0p, tfp, hnode, yg, rdg, body, p0, Sp, tree, t0, t1, dt, n_grid,
-             rtol, atol, h0, h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i,
+def _members(G, coef, t0p, tfp, hnode, yg, rdg, model, t0, t1, dt, n_grid, rtol, atol, h0,
+             h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i,
              out_f):  # pragma: no cover - compiled
     """Dormand-Prince 5(4) per candidate, the step control of integrate_batch.
 
@@ -252,7 +340,8 @@ def _members(G, coef, t0p, tfp, hnode, yg, rdg, body, p0, Sp, tree, t0, t1, dt, 
     f = n_r + n_e
     d = 2 * n_e
     ns = C_.shape[0]
-    ws = dynamics_workspace(tree[0].shape[0], f, tree[11].shape[2])
+    ws = _workspace(model, f)
+    pm = _point_model(model, ws)
     buf = (np.zeros(f), np.zeros(f), np.zeros(n_r), np.zeros(n_r), np.zeros(n_r),
            np.zeros((f, f)), np.zeros(f), np.zeros(f), np.zeros((n_e, n_e)), np.zeros(n_e),
            np.zeros(n_e))
@@ -273,25 +362,28 @@ def _members(G, coef, t0p, tfp, hnode, yg, rdg, body, p0, Sp, tree, t0, t1, dt, 
         t_stop = np.nan
         nsteps = 0
         attempts = 0
-        emax = _error(0, x, Gp, yg, rdg, body, p0, Sp, tree[0], tree[1], tree[2], tree[3],
-                      tree[4], tree[5], tree[6], tree[7], tree[8], qg, rpos, 0.0)
-        _rhs(t, x, Gp, coef, t0p, tfp, hnode, tree, ws, buf, fa)
+        emax = _error(0, x, Gp, yg, rdg, pm, qg, rpos, 0.0)
+        _rhs(t, x, Gp, coef, t0p, tfp, hnode, model, ws, buf, fa)
         nfev = 1
         while status < 0:
             ha = min(h, t1 - t)
             Kst[0, :] = fa
-            for s in range(1, ns):
-                dp_combine(x, ha, A_[s], Kst, s, xs)
-                _rhs(t + C_[s] * ha, xs, Gp, coef, t0p, tfp, hnode, tree, ws, buf,
-                     Kst[s])
-            dp_combine(x, ha, B_, Kst, ns, xn)
-            _rhs(t + ha, xn, Gp, coef, t0p, tfp, hnode, tree, ws, buf, Kst[ns])
+            # the stages 1..ns-1, then the step's end xn (ns, first-same-as-last): one
+            # call site of the inlined right-hand side, not two (half its compile time)
+            for s in range(1, ns + 1):
+                if s < ns:
+                    dp_combine(x, ha, A_[s], Kst, s, xs)
+                    ts, xv = t + C_[s] * ha, xs
+                else:
+                    dp_combine(x, ha, B_, Kst, ns, xn)
+                    ts, xv = t + ha, xn
+                _rhs(ts, xv, Gp, coef, t0p, tfp, hnode, model, ws, buf, Kst[s])
             nfev += ns
             accept, h = dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max)
             attempts += 1
             if accept:
-                emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, body, p0, Sp,
-                                tree, qg, xs, rpos, emax)
+                emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, pm, qg, xs,
+                                rpos, emax)
                 t = t + ha
                 x[:] = xn
                 fa[:] = Kst[ns]

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-__all__ = ["QuadraticData", "quadratic_data", "quadratic_dynamics", "quadratic_point_position"]
+__all__ = ["QuadraticData", "quadratic_data", "quadratic_dynamics", "quadratic_point_position",
+           "quadratic_point_padded"]
 
 
 @dataclass(frozen=True)
@@ -193,70 +194,109 @@ def _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th
 
 
 @numba.njit(cache=True)
+def quadratic_workspace(nb, f):  # pragma: no cover - compiled
+    """The scratch arrays of ``quadratic_state`` and ``quadratic_point_state`` for nb
+    bodies and f coordinates (allocated once per batch, not per state): the frames R, th,
+    w, JR, Jth, aR, A, the ground's constant frame I2, z2, zf, z2f (never written) and the
+    point scratch Jk, out, jr."""
+    return (np.zeros((nb, 2)), np.zeros(nb), np.zeros(nb), np.zeros((nb, 2, f)),
+            np.zeros((nb, f)), np.zeros((nb, 2)), np.zeros((nb, 2, 2)), np.eye(2),
+            np.zeros(2), np.zeros(f), np.zeros((2, f)), np.zeros((2, f)), np.zeros(4),
+            np.zeros(f))
+
+
+@numba.njit(cache=True)
 def _batch(q, qd, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, kb, m, p0, Sk, Qk,
            rb, J, Psir, K, D, grav, Mo, ko, go):  # pragma: no cover - compiled
-    nb, f = parent.shape[0], q.shape[1]
-    R, th, w = np.zeros((nb, 2)), np.zeros(nb), np.zeros(nb)
-    JR, Jth, aR = np.zeros((nb, 2, f)), np.zeros((nb, f)), np.zeros((nb, 2))
-    A = np.zeros((nb, 2, 2))
-    I2, z2, zf, z2f = np.eye(2), np.zeros(2), np.zeros(f), np.zeros((2, f))
-    Jk, out, jr = np.zeros((2, f)), np.zeros(4), np.zeros(f)
+    ws = quadratic_workspace(parent.shape[0], q.shape[1])
     for bb in range(q.shape[0]):
-        qb, qdb, M, k, g = q[bb], qd[bb], Mo[bb], ko[bb], go[bb]
-        for i in range(f):
-            for j in range(f):
-                g[i] -= K[i, j] * qb[j] + D[i, j] * qdb[j]
-        _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w, JR,
-                Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr)
-        for kk in range(m.shape[0]):  # mass points
-            b = kb[kk]
-            _material_point(qb, qdb, p0[kk, 0], p0[kk, 1], Sk[kk], Qk[kk], e0[b], n[b], A[b],
-                            R[b], JR[b], Jth[b], aR[b], w[b], Jk, out)
-            mk = m[kk]
-            for r in range(f):
-                j0, j1 = mk * Jk[0, r], mk * Jk[1, r]
-                if j0 == 0.0 and j1 == 0.0:
-                    continue
-                k[r] += j0 * out[2] + j1 * out[3]
-                g[r] += j0 * grav[0] + j1 * grav[1]
-                for c in range(f):
-                    M[r, c] += j0 * Jk[0, c] + j1 * Jk[1, c]
-        for j in range(J.shape[0]):  # rotary inertias (no local angular acceleration)
-            b = rb[j]
+        quadratic_state(q[bb], qd[bb], parent, prismatic, angle, axis, at, S, Psi, Q, e0, n,
+                        kb, m, p0, Sk, Qk, rb, J, Psir, K, D, grav, ws, 0, Mo[bb], ko[bb],
+                        go[bb])
+
+
+@numba.njit(cache=True)  # not inlined: its callers' compile time would multiply
+def quadratic_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, kb, m,
+                    p0, Sk, Qk, rb, J, Psir, K, D, grav, ws, row0, M, k,
+                    g):  # pragma: no cover - compiled
+    """M (f, f), k (f,), g (f,) at one state, written into M, k, g, with the scratch
+    ``ws`` of ``quadratic_workspace`` (the per-state core of ``_batch``, also called by
+    the compiled internal dynamics of relocate.inversion.classical_compiled). Only the
+    rows row0.. of M and k and of g's mass-point terms are computed (the others stay
+    zero), as relocate.model._kernels.dynamics_state: 0 for all, n_r for the elastic
+    rows of Eq. (9)."""
+    R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr = ws
+    f = qb.shape[0]
+    M[:, :] = 0.0
+    k[:] = 0.0
+    g[:] = 0.0
+    for i in range(f):
+        for j in range(f):
+            g[i] -= K[i, j] * qb[j] + D[i, j] * qdb[j]
+    _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w, JR,
+            Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr)
+    for kk in range(m.shape[0]):  # mass points
+        b = kb[kk]
+        _material_point(qb, qdb, p0[kk, 0], p0[kk, 1], Sk[kk], Qk[kk], e0[b], n[b], A[b],
+                        R[b], JR[b], Jth[b], aR[b], w[b], Jk, out)
+        mk = m[kk]
+        for r in range(row0, f):
+            j0, j1 = mk * Jk[0, r], mk * Jk[1, r]
+            if j0 == 0.0 and j1 == 0.0:
+                continue
+            k[r] += j0 * out[2] + j1 * out[3]
+            g[r] += j0 * grav[0] + j1 * grav[1]
             for c in range(f):
-                jr[c] = Jth[b, c]
-            for a in range(n[b]):
-                jr[e0[b] + a] += Psir[j, a]
-            for r in range(f):
-                for c in range(f):
-                    M[r, c] += J[j] * jr[r] * jr[c]
+                M[r, c] += j0 * Jk[0, c] + j1 * Jk[1, c]
+    for j in range(J.shape[0]):  # rotary inertias (no local angular acceleration)
+        b = rb[j]
+        for c in range(f):
+            jr[c] = Jth[b, c]
+        for a in range(n[b]):
+            jr[e0[b] + a] += Psir[j, a]
+        for r in range(row0, f):
+            for c in range(f):
+                M[r, c] += J[j] * jr[r] * jr[c]
 
 
 def quadratic_point_position(data: QuadraticData, q, body: int, p0, S, Q):
     """Positions (B, 2) of the material point p0 + S q_e - 1/2 [q_e^T Q_c q_e] of
     ``body`` (S: 2 x n_body, Q: 2 x n_body x n_body) for a batch of states q (B, f)."""
     q = np.ascontiguousarray(q, dtype=float)
-    nmax = data.S.shape[2]
-    Sp, Qp = np.zeros((2, nmax)), np.zeros((2, nmax, nmax))
-    k = np.shape(S)[1]
-    Sp[:, :k], Qp[:, :k, :k] = S, Q
+    Sp, Qp = quadratic_point_padded(data, S, Q)
     out = np.empty((q.shape[0], 2))
     _points(q, *data.arrays()[:10], int(body), float(p0[0]), float(p0[1]), Sp, Qp, out)
     return out
 
 
+def quadratic_point_padded(data: QuadraticData, S, Q):
+    """A marked point's S (2, n_body) and Q (2, n_body, n_body) zero-padded to the
+    kernels' nmax shape functions: (2, nmax), (2, nmax, nmax)."""
+    nmax = data.S.shape[2]
+    Sp, Qp = np.zeros((2, nmax)), np.zeros((2, nmax, nmax))
+    k = np.shape(S)[1]
+    Sp[:, :k], Qp[:, :k, :k] = S, Q
+    return Sp, Qp
+
+
 @numba.njit(cache=True)
 def _points(q, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body, x, y, Sp, Qp,
             res):  # pragma: no cover - compiled
-    nb, f = parent.shape[0], q.shape[1]
-    R, th, w = np.zeros((nb, 2)), np.zeros(nb), np.zeros(nb)
-    JR, Jth, aR = np.zeros((nb, 2, f)), np.zeros((nb, f)), np.zeros((nb, 2))
-    A = np.zeros((nb, 2, 2))
-    I2, z2, zf, z2f = np.eye(2), np.zeros(2), np.zeros(f), np.zeros((2, f))
-    Jk, out, jr = np.zeros((2, f)), np.zeros(4), np.zeros(f)
+    ws = quadratic_workspace(parent.shape[0], q.shape[1])
     for bb in range(q.shape[0]):
-        _frames(q[bb], zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w,
-                JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr)
-        _material_point(q[bb], zf, x, y, Sp, Qp, e0[body], n[body], A[body], R[body],
-                        JR[body], Jth[body], aR[body], w[body], Jk, out)
-        res[bb, 0], res[bb, 1] = out[0], out[1]
+        quadratic_point_state(q[bb], parent, prismatic, angle, axis, at, S, Psi, Q, e0, n,
+                              body, x, y, Sp, Qp, ws, res[bb])
+
+
+@numba.njit(cache=True)
+def quadratic_point_state(qb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body, x,
+                          y, Sp, Qp, ws, res):  # pragma: no cover - compiled
+    """res[0:2] = the position of the material point (x, y) + Sp q_e - 1/2 [q_e^T Qp q_e]
+    of ``body`` at the state qb (the per-state core of ``_points``; scratch ``ws`` of
+    ``quadratic_workspace``)."""
+    R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr = ws
+    _frames(qb, zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w, JR, Jth,
+            aR, A, I2, z2, zf, z2f, Jk, out, jr)
+    _material_point(qb, zf, x, y, Sp, Qp, e0[body], n[body], A[body], R[body], JR[body],
+                    Jth[body], aR[body], w[body], Jk, out)
+    res[0], res[1] = out[0], out[1]

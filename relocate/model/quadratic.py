@@ -38,6 +38,9 @@ array code ``_dynamics_numpy`` is its reference). ``kernel_data`` (the linear ke
 arrays, which relocate.inversion's compiled integrators take) is absent: it raises
 AttributeError, so compiled callers that test for it fall back to their array paths, and
 those that need it fail loudly instead of silently running the linear kinematics.
+``quadratic_kernel_data`` gives the quadratic kernels' arrays instead, to the one compiled
+engine that implements these kinematics (the serial criterion's step 2,
+relocate.inversion.classical_compiled).
 """
 
 from __future__ import annotations
@@ -46,7 +49,12 @@ import functools
 
 import numpy as np
 
-from ._quadratic_kernels import quadratic_data, quadratic_dynamics, quadratic_point_position
+from ._quadratic_kernels import (
+    quadratic_data,
+    quadratic_dynamics,
+    quadratic_point_padded,
+    quadratic_point_position,
+)
 from .beam import ArmFE, ElasticPart, hermite
 from .body import E2, Body
 from .system import FlexibleMultibodySystem, MarkedPoint, PointKinematics, _Frame
@@ -157,6 +165,16 @@ class QuadraticSystem(FlexibleMultibodySystem):
         second-order terms, so compiled callers must not run on them."""
         raise AttributeError("the compiled kernels of relocate.model._kernels implement "
                              "linear kinematics only")
+
+    def quadratic_kernel_data(self, name: str | MarkedPoint = "end_effector"):
+        """``(QuadraticData, body, p0, S, Q)``: the quadratic kernels' arrays
+        (relocate.model._quadratic_kernels) and a marked point's p0, S and Q zero-padded
+        to their nmax, for compiled callers that implement these kinematics
+        (relocate.inversion.classical_compiled)."""
+        mp, S, _ = self._marked(name)
+        data = self._quadratic_data
+        Sp, Qp = quadratic_point_padded(data, S, self.quadratic_term(mp))
+        return data, int(mp.body), np.array([mp.x, mp.y], float), Sp, Qp
 
     @property
     def _tree_data(self):

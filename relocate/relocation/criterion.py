@@ -170,7 +170,8 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
 
     ``engine``: ``compiled`` (relocate.inversion.classical_compiled: each candidate in machine
     code; used where the model and trajectory provide compiled data, i.e. a
-    FlexibleMultibodySystem with as many inputs as outputs and a KinematicTrajectory) or
+    FlexibleMultibodySystem, linear or quadratic kinematics, with as many inputs as
+    outputs and a KinematicTrajectory) or
     ``batched`` (the reference: integrate_batch over inverse_model's array code). Both
     run the same Dormand-Prince 5(4) with the same step control.
     """
@@ -254,7 +255,9 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
 
 def _compiled_applies(system, trajectory) -> bool:
     """Whether the compiled engine has the data it needs (see evaluate_gammas)."""
-    if not (hasattr(system, "kernel_data") and hasattr(trajectory, "pieces")):
+    # the compiled model data of the linear or the quadratic kinematics (model_data)
+    compiled_model = hasattr(system, "kernel_data") or hasattr(system, "quadratic_kernel_data")
+    if not (compiled_model and hasattr(trajectory, "pieces")):
         return False
     B = np.asarray(system.input_matrix())
     # the elastic rows alone give qdd_e: B_e = 0 and a regular square B_r

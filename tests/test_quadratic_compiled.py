@@ -1,0 +1,69 @@
+"""The compiled serial criterion (relocate.inversion.classical_compiled) on the model with
+second-order deformation kinematics (relocate.model.quadratic): the same Dormand-Prince
+loop on the quadratic kernels (relocate.model._quadratic_kernels), checked against the
+batched array reference (integrate_batch over inverse_model, which calls the quadratic
+model's ``dynamics`` and ``point_position``)."""
+
+import numpy as np
+import pytest
+
+from relocate.inversion.classical_compiled import model_data
+from relocate.relocation.criterion import SerialObjective, _compiled_applies, evaluate_gammas
+from relocate.systems import preset
+from relocate.systems.presets import serial_spec
+
+#: compiled against batched f: both take the same steps with the same dynamics kernel;
+#: they differ in the solve of the elastic rows (Gaussian elimination here, LAPACK there)
+#: and in summation order, so they part by rounding amplified over the integration.
+#: Measured on the candidates below: <= 2.4e-11 relative (quadratic, preset serial), as
+#: the linear engine on the same preset (2.0e-10); 1e-9 as tests/test_objective.py.
+RTOL = 1e-9
+
+
+def _candidates(obj, n, seed):
+    """The collocated output (Gamma = 0, feasible), the geometric Gamma (step 1 fails)
+    and n uniform draws in the design box (most fail step 1, some pass)."""
+    lo, hi = obj.bounds
+    p = lo + (hi - lo) * np.random.default_rng(seed).random((n, lo.size))
+    return np.concatenate([np.zeros_like(obj.geometric)[None], obj.geometric[None],
+                           obj.parameterization.gammas(p)])
+
+
+@pytest.mark.parametrize("spec", [serial_spec(modes=2, reduction="bare"), preset("serial")],
+                         ids=["bare-2", "serial"])
+def test_quadratic_compiled_engine_equals_batched_reference(spec):
+    obj = SerialObjective(spec.with_options(kinematics="quadratic"))
+    assert obj.system.kinematics == "quadratic"
+    assert _compiled_applies(obj.system, obj.trajectory)
+    G = _candidates(obj, 40, 3)
+    a = evaluate_gammas(obj.system, obj.trajectory, G, engine="compiled")
+    b = evaluate_gammas(obj.system, obj.trajectory, G, engine="batched")
+    np.testing.assert_array_equal(a.reason, b.reason)
+    assert a.reason[1] == "unstable_zero_dynamics"
+    assert (a.reason == "ok").sum() >= 2
+    np.testing.assert_allclose(a.cost, b.cost, rtol=RTOL, atol=0)
+    # a tight divergence bound stops some feasible candidates as diverged on both paths
+    c = evaluate_gammas(obj.system, obj.trajectory, G, engine="compiled", bound=2e-3)
+    d = evaluate_gammas(obj.system, obj.trajectory, G, engine="batched", bound=2e-3)
+    np.testing.assert_array_equal(c.reason, d.reason)
+    assert "diverged" in set(c.reason)
+    np.testing.assert_allclose(c.t_blowup, d.t_blowup, rtol=RTOL, atol=0)
+    np.testing.assert_allclose(c.cost, d.cost, rtol=RTOL, atol=0)
+
+
+def test_quadratic_compiled_engine_runs_the_quadratic_kinematics():
+    """The engine is handed the quadratic kernels' data (the end-effector with its
+    second-order term Q) and its f is the quadratic model's, not the linear one's: on the
+    collocated output the two models' f differ far beyond RTOL."""
+    spec = serial_spec(modes=2, reduction="bare")
+    quad = SerialObjective(spec.with_options(kinematics="quadratic"))
+    lin = SerialObjective(spec)
+    tree, point = model_data(quad.system)
+    assert len(point) == 4 and np.any(point[3])
+    assert len(model_data(lin.system)[1]) == 3
+    G = np.zeros_like(quad.geometric)[None]
+    fq = evaluate_gammas(quad.system, quad.trajectory, G, engine="compiled").cost[0]
+    fq_ref = evaluate_gammas(quad.system, quad.trajectory, G, engine="batched").cost[0]
+    fl = evaluate_gammas(lin.system, lin.trajectory, G, engine="compiled").cost[0]
+    assert fq == pytest.approx(fq_ref, rel=RTOL)
+    assert abs(fq - fl) > 1e3 * RTOL * fl
