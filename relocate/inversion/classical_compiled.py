@@ -23,6 +23,8 @@ to rounding (measured <= 2e-14 relative).
 
 from __future__ import annotations
 
+import warnings
+
 import numba
 import numpy as np
 from numba.extending import overload
@@ -32,6 +34,14 @@ from ..model._kernels import _point_position, dynamics_state, dynamics_workspace
 from ..model._quadratic_kernels import quadratic_point_state, quadratic_state, quadratic_workspace
 
 __all__ = ["integrate_internal"]
+
+# numba's pedantic SSA check ("variable ... is not in scope. This warning came from an
+# internal pedantic check") fires, on compiling only, for the dynamics kernel inlined
+# through the overload _dynamics below; the machine code is what the tests compare with
+# the batched reference (linear: the same f bits as before the overload). Only these
+# variables' warnings are silenced.
+warnings.filterwarnings("ignore", message=r".*variable '_dynamics_impl__locals__",
+                        category=numba.errors.NumbaIRAssumptionWarning)
 
 _A = np.ascontiguousarray(RK45.A, dtype=float)
 _B = np.ascontiguousarray(RK45.B, dtype=float)
