@@ -25,14 +25,16 @@ Each side is timed for at least 2 s per round, best of 3 rounds (benchmarks/timi
 ``--swarm`` adds the wall and CPU time of the serial system's full 100 x 50
 optimisation (seed 1) with 1 worker and with 2 workers (loky processes and threads;
 the compiled kernel releases the GIL). ``--reduction`` and ``--modes`` choose the serial
-model (default: the preset ``serial``).
+model (default: the preset ``serial``), ``--kinematics`` its deformation kinematics
+(``quadratic``: the compiled engine on relocate.model._quadratic_kernels).
 
 ``--weights-swarm`` adds the same for the parallel machine's weights swarm (100 x 50,
 seed 1, 1 worker and 2 threads); ``--no-serial`` and ``--no-parallel`` skip a machine's
 ratios.
 
 Usage: ``python benchmarks/bench_objective.py [--json] [--swarm] [--weights-swarm]
-[--candidates N] [--reduction arm --modes 3] [--no-serial] [--no-parallel]``.
+[--candidates N] [--reduction arm --modes 3] [--kinematics quadratic] [--no-serial]
+[--no-parallel]``.
 """
 
 from __future__ import annotations
@@ -107,11 +109,15 @@ def _compare(engine, loops, meta):
     return out
 
 
-def serial_objective(reduction=None, modes=None):
+def serial_objective(reduction=None, modes=None, kinematics=None):
     if reduction is None and modes is None:
-        return SerialObjective(preset("serial"))
-    kw = {k: v for k, v in (("reduction", reduction), ("modes", modes)) if v is not None}
-    return SerialObjective(serial_spec(**kw))
+        spec = preset("serial")
+    else:
+        kw = {k: v for k, v in (("reduction", reduction), ("modes", modes)) if v is not None}
+        spec = serial_spec(**kw)
+    if kinematics is not None:
+        spec = spec.with_options(kinematics=kinematics)
+    return SerialObjective(spec)
 
 
 def serial_ratio(n: int, rng, obj) -> dict:
@@ -232,6 +238,8 @@ def main(argv=None) -> int:
                     help="serial candidates (the parallel machine takes a quarter)")
     ap.add_argument("--reduction", choices=("bare", "arm"), default=None)
     ap.add_argument("--modes", type=int, default=None, help="shape functions per part")
+    ap.add_argument("--kinematics", choices=("linear", "quadratic"), default=None,
+                    help="deformation kinematics of the serial model (default: the spec's)")
     ap.add_argument("--no-parallel", action="store_true", help="skip the parallel machine")
     ap.add_argument("--weights-swarm", action="store_true",
                     help="also time the parallel machine's weights swarm, 100 x 50, with 1 "
@@ -239,7 +247,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-serial", action="store_true", help="skip the serial machine")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
-    obj = serial_objective(args.reduction, args.modes)
+    obj = serial_objective(args.reduction, args.modes, args.kinematics)
     out = {}
     if not args.no_serial:
         out["serial"] = serial_ratio(args.candidates, rng, obj)
