@@ -15,8 +15,10 @@ from relocate.systems.presets import serial_spec
 #: compiled against batched f: both take the same steps with the same dynamics kernel;
 #: they differ in the solve of the elastic rows (Gaussian elimination here, LAPACK there)
 #: and in summation order, so they part by rounding amplified over the integration.
-#: Measured on the candidates below: <= 2.4e-11 relative (quadratic, preset serial), as
-#: the linear engine on the same preset (2.0e-10); 1e-9 as tests/test_objective.py.
+#: Measured on the candidates below: f <= 2.4e-11 relative (preset serial; 1.0e-14 on
+#: bare-2), blow-up times <= 8.7e-11 (bare-2; 2.5e-11 serial); the linear engine parts
+#: from its batched reference by 2.0e-10 on the preset serial. 1e-9 as
+#: tests/test_objective.py: 11 times the largest measured.
 RTOL = 1e-9
 
 
