@@ -6,7 +6,9 @@ It runs the same method as relocate.integrate.integrate_batch (Dormand-Prince 5(
 tableau of scipy's RK45 with its quartic dense output, the same per-member step-size
 control, step budget, divergence stop and step-collapse rule), but one candidate after
 another inside one compiled loop: the normal form (q_r = y - Gamma q_e, Eq. (6)), the
-dynamics M, k, g of Eq. (1) (relocate.model._kernels.dynamics_state), the solve of
+dynamics M, k, g of Eq. (1) (relocate.model._kernels.dynamics_state, or on the model
+with second-order deformation kinematics relocate.model._quadratic_kernels.quadratic_state:
+see model_data), the solve of
 [M T_e, -B] [qdd_e; u] = g - k - M T_y ydd (relocate.inversion.normal_form), the desired
 output's quintic Hermite pieces (relocate.kinematics.KinematicTrajectory) and the
 end-effector position on the grid. Nothing is left to array code per step, so a
@@ -18,7 +20,8 @@ own, never the batch's. Where the zero dynamics are stiff (6 shape functions per
 
 The batched array path (integrate_batch with inverse_model) stays as the reference that
 tests/test_objective.py compares this engine with: both take the same steps, so f agrees
-to rounding (measured <= 2e-14 relative).
+to rounding (measured <= 2e-14 relative); tests/test_quadratic_compiled.py does the same
+on the quadratic model.
 """
 
 from __future__ import annotations
