@@ -140,7 +140,7 @@ def serial_ratio(n: int, rng, obj) -> dict:
                     {"matched": loop(rtol, atol, "RK45"), "dop853": loop(rtol, atol, "DOP853"),
                      "tight": loop(TIGHT_RTOL, TIGHT_ATOL, "DOP853")},
                     {"system": {"reduction": obj.spec.reduction, "modes": obj.spec.modes,
-                                "f_e": obj.system.n_e},
+                                "kinematics": obj.spec.kinematics, "f_e": obj.system.n_e},
                      "engine": "compiled Dormand-Prince 5(4)", "engine_rtol": rtol,
                      "engine_atol": atol, "reference_rtol": rtol, "reference_atol": atol,
                      "reference_method": "RK45", "reference_dop853_rtol": rtol,
