@@ -52,7 +52,16 @@ def p1(problem):
 
 @pytest.fixture(scope="module")
 def p2(problem):
-    return solve_case("P2", problem)  # P2_SWARM: the README's case
+    """Case P2 with the README's printed weights (6 decimals; the inverse model and
+    simulation of ``relocate cases parallel``): the 100 x 50 swarm that found them (70 s
+    of the suite's time on one core) is not rerun here. Its engine is compared with the
+    batched reference in tests/test_weights_compiled.py, and small weights swarms run end
+    to end in tests/test_examples.py (the two-car machine's P2) and through the CLI and
+    the API below."""
+    text = " ".join(README.read_text().split())
+    head = text.index("P2's weights ") + len("P2's weights ")
+    weights = [float(v) for v in numbers(text[head:text.index(" from a swarm", head)])]
+    return solve_case("P2", problem, output={"weights": weights})
 
 
 @pytest.fixture(scope="module")
@@ -93,12 +102,6 @@ def test_parallel_case_table(runs):
             assert_printed(v, text, what=f"{name} peak force")
         res = float(numbers(row["max constraint residual"])[0])
         assert s["max_constraint_residual"] < min(RESIDUAL, 10 * res), name
-    # P2's weights, as the README's note under the table prints them
-    w_text = " ".join(README.read_text().split())
-    head = w_text.index("P2's weights ") + len("P2's weights ")
-    printed_w = numbers(w_text[head:w_text.index(" from a swarm", head)])
-    for v, text in zip(runs["P2"].summary["weights"], printed_w, strict=True):
-        assert_printed(v, text, what="P2 weight")
     # "P2 is 7.6 times better than P1"
     assert_printed(runs["P1"].summary["max_e_abs_m"] / runs["P2"].summary["max_e_abs_m"], "7.6",
                    what="P1 / P2")
