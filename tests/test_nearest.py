@@ -357,9 +357,12 @@ def test_readme_parallel_weights_scaled_until_invertible(parallel):
     assert ok.ok and ok.zero_dynamics.verdict == "minimum_phase", ok.message
     assert_printed(ok.zero_dynamics.margin, m[3], what="largest Re at w*")
     assert_printed(ok.max_error, m[5], scale=1e3, what="w* error (mm)")
-    # the other end: not minimum phase (its forward integration may still finish)
-    fail = parallel.invert({"weights": [0.73 * s_fail] * 6}, "classical")
-    assert fail.zero_dynamics.verdict == "non_minimum_phase"
+    # the other end: not minimum phase (its forward integration may still finish); the
+    # verdict Plant.invert reports, without the 10-80 s of the integration
+    from relocate.zero_dynamics import servo_zero_dynamics
+
+    fail = servo_zero_dynamics(parallel.family.inverse(np.full(6, 0.73 * s_fail)))
+    assert fail.verdict == "non_minimum_phase"
     # why the minimum-phase condition: an unstable output whose integration finishes
     m = re.search(r"stopped at s = ([\d.]+) \(w = ([\d.]+)\)\. That output is not minimum "
                   r"phase \(largest Re \+([\d.]+) 1/s\), yet its forward integration runs "
