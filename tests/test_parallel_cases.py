@@ -118,7 +118,7 @@ def test_p1_rigid_output_millimetres_to_centimetres(p1):
     assert abs(s["max_e_abs_m"] - s["max_e_inverse_m"]) < 1e-5
 
 
-def test_p2_minimum_phase_and_at_least_five_times_better_than_p1(p1, p2):
+def test_p2_minimum_phase_and_at_least_five_times_better_than_p1(problem, p1, p2):
     """REFERENCE.md section 3: P1 >= 5 P2 must hold. The paper's factor of more than ten
     belongs to its parameters; on this model the stability boundary of the zero dynamics
     caps it at 6-8 (README, test_the_stability_boundary_of_the_uniform_weights), and 5
@@ -128,8 +128,9 @@ def test_p2_minimum_phase_and_at_least_five_times_better_than_p1(p1, p2):
     assert s["verdict"] == "minimum_phase" and s["margin"] < 0
     assert len(s["weights"]) == 6 and all(-1 <= w <= 1 for w in s["weights"])
     assert 5 * s["max_e_abs_m"] <= p1.summary["max_e_abs_m"]
-    # the optimizer's best f is the inverse model's max e of the same weights (Eq. (21))
-    f = s["optimization"]["best_cost_m"]
+    # the swarm's criterion f (Eq. (21), the compiled engine at rtol 1e-6) of these weights
+    # is the inverse model's max e (Radau at rtol 1e-8)
+    f = problem.objective()[0].evaluate(np.array([s["weights"]])).cost[0]
     assert f == pytest.approx(s["max_e_inverse_m"], rel=1e-4)
 
 

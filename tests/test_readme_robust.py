@@ -156,12 +156,15 @@ def test_parallel_robust_weights_table():
     """The parallel machine's P2 weights and the robust weights (printed, 5 decimals):
     the error of each nominal feedforward with the car PID at payload x0.8, x1.0 and
     x1.2, recomputed by the robust criterion (its nominal member equals LoopPlant.invert +
-    simulate to 1e-12, tests/test_robust_weights.py), and the worst case the README
-    states."""
+    simulate to 1e-12, tests/test_robust_weights.py). The members are simulated at
+    Radau rtol 1e-6 instead of the command's 1e-8: measured, all six errors agree to
+    3e-9 relative between 1e-6, 1e-7 and 1e-8, far below the printed 4 digits, in half
+    the time (63 s)."""
     from relocate.relocation.robust_weights import RobustWeightsObjective
 
     W = _weights_block()
-    rob = RobustWeightsObjective(make_plant("parallel").spec, ranges={"payload": 0.2})
+    rob = RobustWeightsObjective(make_plant("parallel").spec, ranges={"payload": 0.2},
+                                 sim_rtol=1e-6)
     crit = rob.evaluate(np.stack(list(W.values())))
     assert list(crit.reason) == ["ok", "ok"]
     rows = table_after("| payload factor | P2 (swarm) | robust weights |")
