@@ -158,8 +158,8 @@ def test_parallel_robust_weights_table():
     x1.2, recomputed by the robust criterion (its nominal member equals LoopPlant.invert +
     simulate to 1e-12, tests/test_robust_weights.py). The members are simulated at
     Radau rtol 1e-6 instead of the command's 1e-8: measured, all six errors agree to
-    3e-9 relative between 1e-6, 1e-7 and 1e-8, far below the printed 4 digits, in half
-    the time (63 s)."""
+    1e-8 relative between rtol 1e-6 and 1e-7 and give the command's (rtol 1e-8) printed
+    4 digits, in two thirds of the time of 1e-7 (63 against 93 s)."""
     from relocate.relocation.robust_weights import RobustWeightsObjective
 
     W = _weights_block()
