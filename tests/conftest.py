@@ -170,3 +170,18 @@ def fidelity_rows():
 
     return fidelity_table("serial")
 
+
+
+#: the test files that take longest (measured with --durations; a few minutes of CPU
+#: each), scheduled first: pytest-xdist's ``--dist loadfile`` hands out whole files in
+#: collection order, so a long file collected last would leave the other worker idle at
+#: the end (longest-first scheduling)
+LONGEST_FIRST = ("test_nearest.py", "test_parallel_cases.py", "test_readme_engine.py",
+                 "test_readme_robust.py", "test_robust.py", "test_readme_numbers.py",
+                 "test_examples.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Collect the LONGEST_FIRST files first (in that order), the rest as collected."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
