@@ -98,17 +98,17 @@ def _comparable(result: dict) -> dict:
 
 def test_load_with_two_sigkills_loses_nothing_and_completes_each_job_once(server_factory,
                                                                            tmp_path):
-    """12 identical seeded jobs from 6 client threads on a server with 2 workers; the
+    """24 identical seeded jobs from 6 client threads on a server with 2 workers; the
     server is SIGKILLed twice while jobs run (each time with a job mid-run, past its
     first checkpoint) and restarted on the same store. Every submitted job succeeds,
-    none is lost, the store records one completion per job, and all 12 results are
+    none is lost, the store records one completion per job, and all 24 results are
     identical (the resumed ones included)."""
     server = server_factory(workers=2)
     ids, lock = [], threading.Lock()
 
     def client(k):
         with httpx2.Client(base_url=server.url, timeout=60) as http:
-            for _ in range(2):
+            for _ in range(4):
                 r = http.post("/jobs", json=SMALL)
                 assert r.status_code == 202, r.text
                 with lock:
@@ -116,7 +116,7 @@ def test_load_with_two_sigkills_loses_nothing_and_completes_each_job_once(server
 
     with ThreadPoolExecutor(6) as pool:
         list(pool.map(client, range(6)))
-    assert len(ids) == len(set(ids)) == 12
+    assert len(ids) == len(set(ids)) == 24
 
     def jobs():
         return httpx2.get(server.url + "/jobs", params={"limit": 500}, timeout=30).json()
@@ -129,7 +129,7 @@ def test_load_with_two_sigkills_loses_nothing_and_completes_each_job_once(server
             items = jobs()["items"]
             done = sum(j["status"] == "succeeded" for j in items)
             mid = [j for j in items if j["status"] == "running"
-                   and 1 <= j["progress"]["iteration"] < 3]
+                   and j["progress"]["iteration"] >= 1]
             if done >= done_before and mid:
                 server.kill()
                 return [j["id"] for j in mid]
@@ -138,7 +138,7 @@ def test_load_with_two_sigkills_loses_nothing_and_completes_each_job_once(server
 
     interrupted = kill_mid_run(2)
     server.start()
-    interrupted += kill_mid_run(6)
+    interrupted += kill_mid_run(10)
     server.start()
     deadline = time.monotonic() + 180
     while time.monotonic() < deadline:
