@@ -23,12 +23,10 @@ RUN pip install . && rm -rf /src/build
 
 USER relocate
 WORKDIR /home/relocate
-# compile the numba kernels once into the user's NUMBA_CACHE_DIR, so that the first job
+# compile the numba kernels once into the user's NUMBA_CACHE_DIR (`relocate compile`: the
+# models' dynamics, the serial criterion's loop, the servo engine), so that the first job
 # does not pay for it (numba recompiles by itself on a host with another CPU)
-RUN python -c "import numpy as np; from relocate.systems import preset; \
-from relocate.trajectory import serial_output_trajectory; spec = preset('serial'); \
-s = spec.build(); z = np.zeros(s.f); s.dynamics(z, z); s.point_position(z); \
-serial_output_trajectory(s, spec)(np.array([0.5]))"
+RUN relocate compile
 VOLUME ["/data"]
 EXPOSE 8000
 

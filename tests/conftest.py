@@ -185,3 +185,26 @@ def pytest_collection_modifyitems(config, items):
     """Collect the LONGEST_FIRST files first (in that order), the rest as collected."""
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
+
+def pytest_configure(config):
+    """Before pytest-xdist starts its workers, compile the numba kernels into numba's cache
+    (``relocate compile``, one process per kernel group), so that the workers load them
+    instead of each compiling every group itself (30-50 s per group and process on a
+    fresh clone; a few seconds when the cache is already warm). Only in the controller of a
+    distributed run; a run in one process compiles what it uses as it goes."""
+    import subprocess
+    import sys
+
+    if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
+        return
+    from relocate.commands.compile import GROUPS
+
+    procs = [subprocess.Popen([sys.executable, "-m", "relocate.cli", "compile", group],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for group in GROUPS]
+    for group, proc in zip(GROUPS, procs, strict=True):
+        out, _ = proc.communicate(timeout=900)
+        if proc.returncode:  # the tests that use the group will fail and say why
+            config.issue_config_time_warning(pytest.PytestWarning(
+                f"relocate compile {group} failed ({proc.returncode}): {out[-500:]}"), 2)

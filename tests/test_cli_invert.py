@@ -179,3 +179,15 @@ def test_inversion_request_of_the_job_runner(tmp_path):
     json.dumps(out)  # JSON-able
     with pytest.raises(ValueError, match="not a linearly combined output"):
         validate_request({"kind": "invert", "system": "serial-paper", "output": "exact"})
+
+
+def test_compile_runs_each_group_and_refuses_an_unknown_one(capsys):
+    """``relocate compile`` compiles (here: loads from the cache the test run's start
+    filled) the named group and prints its seconds; an unknown group is one line."""
+    assert main(["compile", "serial"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 1 and out[0].startswith("serial: ") and out[0].endswith(" s")
+    assert main(["compile", "serial", "cuda"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("relocate: error: unknown kernel group(s) cuda; choose from serial, "
+                   "quadratic, loops")

@@ -1,0 +1,96 @@
+"""``relocate compile [GROUP ...]``: compile the numba kernels into numba's cache.
+
+The compiled engines (the models' dynamics, the serial criterion's integrator loop, the
+parallel machine's servo engine) are compiled on their first call and cached on disk
+(``cache=True``; the folder is numba's, ``NUMBA_CACHE_DIR`` when set). On a fresh install
+that first call costs 30-50 s per group and process. This command pays it once, by
+running each group's engine on its preset at a small size: in a container image at build
+time (Dockerfile), and before the test workers start (tests/conftest.py, one process per
+group, so the workers load the kernels instead of each compiling them).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+__all__ = ["GROUPS", "register", "run", "compile_group"]
+
+#: the kernel groups, each compiled by one call of ``compile_group``
+GROUPS = ("serial", "quadratic", "loops")
+
+
+def compile_group(name: str) -> float:
+    """Compile the kernels of group ``name`` (GROUPS) by running them once; returns the
+    seconds it took (below 1 s when numba's cache already holds them).
+
+    - ``serial``: the linear tree dynamics, point positions and the serial criterion's
+      compiled integrator loop (relocate.inversion.classical_compiled) on preset
+      ``serial``;
+    - ``quadratic``: the same on the quadratic kinematics (relocate.model._quadratic_kernels);
+    - ``loops``: the parallel machine's weights criterion (relocate.inversion.servo_compiled,
+      also with its states recorded as the robust weights criterion asks).
+    """
+    from ..plant import make_plant
+    from ..relocation.criterion import evaluate_gammas
+
+    t0 = time.perf_counter()
+    if name in ("serial", "quadratic"):
+        plant = make_plant("serial", kinematics="linear" if name == "serial" else name)
+        system = plant.system
+        z = np.zeros((2, system.f))
+        system.dynamics(z, z)
+        system.point_position(z)
+        geometric = plant.objective()[0].geometric
+        evaluate_gammas(system, plant.trajectory, 0.9 * geometric[None])
+    elif name == "loops":
+        from ..inversion.servo_compiled import integrate_weights
+        from ..relocation.weights import WeightsObjective
+
+        objective = WeightsObjective(make_plant("parallel").spec)
+        w = np.full((1, objective.dimensions), 0.5)
+        objective.evaluate(w)
+        integrate_weights(objective.inverse, w, grid_dt=0.01, rtol=1e-3, atol=1e-6,
+                          max_steps=50, bound=1.0, record=True)
+    else:
+        raise ValueError(f"unknown kernel group {name!r}; choose from {', '.join(GROUPS)}")
+    return time.perf_counter() - t0
+
+
+def register(subparsers) -> None:
+    """Add the ``compile`` sub-parser to ``subparsers``.
+
+    Parameters
+    ----------
+    subparsers : the ``argparse`` sub-parsers action of the ``relocate`` parser
+    """
+    p = subparsers.add_parser(
+        "compile", help="compile the numba kernels into numba's cache",
+        description="Run the compiled engines once on the presets so that numba compiles "
+        "and caches them (30-50 s per group on a fresh install; below 1 s when cached). "
+        "Prints the seconds of each group.")
+    p.add_argument("groups", metavar="GROUP", nargs="*", default=None,
+                   help=f"kernel groups to compile: {', '.join(GROUPS)} (default all)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Run ``relocate compile``: compile each group, print one line per group.
+
+    Parameters
+    ----------
+    args : the parsed arguments (``groups``)
+
+    Returns
+    -------
+    0
+    """
+    groups = args.groups or GROUPS
+    unknown = sorted(set(groups) - set(GROUPS))
+    if unknown:
+        raise ValueError(f"unknown kernel group(s) {', '.join(unknown)}; choose from "
+                         f"{', '.join(GROUPS)}")
+    for name in groups:
+        print(f"{name}: {compile_group(name):.1f} s", flush=True)
+    return 0
