@@ -16,16 +16,14 @@ from __future__ import annotations
 import pytest
 from readme_tables import assert_printed, numbers, table_after
 
-from relocate.cases import run_case
 from relocate.outputs import geometric_gamma
 
 
 @pytest.fixture(scope="module")
-def s3_gammas():
+def s3_gammas(s3_case):
     """Case S3's swarm optimum (100 x 50, seed 1) on the default model and on the
-    paper's, as in ``relocate cases serial|serial-paper``."""
-    return {system: run_case("S3", system, simulate=False)["Gamma"]
-            for system in ("serial", "serial-paper")}
+    paper's, as in ``relocate cases serial|serial-paper`` (conftest: once per run)."""
+    return {system: s3_case(system)["Gamma"] for system in ("serial", "serial-paper")}
 
 
 # ------------------------------------------------------------------ engine verification

@@ -51,26 +51,27 @@ def readme_text():
     return " ".join(README.read_text().split())  # line breaks inside sentences removed
 
 
-SERIAL_CASES = ("S1", "S2", "S2-0.97", "S3")
+SERIAL_CASES = ("S1", "S2", "S2-0.97")
 
 
 @pytest.fixture(scope="module")
-def serial_cases():
+def serial_cases(s3_case):
     """``relocate cases serial`` on the default model: S1, S2, S2-0.97, S3 with its 100 x 50
     swarm, seed 1, and S2* from the bracket its search ended with (the search itself,
     14.5 min on this model, is not rerun: tests/test_nearest.py runs it on the paper's
     model and checks this model's bracket)."""
     cases = {name: run_case(name, "serial") for name in SERIAL_CASES}
+    cases["S3"] = s3_case("serial")
     cases["S2*"] = _s2_star_from_its_bracket("serial")
     return cases
 
 
 @pytest.fixture(scope="module")
-def paper_cases(s2_star_paper):
-    """``relocate cases serial-paper``: the same cases on the paper's model, S2* with its
-    search (conftest)."""
+def paper_cases(s2_star_paper, s3_case):
+    """``relocate cases serial-paper``: the same cases on the paper's model, S3 and S2*
+    with its search shared with other files (conftest)."""
     return {**{name: run_case(name, "serial-paper") for name in SERIAL_CASES},
-            "S2*": s2_star_paper}
+            "S3": s3_case("serial-paper"), "S2*": s2_star_paper}
 
 
 @pytest.fixture(scope="module")
