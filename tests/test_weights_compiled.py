@@ -102,3 +102,106 @@ def test_condition_number_equals_numpy():
         A = U @ np.diag(s) @ Vt
         assert driven_condition(A) == pytest.approx(np.linalg.cond(A), rel=1e-7)
     assert driven_condition(np.diag([1.0, 1.0, 1.0, 0.0])) == np.inf
+
+
+# --------------------------------------------------------------- quadratic kinematics
+# The same engine on the model with second-order deformation kinematics
+# (relocate.model.quadratic): the output of Eq. (57) with its axial term Q_w, the loop
+# points and frames with theirs, the dynamics of relocate.model._quadratic_kernels.
+# Measured on this machine: the right-hand side agrees with ServoConstraintInversion to
+# <= 6.2e-13 relative, f with the batched reference to <= 4.3e-14 relative on 5
+# candidates, the accepted steps alike but for one candidate (560 against 559: the
+# rounding of the right-hand side moves one step's error norm across 1).
+
+
+@pytest.fixture(scope="module")
+def qobjective():
+    return WeightsObjective(preset("parallel").with_options(kinematics="quadratic"))
+
+
+@pytest.fixture(scope="module")
+def qweights(qobjective):
+    """w = 0, two random step-1-feasible weight vectors and w = 1 (unstable)."""
+    rng = np.random.default_rng(1)
+    w = rng.uniform(-0.6, 0.6, (40, 6))
+    margin, _ = servo_batch_margins(qobjective.inverse, w)
+    return np.vstack([np.zeros(6), w[margin < 0][:2], np.ones(6)])
+
+
+def test_the_quadratic_preset_is_supported(qobjective, objective):
+    assert qobjective.system.tree.kinematics == "quadratic"
+    assert qobjective.inverse.output.Q is not None
+    assert compiled_supported(qobjective.inverse)
+    # an output without the model's second-order term is not the model's Eq. (57)
+    mixed = ServoFamily(qobjective.system, qobjective.trajectory).inverse(np.zeros(6))
+    mixed.output = objective.inverse.output
+    assert not compiled_supported(mixed)
+
+
+def test_quadratic_compiled_rhs_equals_servo_inversion(qobjective, qweights):
+    """Eq. (54) on the quadratic model at random internal states, w = 1 included (its
+    right-hand side exists; only its zero dynamics are unstable)."""
+    fam = ServoFamily(qobjective.system, qobjective.trajectory)
+    rng = np.random.default_rng(4)
+    for w in qweights:
+        for t in (0.1, 0.5, 0.9, 1.4):
+            x = rng.normal(0.0, 1e-3, 18) * np.r_[np.ones(9), 30 * np.ones(9)]
+            ref = fam.inverse(w).internal_dynamics(t, x)
+            got = internal_rhs(qobjective.inverse, w, t, x)
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+
+
+def test_quadratic_w1_is_the_exact_end_effector(qobjective, objective):
+    """With w = 1 the compiled algebraic part puts the quadratic model's end-effector
+    (QuadraticSystem.point, with its foreshortening) on r_d and closes the loop, and
+    its q is the reference's: the output the kernels evaluate is the exact point."""
+    from relocate.inversion.servo_compiled import driven_coordinates
+
+    inv = ServoFamily(qobjective.system, qobjective.trajectory).inverse(np.ones(6))
+    tree, rng = qobjective.system.tree, np.random.default_rng(6)
+    for t in (0.3, 0.8, 1.2):
+        x = rng.normal(0.0, 3e-3, 18) * np.r_[np.ones(9), 30 * np.ones(9)]
+        q, qd = driven_coordinates(qobjective.inverse, np.ones(6), t, x)
+        r_d = qobjective.trajectory.end_effector(np.array([t]))[0]
+        np.testing.assert_allclose(tree.point(q).r, r_d, rtol=0, atol=1e-10)
+        assert np.abs(qobjective.system.residual(q)).max() < 1e-10
+        q_ref, qd_ref = inv.solve_driven(x[None, :9], x[None, 9:], np.array([t]))
+        np.testing.assert_allclose(q, q_ref[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(qd, qd_ref[0], rtol=0, atol=1e-10)
+        # the linear model's point (no foreshortening) is off by far more than that
+        assert np.abs(objective.system.tree.point(q).r - r_d).max() > 1e-6
+
+
+@pytest.mark.parametrize("settings", [{}, {"bound": 2e-4}])
+def test_quadratic_compiled_engine_equals_batched_reference(qobjective, qweights, settings):
+    """f, the reasons and the blow-up times of both engines on the quadratic model."""
+    a = evaluate_weights(qobjective.system, qobjective.trajectory, qweights, **settings)
+    b = evaluate_weights(qobjective.system, qobjective.trajectory, qweights,
+                         engine="batched", **settings)
+    np.testing.assert_array_equal(a.reason, b.reason)
+    np.testing.assert_allclose(a.cost, b.cost, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(a.t_blowup, b.t_blowup, rtol=1e-9, atol=0)
+    assert np.abs(a.extra["nsteps"] - b.extra["nsteps"]).max() <= 1
+    if not settings:
+        assert list(a.reason) == ["ok", "ok", "ok", "unstable_zero_dynamics"]
+    else:
+        assert "diverged" in set(a.reason)
+
+
+def test_quadratic_recorded_states_give_the_criterion(qobjective, qweights):
+    """integrate_weights(record=True) on the quadratic model (robust_weights'
+    feedforward): the recorded internal states, through the reference's algebraic part
+    and QuadraticSystem.point, give the compiled engine's f on the same grid."""
+    from relocate.inversion.servo_compiled import integrate_weights
+
+    w, dt = qweights[1], 0.01
+    st, _, _, emax, _, xrec = integrate_weights(
+        qobjective.inverse, w[None], grid_dt=dt, rtol=1e-6, atol=1e-9, max_steps=6000,
+        bound=1.0, record=True)
+    assert st[0] == 0 and np.all(np.isfinite(xrec)) and np.all(xrec[0, 0] == 0.0)
+    traj = qobjective.trajectory
+    tg = traj.t0 + dt * np.arange(xrec.shape[1])
+    inv = ServoFamily(qobjective.system, traj).inverse(w)
+    q, _ = inv.solve_driven(xrec[0, :, :9], xrec[0, :, 9:], tg)
+    e = np.linalg.norm(traj.end_effector(tg) - qobjective.system.tree.point(q).r, axis=1)
+    assert e.max() == pytest.approx(emax[0], rel=1e-9)

@@ -9,6 +9,12 @@ side the kernels of relocate.inversion.servo_kernels (Newton on the servo- and l
 constraints, the projected dynamics). The batched array path of
 relocate.relocation.weights (engine ``batched``) stays as the reference that
 tests/test_weights_compiled.py compares this engine with.
+
+Both deformation kinematics run here: on the model with second-order kinematics
+(relocate.model.quadratic) the kernels take the points' second-order terms, the output's
+axial term Q_w of Eq. (57) per candidate and the dynamics of
+relocate.model._quadratic_kernels (see _arguments and servo_kernels); numba compiles
+each model's variant of the same kernels.
 """
 
 from __future__ import annotations
@@ -16,77 +22,144 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..model._kernels import _point_position, dynamics_workspace
 from ..trajectory import _C9_TABLE
-from .classical_compiled import _A, _B, _C, _E, _P, dp_combine, dp_control
+from .classical_compiled import (
+    _A,
+    _B,
+    _C,
+    _E,
+    _P,
+    _point_model,
+    _position,
+    _workspace,
+    dp_combine,
+    dp_control,
+    model_data,
+)
 from .servo_kernels import _path, frames_workspace, servo_rhs, solve_driven
 
-__all__ = ["integrate_weights", "internal_rhs", "compiled_supported"]
+__all__ = ["integrate_weights", "internal_rhs", "driven_coordinates", "compiled_supported"]
 
 
 def compiled_supported(inv) -> bool:
     """Whether the compiled kernels describe the inverse model ``inv`` (a
     ServoConstraintInversion of servo_setup.parallel_servo): driven = the joint
     coordinates, internal = the elastic ones, two inputs on the first rows, one loop, a
-    StraightLine path on the right branch, and an output without the second-order term
-    of the quadratic kinematics (the kernels evaluate Eq. (57) linear in q_e)."""
+    StraightLine path on the right branch, and the WeightedOutput of Eq. (57) on a point
+    of the arm's axis, on either model: linear, or second-order kinematics with the
+    output's axial term (the kernels take it as the output point's Q)."""
     tree = inv.tree
+    quadratic = hasattr(tree, "quadratic_kernel_data")
     return (inv.driven == list(range(tree.n_r)) and inv.output.m == 2
             and inv.system.n_c == 2 and len(inv.system.loops) == 1
             and inv._B.shape[1] == 2 and hasattr(inv.trajectory, "path")
             and getattr(inv.trajectory, "branch", "right") == "right"
             and type(inv.output).__name__ == "WeightedOutput"
-            and getattr(inv.output, "Q", None) is None)  # no second-order term (linear)
+            # the output carries the model's kinematics: Q on the quadratic model only
+            and (getattr(inv.output, "Q", None) is not None) == quadratic)
 
 
 def _geometry(inv, nmax):
-    """The padded point data (output, loop a, loop b) and the closed-form start's data."""
+    """The padded point data (output, loop a, loop b): bodies, p0, S and, on the quadratic
+    model, Q (3, 2, nmax, nmax) (the output's axial term Q_w written per candidate), and
+    the closed-form start's data."""
     system, tree, out = inv.system, inv.tree, inv.output
     lp = system.loops[0]
     pbody = np.array([out.body, lp.a.body, lp.b.body], dtype=np.int64)
     pp0 = np.array([[out.x, 0.0], [lp.a.x, lp.a.y], [lp.b.x, lp.b.y]], float)
     pS = np.zeros((3, 2, nmax))
+    pQ = np.zeros((3, 2, nmax, nmax))
     for i, mp in ((1, lp.a), (2, lp.b)):
         S = tree.bodies[mp.body].shape_at(mp.x, mp.y)[0]
         pS[i, :, :S.shape[1]] = S
+        if hasattr(tree, "quadratic_term"):
+            k = S.shape[1]
+            pQ[i, :, :k, :k] = tree.quadratic_term(mp)
     S_long = np.ascontiguousarray(tree.bodies[lp.b.body].shape_at(lp.b.x)[0], float)
     S_short = np.ascontiguousarray(tree.bodies[lp.a.body].shape_at(lp.a.x)[0], float)
     gl = (S_long, S_short, int(tree.e_slices[lp.b.body].start),
           int(tree.e_slices[lp.a.body].start), float(lp.b.x), float(lp.a.x))
-    return pbody, pp0, pS, gl
+    return pbody, pp0, pS, pQ, gl
 
 
 def _arguments(inv, weights):
-    """The compiled kernels' arguments: coefficients (P, n_w), geometry, path, tree
-    data, input matrix and the end-effector point."""
+    """The compiled kernels' arguments ``(cw, geo, path, model, Bin)``: per candidate the
+    output data of Eq. (57), the coefficients c (P, n), on the quadratic model (P, 1 + n,
+    n) with the axial term Q_w under c; the geometry; the path; the model tuple (frame
+    arrays, second-order data, end-effector model: the model of
+    relocate.inversion.classical_compiled.model_data, whose arrays are also the dynamics
+    kernel's); the input matrix."""
     tree, out, traj = inv.tree, inv.output, inv.trajectory
-    data, body, p0, S = tree.kernel_data("end_effector")
-    pbody, pp0, pS, gl = _geometry(inv, data.C1.shape[2])
-    cw = np.ascontiguousarray(np.atleast_2d(out.coefficients(np.atleast_2d(weights))),
-                              dtype=float)
+    quadratic = hasattr(tree, "quadratic_kernel_data")
+    data = (tree.quadratic_kernel_data if quadratic else tree.kernel_data)()[0]
+    frames = (data.parent, data.prismatic, data.angle, data.axis, data.at, data.S,
+              data.Psi, data.e0, data.n)
+    pbody, pp0, pS, pQ, gl = _geometry(inv, data.S.shape[2])
+    W = np.atleast_2d(np.asarray(weights, float))
+    cw = np.atleast_2d(out.coefficients(W))
+    if quadratic:
+        cw = np.concatenate([cw[:, None, :], out.second_order(W)], axis=1)
+    # the linear model's second-order data are empty tuples: its kernels compile without
+    sq = (data.Q, pQ) if quadratic else ((), ())
     geo = (pbody, pp0, pS, int(out.e_slice.start), float(out.x), gl, float(inv.tol),
            1e-10, int(inv.max_iter), float(inv.cond_max))
     pth = traj.path
     path = (np.asarray(pth.start, float), np.subtract(pth.end, pth.start).astype(float),
             np.array([pth.t0, pth.tf - pth.t0], float), _C9_TABLE)
-    return cw, geo, path, data, np.ascontiguousarray(inv._B, dtype=float), (body, p0, S)
+    return (np.ascontiguousarray(cw, dtype=float), geo, path, (frames, sq, model_data(tree)),
+            np.ascontiguousarray(inv._B, dtype=float))
 
 
 def internal_rhs(inv, weights, t: float, x) -> np.ndarray:
     """The compiled right-hand side of Eq. (54) at one state x (2 n_i,) for one weight
     vector: what ServoConstraintInversion.internal_dynamics gives (for the tests)."""
-    cw, geo, path, data, Bin, _ = _arguments(inv, weights)
-    tree = data.arrays()
-    f, nb, nx = tree[18].shape[0], tree[0].shape[0], 4
-    ws = dynamics_workspace(nb, f, tree[11].shape[2])
+    cw, geo, path, model, Bin = _arguments(inv, weights)
+    out = np.zeros(2 * inv.tree.n_e)
+    _one_rhs(float(t), np.asarray(x, float), cw[0], geo, path, model, Bin, out)
+    return out
+
+
+def driven_coordinates(inv, weights, t: float, x):
+    """The compiled algebraic part at one internal state x (2 n_i,) for one weight vector:
+    q, qd (f,) from Newton on the servo- and loop constraints (what
+    ServoConstraintInversion.solve_driven gives; NaN where it fails), for the tests."""
+    cw, geo, path, model, Bin = _arguments(inv, weights)
+    f = Bin.shape[0]
+    q, qd = np.zeros(f), np.zeros(f)
+    if not _one_solve(float(t), np.asarray(x, float), cw[0], geo, path, model, f, q, qd):
+        q[:], qd[:] = np.nan, np.nan
+    return q, qd
+
+
+@numba.njit(cache=True)
+def _one_solve(t, x, c, geo, path, model, f, q, qd):  # pragma: no cover - compiled
+    ws, sb, db = _buffers(model, f)
+    y, yd, ydd = db[:3]
+    _path(t, path[0], path[1], path[2][0], path[2][1], path[3], y, yd, ydd)
+    ok = solve_driven(x, y, yd, c, geo, model, sb)
+    q[:], qd[:] = sb[1], sb[2]
+    return ok
+
+
+@numba.njit(cache=True)
+def _buffers(model, f):  # pragma: no cover - compiled
+    """The kernels' scratch for f coordinates: dynamics workspace ws (the model's),
+    servo buffers sb and dynamics buffers db of servo_kernels.servo_rhs."""
+    nb = model[0][0].shape[0]  # one joint coordinate per body, first in q
+    nx = 4  # m + n_c: two outputs, one loop (compiled_supported)
+    ws = _workspace(model[2], f)
     sb = (frames_workspace(nb, f), np.zeros(f), np.zeros(f), np.zeros(f), np.zeros(nx),
           np.zeros((nx, f)), np.zeros(nx), np.zeros((nb, nb)), np.zeros(nb), np.zeros(nb),
           np.zeros(2), np.zeros((nb, nb)))
     db = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((f, f)), np.zeros(f),
           np.zeros(f), np.zeros((f + nx, f + nx)), np.zeros(f + nx), np.zeros(f + nx))
-    out = np.zeros(2 * (f - nb))
-    servo_rhs(float(t), np.asarray(x, float), cw[0], geo, path, tree, Bin, ws, sb, db, out)
-    return out
+    return ws, sb, db
+
+
+@numba.njit(cache=True)
+def _one_rhs(t, x, c, geo, path, model, Bin, out):  # pragma: no cover - compiled
+    ws, sb, db = _buffers(model, Bin.shape[0])
+    servo_rhs(t, x, c, geo, path, model, Bin, ws, sb, db, out)
 
 
 def integrate_weights(inv, weights, *, grid_dt: float, rtol: float, atol: float,
@@ -103,15 +176,15 @@ def integrate_weights(inv, weights, *, grid_dt: float, rtol: float, atol: float,
     the internal states x = [q_e, qd_e] on the grid t0 + k grid_dt, k = 0 .. n_grid,
     (P, n_grid + 1, 2 n_e), from the dense output (NaN beyond where a candidate stopped).
     """
-    cw, geo, path, data, Bin, (body, p0, S) = _arguments(inv, weights)
+    cw, geo, path, model, Bin = _arguments(inv, weights)
     t0, t1 = inv.trajectory.t0, inv.trajectory.horizon
     n_grid = int(round((t1 - t0) / grid_dt))
     P = cw.shape[0]
     out_i = np.zeros((P, 3), dtype=np.int64)
     out_f = np.zeros((P, 2))
-    d = 2 * (data.K.shape[0] - data.parent.shape[0])
+    d = 2 * inv.tree.n_e
     xrec = np.full((P, n_grid + 1, d) if record else (P, 0, d), np.nan)
-    _members(cw, geo, path, data.arrays(), Bin, body, p0, S, float(t0), float(t1),
+    _members(cw, geo, path, model, Bin, float(t0), float(t1),
              float(grid_dt), n_grid, float(rtol), float(atol), float(h0), float(h_max),
              int(max_steps), float(bound), _A, _B, _C, _E, _P, out_i, out_f, xrec)
     out = (out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum()))
@@ -119,26 +192,26 @@ def integrate_weights(inv, weights, *, grid_dt: float, rtol: float, atol: float,
 
 
 @numba.njit(cache=True)
-def _error(t, xs, cw, geo, path, tree, sb, db, body, p0, Sp, qg, rpos,
+def _error(t, xs, cw, geo, path, model, sb, db, pm, qg, rpos,
            emax):  # pragma: no cover - compiled
     """max(emax, e) with e = |r_d(t) - r_ef(q)|, q from the algebraic part at t (NaN
-    where it fails; NaN propagates)."""
+    where it fails; NaN propagates); r_ef of the end-effector model ``pm``
+    (classical_compiled._point_model)."""
     y, yd, ydd = db[:3]
     _path(t, path[0], path[1], path[2][0], path[2][1], path[3], y, yd, ydd)
-    if not solve_driven(xs, y, yd, cw, geo, tree, sb):
+    if not solve_driven(xs, y, yd, cw, geo, model, sb):
         return np.nan
     q = sb[1]
     for j in range(q.shape[0]):
         qg[0, j] = q[j]
-    _point_position(qg, tree[0], tree[1], tree[2], tree[3], tree[4], tree[5], tree[6],
-                    tree[7], tree[8], body, p0, Sp, rpos)
+    _position(pm, qg, rpos)
     e = np.sqrt((y[0] - rpos[0, 0]) ** 2 + (y[1] - rpos[0, 1]) ** 2)
     return e if (e > emax or e != e) else emax
 
 
 @numba.njit(cache=True)
-def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, cw, geo, path, tree, sb, db, body, p0,
-             Sp, qg, xs, rpos, emax, xrec):  # pragma: no cover - compiled
+def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, cw, geo, path, model, sb, db, pm, qg,
+             xs, rpos, emax, xrec):  # pragma: no cover - compiled
     """max e(t) over the grid points in (ta, ta + ha], from the dense output; the states
     there into ``xrec`` (n_grid + 1, d) unless it has no rows."""
     d = xa.shape[0]
@@ -158,16 +231,15 @@ def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, cw, geo, path, tree, sb, db, b
             xs[i] = xa[i] + ha * a
         if xrec.shape[0] > 0:
             xrec[kk, :] = xs
-        emax = _error(t0 + dt * kk, xs, cw, geo, path, tree, sb, db, body, p0, Sp, qg,
-                      rpos, emax)
+        emax = _error(t0 + dt * kk, xs, cw, geo, path, model, sb, db, pm, qg, rpos, emax)
         if emax != emax:
             break
     return emax
 
 
 @numba.njit(cache=True, nogil=True)  # a threading backend can run two at once
-def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, atol, h0,
-             h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i, out_f,
+def _members(cw, geo, path, model, Bin, t0, t1, dt, n_grid, rtol, atol, h0, h_max,
+             max_steps, bound, A_, B_, C_, E_, P_, out_i, out_f,
              xrec):  # pragma: no cover - compiled
     """Dormand-Prince 5(4) per candidate, the step control of integrate_batch.
 
@@ -177,19 +249,13 @@ def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, a
     relocate.inversion.classical_compiled._members; split, the pieces would pass a dozen
     buffers each on the hottest path of the criterion."""
     P = cw.shape[0]
-    f = tree[18].shape[0]
-    nb = tree[0].shape[0]
-    n_r = nb  # one joint coordinate per body, first in q
+    f = Bin.shape[0]
+    n_r = model[0][0].shape[0]  # one joint coordinate per body, first in q
     n_e = f - n_r
     d = 2 * n_e
-    nx = 4  # m + n_c: two outputs, one loop (compiled_supported)
     ns = C_.shape[0]
-    ws = dynamics_workspace(nb, f, tree[11].shape[2])
-    sb = (frames_workspace(nb, f), np.zeros(f), np.zeros(f), np.zeros(f), np.zeros(nx),
-          np.zeros((nx, f)), np.zeros(nx), np.zeros((n_r, n_r)), np.zeros(n_r),
-          np.zeros(n_r), np.zeros(2), np.zeros((n_r, n_r)))
-    db = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((f, f)), np.zeros(f),
-          np.zeros(f), np.zeros((f + nx, f + nx)), np.zeros(f + nx), np.zeros(f + nx))
+    ws, sb, db = _buffers(model, f)
+    pm = _point_model(model[2], ws)
     Kst = np.zeros((ns + 1, d))
     x = np.zeros(d)
     xn = np.zeros(d)
@@ -208,8 +274,8 @@ def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, a
         nsteps = 0
         attempts = 0
         nfev = 1
-        servo_rhs(t, x, c, geo, path, tree, Bin, ws, sb, db, fa)
-        emax = _error(t0, x, c, geo, path, tree, sb, db, body, p0, Sp, qg, rpos, 0.0)
+        servo_rhs(t, x, c, geo, path, model, Bin, ws, sb, db, fa)
+        emax = _error(t0, x, c, geo, path, model, sb, db, pm, qg, rpos, 0.0)
         if xrec.shape[1] > 0:
             xrec[p, 0, :] = x
         for i in range(d):
@@ -220,15 +286,15 @@ def _members(cw, geo, path, tree, Bin, body, p0, Sp, t0, t1, dt, n_grid, rtol, a
             Kst[0, :] = fa
             for s in range(1, ns):
                 dp_combine(x, ha, A_[s], Kst, s, xs)
-                servo_rhs(t + C_[s] * ha, xs, c, geo, path, tree, Bin, ws, sb, db, Kst[s])
+                servo_rhs(t + C_[s] * ha, xs, c, geo, path, model, Bin, ws, sb, db, Kst[s])
             dp_combine(x, ha, B_, Kst, ns, xn)
-            servo_rhs(t + ha, xn, c, geo, path, tree, Bin, ws, sb, db, Kst[ns])
+            servo_rhs(t + ha, xn, c, geo, path, model, Bin, ws, sb, db, Kst[ns])
             nfev += ns
             accept, h = dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max)
             attempts += 1
             if accept:
-                emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, c, geo, path, tree, sb,
-                                db, body, p0, Sp, qg, xs, rpos, emax, xrec[p])
+                emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, c, geo, path, model, sb,
+                                db, pm, qg, xs, rpos, emax, xrec[p])
                 t = t + ha
                 x[:] = xn
                 fa[:] = Kst[ns]

@@ -15,15 +15,42 @@ projections Eq. (41)-(50) solve; it is regular exactly where Xi has full row ran
 full column rank and J_l^T M J_r is regular, i.e. where the projections exist. Here it is
 solved by Gaussian elimination with partial pivoting (NaN on a vanishing pivot, where
 numpy's solve raises LinAlgError in the reference); the values agree to rounding.
+
+Two models, one code path. On the model with second-order deformation kinematics
+(relocate.model.quadratic) every material point the kernels use (the attachment points
+of the frames, the loop points, the output of Eq. (57)) is p0 + S q_e - 1/2 [q_e^T Q q_e]:
+its Jacobian columns are A (S - Q q_e) and its local acceleration gains A (-[qd_e^T Q
+qd_e]) (relocate.model._quadratic_kernels._material_point), the closed-form start takes
+the output's axial term (WeightedOutput.local) and the dynamics are
+relocate.model._quadratic_kernels.quadratic_state. The second-order data enter as the
+model tuple's ``sq`` (servo_compiled._arguments): two empty tuples on the linear model,
+where the helpers below compile to nothing (the linear kernels' arithmetic as before:
+the same f bits, measured), the attachments' Q (nb, 2, nmax, nmax) and the points' Q
+(3, 2, nmax, nmax) on the quadratic one; numba.extending.overload picks the variant at
+compile time.
 """
 
 from __future__ import annotations
 
+import warnings
+
 import numba
 import numpy as np
+from numba.core import types
+from numba.extending import overload
 
 from ..model._kernels import dynamics_state
+from ..model._quadratic_kernels import quadratic_state
 from .classical_compiled import _solve
+
+# numba's pedantic SSA check ("variable ... is not in scope. This warning came from an
+# internal pedantic check") fires, on compiling only, for the second-order helpers
+# inlined through the overloads below (as for classical_compiled's _dynamics); the
+# machine code is what tests/test_weights_compiled.py compares with the array reference.
+# Only these variables' warnings are silenced.
+warnings.filterwarnings(
+    "ignore", message=r".*variable '_(shorten|column|curvature|set_output|dynamics)_impl__"
+    r"locals__", category=numba.errors.NumbaIRAssumptionWarning)
 
 __all__ = ["frames_workspace", "servo_rhs", "solve_driven", "driven_condition"]
 
@@ -36,13 +63,132 @@ def frames_workspace(nb, f):  # pragma: no cover - compiled
             np.zeros(f), np.zeros(2))
 
 
+def _second_order(Q):
+    """At compile time: whether a point's second-order data ``Q`` is an array (the
+    quadratic model) rather than the linear model's empty tuple."""
+    return isinstance(Q, types.Array)
+
+
+def _shorten(Q, i, qb, e, nn, p0, p1):  # pragma: no cover - compiled only
+    """(p0, p1) - 1/2 [q_e^T Q[i, c] q_e] over the coordinates e..e+nn."""
+    raise NotImplementedError("compiled only")
+
+
+def _column(Q, S, i, m, qb, e, nn):  # pragma: no cover - compiled only
+    """Column m of the point's Jacobian in the body frame: S[i, :, m] - Q[i, :, m] q_e."""
+    raise NotImplementedError("compiled only")
+
+
+def _curvature(Q, i, qdb, e, nn, A00, A01, A10, A11, a0, a1):  # pragma: no cover
+    """(a0, a1) + A (-[qd_e^T Q[i, c] qd_e]): the second-order term's local acceleration."""
+    raise NotImplementedError("compiled only")
+
+
+def _set_output(Qp, cw, pS):  # pragma: no cover - compiled only
+    """The candidate's output (Eq. (57)) into point 0 of the point data: its shape row c
+    (and, on the quadratic model, its axial term Q_w)."""
+    raise NotImplementedError("compiled only")
+
+
+def _dynamics(sq, dyn, q, qd, ws, M, k, g):  # pragma: no cover - compiled only
+    """M, k, g (all rows) of the model's dynamics kernel with its arrays ``dyn``."""
+    raise NotImplementedError("compiled only")
+
+
+@overload(_shorten, inline="always")
+def _shorten_impl(Q, i, qb, e, nn, p0, p1):  # pragma: no cover - compiled
+    if not _second_order(Q):
+        return lambda Q, i, qb, e, nn, p0, p1: (p0, p1)
+
+    def quadratic(Q, i, qb, e, nn, p0, p1):
+        h0 = h1 = 0.0  # 1/2 q^T Q_c q
+        for a in range(nn):
+            qa = qb[e + a]
+            for b in range(nn):
+                qq = 0.5 * qa * qb[e + b]
+                h0 += Q[i, 0, a, b] * qq
+                h1 += Q[i, 1, a, b] * qq
+        return p0 - h0, p1 - h1
+    return quadratic
+
+
+@overload(_column, inline="always")
+def _column_impl(Q, S, i, m, qb, e, nn):  # pragma: no cover - compiled
+    if not _second_order(Q):
+        return lambda Q, S, i, m, qb, e, nn: (S[i, 0, m], S[i, 1, m])
+
+    def quadratic(Q, S, i, m, qb, e, nn):
+        s0, s1 = S[i, 0, m], S[i, 1, m]
+        for b in range(nn):  # Q symmetric: the gradient of 1/2 q^T Q q is Q q
+            s0 -= Q[i, 0, m, b] * qb[e + b]
+            s1 -= Q[i, 1, m, b] * qb[e + b]
+        return s0, s1
+    return quadratic
+
+
+@overload(_curvature, inline="always")
+def _curvature_impl(Q, i, qdb, e, nn, A00, A01, A10, A11, a0, a1):  # pragma: no cover
+    if not _second_order(Q):
+        return lambda Q, i, qdb, e, nn, A00, A01, A10, A11, a0, a1: (a0, a1)
+
+    def quadratic(Q, i, qdb, e, nn, A00, A01, A10, A11, a0, a1):
+        d0 = d1 = 0.0
+        for a in range(nn):
+            qda = qdb[e + a]
+            for b in range(nn):
+                d0 -= Q[i, 0, a, b] * qda * qdb[e + b]
+                d1 -= Q[i, 1, a, b] * qda * qdb[e + b]
+        return a0 + A00 * d0 + A01 * d1, a1 + A10 * d0 + A11 * d1
+    return quadratic
+
+
+@overload(_set_output, inline="always")
+def _set_output_impl(Qp, cw, pS):  # pragma: no cover - compiled
+    if not _second_order(Qp):  # cw: c (n,)
+        def linear(Qp, cw, pS):
+            for m in range(cw.shape[0]):
+                pS[0, 1, m] = cw[m]
+        return linear
+
+    def quadratic(Qp, cw, pS):  # cw: [c; Q_w] (1 + n, n)
+        n = cw.shape[1]
+        for m in range(n):
+            pS[0, 1, m] = cw[0, m]
+            for b in range(n):
+                Qp[0, 0, m, b] = cw[1 + m, b]
+    return quadratic
+
+
+@numba.njit(cache=True)
+def _quadratic_dynamics(dyn, q, qd, ws, M, k, g):  # pragma: no cover - compiled
+    # the arrays spread as they come (QuadraticData.arrays), so fields it gains later
+    # reach the kernel without a change here
+    quadratic_state(q, qd, *dyn, ws, 0, M, k, g)
+
+
+@overload(_dynamics, inline="always")
+def _dynamics_impl(sq, dyn, q, qd, ws, M, k, g):  # pragma: no cover - compiled
+    if not _second_order(sq[0]):
+        # dynamics_state is inlined, and numba inlines no call with *args: the arrays of
+        # relocate.model._kernels.TreeData.arrays by name (the kernels as before)
+        def linear(sq, dyn, q, qd, ws, M, k, g):
+            (parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1, Mt,
+             Mee, G0, Gs, Kt, Dt, grav) = dyn
+            dynamics_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass,
+                           c0, C1, I0, I1, Mt, Mee, G0, Gs, Kt, Dt, grav, ws, 0, M, k, g)
+        return linear
+    # a module-level function: numba compiles no *args call inside an overload's closure
+    return lambda sq, dyn, q, qd, ws, M, k, g: _quadratic_dynamics(dyn, q, qd, ws, M, k, g)
+
+
 @numba.njit(cache=True, inline="always")
-def _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n,
+def _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Qa, e0, n,
             fw):  # pragma: no cover - compiled
     """Body frames R, theta, JR, Jtheta, local accelerations aR, angular rates w and
     rotations A (the recursion of FlexibleMultibodySystem._frames and of
     relocate.model._kernels.dynamics_state; the angles are linear in q, so their local
-    accelerations vanish)."""
+    accelerations vanish), the attachment points with their second-order terms Qa on the
+    quadratic model (module docstring)."""
     R, th, JR, Jth, aR, w, A, JP, Jb, pa = fw
     f = qb.shape[0]
     for i in range(parent.shape[0]):
@@ -74,6 +220,7 @@ def _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n,
                 pa[1] += S[i, 1, m] * qb[ep + m]
                 Jb[ep + m] += Psi[i, m]
                 beta += Psi[i, m] * qb[ep + m]
+            pa[0], pa[1] = _shorten(Qa, i, qb, ep, np_, pa[0], pa[1])
         Apa0 = Ap00 * pa[0] + Ap01 * pa[1]
         Apa1 = Ap10 * pa[0] + Ap11 * pa[1]
         P0, P1 = Rp0 + Apa0, Rp1 + Apa1
@@ -87,14 +234,16 @@ def _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n,
             v0 = 0.0
             v1 = 0.0
             for m in range(np_):
-                AS0 = Ap00 * S[i, 0, m] + Ap01 * S[i, 1, m]
-                AS1 = Ap10 * S[i, 0, m] + Ap11 * S[i, 1, m]
+                s0, s1 = _column(Qa, S, i, m, qb, ep, np_)
+                AS0 = Ap00 * s0 + Ap01 * s1
+                AS1 = Ap10 * s0 + Ap11 * s1
                 JP[0, ep + m] += AS0
                 JP[1, ep + m] += AS1
                 v0 += AS0 * qdb[ep + m]
                 v1 += AS1 * qdb[ep + m]
             aP0 += 2.0 * wp * (-v1)
             aP1 += 2.0 * wp * v0
+            aP0, aP1 = _curvature(Qa, i, qdb, ep, np_, Ap00, Ap01, Ap10, Ap11, aP0, aP1)
         wb = 0.0
         for c in range(f):
             wb += Jb[c] * qdb[c]
@@ -131,16 +280,20 @@ def _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n,
 
 
 @numba.njit(cache=True, inline="always")
-def _point(sgn, body, p0, Sp, qb, qdb, e0, n, fw, r, H, a, row):  # pragma: no cover
-    """Add sgn times position, Jacobian and local acceleration of the material point
-    p0 + Sp q_e(body) (FlexibleMultibodySystem._point_on) to rows row, row + 1."""
+def _point(sgn, j, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, r, H, a,
+           row):  # pragma: no cover - compiled
+    """Add sgn times position, Jacobian and local acceleration of the material point j,
+    pp0[j] + pS[j] q_e - 1/2 [q_e^T pQ[j] q_e] of body pbody[j] (the second-order term on
+    the quadratic model only; FlexibleMultibodySystem._point_on), to rows row, row + 1."""
     R, th, JR, Jth, aR, w, A = fw[:7]
     f = qb.shape[0]
+    body = pbody[j]
     e = e0[body]
-    pa0, pa1 = p0[0], p0[1]
+    pa0, pa1 = pp0[j, 0], pp0[j, 1]
     for m in range(n[body]):
-        pa0 += Sp[0, m] * qb[e + m]
-        pa1 += Sp[1, m] * qb[e + m]
+        pa0 += pS[j, 0, m] * qb[e + m]
+        pa1 += pS[j, 1, m] * qb[e + m]
+    pa0, pa1 = _shorten(pQ, j, qb, e, n[body], pa0, pa1)
     A00, A01, A10, A11 = A[body, 0, 0], A[body, 0, 1], A[body, 1, 0], A[body, 1, 1]
     Apa0 = A00 * pa0 + A01 * pa1
     Apa1 = A10 * pa0 + A11 * pa1
@@ -153,29 +306,35 @@ def _point(sgn, body, p0, Sp, qb, qdb, e0, n, fw, r, H, a, row):  # pragma: no c
     v0 = 0.0
     v1 = 0.0
     for m in range(n[body]):
-        AS0 = A00 * Sp[0, m] + A01 * Sp[1, m]
-        AS1 = A10 * Sp[0, m] + A11 * Sp[1, m]
+        s0, s1 = _column(pQ, pS, j, m, qb, e, n[body])
+        AS0 = A00 * s0 + A01 * s1
+        AS1 = A10 * s0 + A11 * s1
         H[row, e + m] += sgn * AS0
         H[row + 1, e + m] += sgn * AS1
         v0 += AS0 * qdb[e + m]
         v1 += AS1 * qdb[e + m]
-    a[row] += sgn * (aR[body, 0] - wb * wb * Apa0 - 2.0 * wb * v1)
-    a[row + 1] += sgn * (aR[body, 1] - wb * wb * Apa1 + 2.0 * wb * v0)
+    a0 = aR[body, 0] - wb * wb * Apa0 - 2.0 * wb * v1
+    a1 = aR[body, 1] - wb * wb * Apa1 + 2.0 * wb * v0
+    a0, a1 = _curvature(pQ, j, qdb, e, n[body], A00, A01, A10, A11, a0, a1)
+    a[row] += sgn * a0
+    a[row + 1] += sgn * a1
 
 
 @numba.njit(cache=True, inline="always")
-def _kinematics(qb, qdb, tree, fw, pbody, pp0, pS, y, ydd, xi, Xi, xidd):  # pragma: no cover
+def _kinematics(qb, qdb, model, fw, pbody, pp0, pS, y, ydd, xi, Xi,
+                xidd):  # pragma: no cover - compiled
     """xi = [y(q) - y_d; c], Xi = [H; C] and xi'' = [a_y - ydd_d; c''] (Eq. (36)-(38)) of
-    the output (point 0: the origin-frame point [x, d] of Eq. (57)) and the loop c = r_a -
-    r_b (points 1, 2)."""
-    parent, prismatic, angle, axis, at, S, Psi, e0, n = tree[:9]
-    _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n, fw)
+    the output (point 0: the origin-frame point [x, d] of Eq. (57), on the quadratic
+    model [x - 1/2 q_e^T Q_w q_e, d]) and the loop c = r_a - r_b (points 1, 2)."""
+    parent, prismatic, angle, axis, at, S, Psi, e0, n = model[0]
+    Qa, pQ = model[1]
+    _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Qa, e0, n, fw)
     xi[:] = 0.0
     Xi[:, :] = 0.0
     xidd[:] = 0.0
-    _point(1.0, pbody[0], pp0[0], pS[0], qb, qdb, e0, n, fw, xi, Xi, xidd, 0)
-    _point(1.0, pbody[1], pp0[1], pS[1], qb, qdb, e0, n, fw, xi, Xi, xidd, 2)
-    _point(-1.0, pbody[2], pp0[2], pS[2], qb, qdb, e0, n, fw, xi, Xi, xidd, 2)
+    _point(1.0, 0, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, xi, Xi, xidd, 0)
+    _point(1.0, 1, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, xi, Xi, xidd, 2)
+    _point(-1.0, 2, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, xi, Xi, xidd, 2)
     for j in range(2):
         xi[j] -= y[j]
         xidd[j] -= ydd[j]
@@ -208,13 +367,15 @@ def _path(t, p0, dvec, t0, T, table, y, yd, ydd):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def _guess(qb, r, cw, e_out, x_out, gl, q_fill):  # pragma: no cover - compiled
-    """closed_form_start: s1, alpha from the output, s2, beta from the deformed closure
+def _guess(qb, r, pS, pQ, n_out, e_out, x_out, gl, q_fill):  # pragma: no cover - compiled
+    """closed_form_start: s1, alpha from the output (point 0 of pS, pQ: the point [x, d]
+    in the arm's frame, WeightedOutput.local), s2, beta from the deformed closure
     (branch 90-180 deg) into q_fill[0..3] = [s1, s2, alpha, beta]."""
     S_long, S_short, e_long, e_short, x_loop, l_short = gl
     d = 0.0
-    for m in range(cw.shape[0]):
-        d += qb[e_out + m] * cw[m]
+    for m in range(n_out):
+        d += qb[e_out + m] * pS[0, 1, m]
+    x_out = _shorten(pQ, 0, qb, e_out, n_out, x_out, 0.0)[0]
     rho = np.hypot(x_out, d)
     ang = np.arcsin(min(max(r[1] / rho, -1.0), 1.0))
     alpha = ang - np.arctan2(d, x_out)
@@ -292,7 +453,7 @@ def _cond_py(X, Wk):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def solve_driven(x, y, yd, cw, geo, tree, sb):  # pragma: no cover - compiled
+def solve_driven(x, y, yd, cw, geo, model, sb):  # pragma: no cover - compiled
     """Consistent q, qd (in sb) from the internal state x = [q_e, qd_e] and the desired
     output y, yd: Newton on xi(q, t) = 0 for the driven coordinates from the closed-form
     start (servo.ServoConstraintInversion.solve_driven with relocate.model.constraints.
@@ -302,19 +463,19 @@ def solve_driven(x, y, yd, cw, geo, tree, sb):  # pragma: no cover - compiled
     raises AssemblyError or SingularConstraintError there)."""
     (pbody, pp0, pS, e_out, x_out, gl, tol, stall, max_iter, cond_max) = geo
     fw, q, qd, z, xi, Xi, xidd, Xd, r4, s4, yddz, Wk = sb
+    pQ = model[1][1]
     f = q.shape[0]
     n_i = x.shape[0] // 2
     n_r = f - n_i
-    for m in range(cw.shape[0]):  # the output point's shape row: c of Eq. (57)
-        pS[0, 1, m] = cw[m]
+    _set_output(pQ, cw, pS)  # the candidate's output: c (and Q_w) of Eq. (57)
     q[:] = 0.0
     for j in range(n_i):
         q[n_r + j] = x[j]
-    _guess(q, y, cw, e_out, x_out, gl, q)
+    _guess(q, y, pS, pQ, model[0][8][pbody[0]], e_out, x_out, gl, q)
     prev = np.inf
     done = False
     for _ in range(max_iter + 1):
-        _kinematics(q, z, tree, fw, pbody, pp0, pS, y, yddz, xi, Xi, xidd)
+        _kinematics(q, z, model, fw, pbody, pp0, pS, y, yddz, xi, Xi, xidd)
         for i in range(n_r):
             for j in range(n_r):
                 Xd[i, j] = Xi[i, j]
@@ -356,9 +517,11 @@ def solve_driven(x, y, yd, cw, geo, tree, sb):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def servo_rhs(t, x, cw, geo, path, tree, Bin, ws, sb, db, out):  # pragma: no cover
-    """x' = [qd_e, qdd_e] of Eq. (54) for one candidate (coefficients cw of Eq. (57));
-    NaN where the algebraic part fails or the saddle-point system is singular."""
+def servo_rhs(t, x, cw, geo, path, model, Bin, ws, sb, db, out):  # pragma: no cover
+    """x' = [qd_e, qdd_e] of Eq. (54) for one candidate (coefficients cw of Eq. (57),
+    on the quadratic model [c; Q_w]) on ``model`` (servo_compiled._arguments: frame
+    arrays, second-order data, the dynamics kernel's model); NaN where the algebraic
+    part fails or the saddle-point system is singular."""
     pbody, pp0, pS = geo[:3]
     fw, q, qd, z, xi, Xi, xidd, Xd, r4, s4, yddz, Wk = sb
     y, yd, ydd, M, k, g, K, rr, sol = db
@@ -368,14 +531,11 @@ def servo_rhs(t, x, cw, geo, path, tree, Bin, ws, sb, db, out):  # pragma: no co
     nx = xi.shape[0]
     nu = Bin.shape[1]
     _path(t, path[0], path[1], path[2][0], path[2][1], path[3], y, yd, ydd)
-    if not solve_driven(x, y, yd, cw, geo, tree, sb):
+    if not solve_driven(x, y, yd, cw, geo, model, sb):
         out[:] = np.nan
         return
-    _kinematics(q, qd, tree, fw, pbody, pp0, pS, y, ydd, xi, Xi, xidd)
-    (parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1, Mt, Mee, G0,
-     Gs, Kt, Dt, grav) = tree
-    dynamics_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1,
-                   I0, I1, Mt, Mee, G0, Gs, Kt, Dt, grav, ws, 0, M, k, g)
+    _kinematics(q, qd, model, fw, pbody, pp0, pS, y, ydd, xi, Xi, xidd)
+    _dynamics(model[1], model[2][0], q, qd, ws, M, k, g)
     for i in range(f, f + nx):
         for j in range(f, f + nx):
             K[i, j] = 0.0

@@ -365,11 +365,6 @@ def build_weights_problem(spec, request: dict, frame: str = "secant"):
     [-1, 1] (case P2). Raises ValueError for a bad request.
     """
     parameters = request.get("parameters", "gamma")
-    if spec.kinematics != "linear":
-        raise ValueError(f"the weights criterion takes the linear kinematics only: its "
-                         f"compiled servo engine (relocate.inversion.servo_compiled) "
-                         f"evaluates the output Eq. (57) linear in q_e, not "
-                         f"{spec.kinematics!r}; invert and verify take it")
     if parameters != "weights":
         raise ValueError(f"parameters {parameters!r} are not available for system "
                          f"{spec.name!r} (a kinematic loop); use 'weights' (Eq. (57))")
