@@ -109,9 +109,10 @@ def test_condition_number_equals_numpy():
 # (relocate.model.quadratic): the output of Eq. (57) with its axial term Q_w, the loop
 # points and frames with theirs, the dynamics of relocate.model._quadratic_kernels.
 # Measured on this machine: the right-hand side agrees with ServoConstraintInversion to
-# <= 6.2e-13 relative, f with the batched reference to <= 4.3e-14 relative on 5
-# candidates, the accepted steps alike but for one candidate (560 against 559: the
-# rounding of the right-hand side moves one step's error norm across 1).
+# <= 5.0e-13 relative, f with the batched reference to <= 1.7e-14 relative on 5
+# candidates; the accepted steps differ by up to 2 of ~600 (rounding moves a step's
+# error norm across 1: the array reference itself takes 559 or 558 steps for the same
+# candidate in batches of 4 and 6), so they are compared to 1 %.
 
 
 @pytest.fixture(scope="module")
@@ -181,7 +182,7 @@ def test_quadratic_compiled_engine_equals_batched_reference(qobjective, qweights
     np.testing.assert_array_equal(a.reason, b.reason)
     np.testing.assert_allclose(a.cost, b.cost, rtol=1e-9, atol=0)
     np.testing.assert_allclose(a.t_blowup, b.t_blowup, rtol=1e-9, atol=0)
-    assert np.abs(a.extra["nsteps"] - b.extra["nsteps"]).max() <= 1
+    np.testing.assert_allclose(a.extra["nsteps"], b.extra["nsteps"], rtol=0.01, atol=0)
     if not settings:
         assert list(a.reason) == ["ok", "ok", "ok", "unstable_zero_dynamics"]
     else:

@@ -21,7 +21,8 @@ Two models, one code path. On the model with second-order deformation kinematics
 of the frames, the loop points, the output of Eq. (57)) is p0 + S q_e - 1/2 [q_e^T Q q_e]:
 its Jacobian columns are A (S - Q q_e) and its local acceleration gains A (-[qd_e^T Q
 qd_e]) (relocate.model._quadratic_kernels._material_point), the closed-form start takes
-the output's axial term (WeightedOutput.local) and the dynamics are
+the output's axial term (WeightedOutput.local) and the loop points' (_guess), and the
+dynamics are
 relocate.model._quadratic_kernels.quadratic_state. The second-order data enter as the
 model tuple's ``sq`` (servo_compiled._arguments): two empty tuples on the linear model,
 where the helpers below compile to nothing (the linear kernels' arithmetic as before:
@@ -370,7 +371,11 @@ def _path(t, p0, dvec, t0, T, table, y, yd, ydd):  # pragma: no cover - compiled
 def _guess(qb, r, pS, pQ, n_out, e_out, x_out, gl, q_fill):  # pragma: no cover - compiled
     """closed_form_start: s1, alpha from the output (point 0 of pS, pQ: the point [x, d]
     in the arm's frame, WeightedOutput.local), s2, beta from the deformed closure
-    (branch 90-180 deg) into q_fill[0..3] = [s1, s2, alpha, beta]."""
+    (branch 90-180 deg) into q_fill[0..3] = [s1, s2, alpha, beta]. On the quadratic
+    model the loop points in their arms' frames carry their second-order terms (pQ[1],
+    pQ[2]), so the start closes the quadratic loop exactly, as it closes the linear one;
+    servo_setup.closed_form_start closes it with the linear points on both models, from
+    where Newton needs one iteration more (measured: 5.1 against 2.7 us per solve)."""
     S_long, S_short, e_long, e_short, x_loop, l_short = gl
     d = 0.0
     for m in range(n_out):
@@ -384,6 +389,7 @@ def _guess(qb, r, pS, pQ, n_out, e_out, x_out, gl, q_fill):  # pragma: no cover 
     for m in range(S_long.shape[1]):
         pl0 += S_long[0, m] * qb[e_long + m]
         pl1 += S_long[1, m] * qb[e_long + m]
+    pl0, pl1 = _shorten(pQ, 2, qb, e_long, S_long.shape[1], pl0, pl1)
     ca, sa = np.cos(alpha), np.sin(alpha)
     px = s1 + ca * pl0 - sa * pl1
     py = sa * pl0 + ca * pl1
@@ -391,6 +397,7 @@ def _guess(qb, r, pS, pQ, n_out, e_out, x_out, gl, q_fill):  # pragma: no cover 
     for m in range(S_short.shape[1]):
         ps0 += S_short[0, m] * qb[e_short + m]
         ps1 += S_short[1, m] * qb[e_short + m]
+    ps0, ps1 = _shorten(pQ, 1, qb, e_short, S_short.shape[1], ps0, ps1)
     rho2 = np.hypot(ps0, ps1)
     ang2 = np.pi - np.arcsin(min(max(py / rho2, -1.0), 1.0))
     q_fill[0], q_fill[1] = s1, px - rho2 * np.cos(ang2)
