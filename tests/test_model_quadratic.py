@@ -336,8 +336,8 @@ def test_parallel_machine_tree_kernel_and_loop_closure():
 
 def test_requests_and_results_name_the_kinematics():
     """A request's ``kinematics`` builds the model it names, the fidelity note of every
-    result says which kinematics made its numbers, and the weights criterion (linear in
-    q_e) refuses the quadratic model with the reason."""
+    result says which kinematics made its numbers, and the weights criterion takes the
+    quadratic model (its compiled servo engine implements both kinematics)."""
     from relocate.model.quadratic import QuadraticSystem
     from relocate.tasks import plant_of, validate_request
 
@@ -345,6 +345,5 @@ def test_requests_and_results_name_the_kinematics():
     assert isinstance(plant.system, QuadraticSystem)
     assert plant.fidelity_note()["kinematics"] == "quadratic"
     assert plant_of({"system": "serial-paper"}).fidelity_note()["kinematics"] == "linear"
-    with pytest.raises(ValueError, match="takes the linear kinematics only"):
-        validate_request({"kind": "optimize", "system": "parallel", "parameters": "weights",
-                          "kinematics": "quadratic"})
+    validate_request({"kind": "optimize", "system": "parallel", "parameters": "weights",
+                      "kinematics": "quadratic"})  # accepted: no exception

@@ -93,8 +93,6 @@ def test_job_options_are_validated(robust, message):
     ({"kind": "invert", "robust": {"ranges": {"payload": 0.2}}}, "kind 'optimize' only"),
     ({"system": "parallel", "parameters": "gamma", "robust": {"ranges": {"E": 0.1}}},
      "use 'weights'"),
-    ({"system": "parallel", "parameters": "weights", "kinematics": "quadratic",
-      "robust": {"ranges": {"E": 0.1}}}, "takes the linear kinematics only"),
 ])
 def test_requests_that_cannot_run_are_refused(request_, message):
     req = JobRequest.model_validate({"system": "serial", **request_}).model_dump(mode="json")

@@ -35,8 +35,8 @@ def positive_int(text: str) -> int:
 #: the help text of ``--kinematics`` (relocate.model.quadratic)
 KINEMATICS_HELP = ("deformation kinematics of the project's model: linear (p = p0 + S q_e, "
                    "the paper's) or quadratic (adds the foreshortening of bent parts and its "
-                   "geometric stiffening; the swarm's criterion then runs its batched "
-                   "engine, slower); default: the spec's")
+                   "geometric stiffening; the swarms' compiled criteria run on both, the "
+                   "quadratic one 3-4x slower per candidate); default: the spec's")
 
 
 def add_kinematics(parser, multiple: bool = False) -> None:

@@ -28,33 +28,35 @@ def compile_group(name: str) -> float:
     - ``serial``: the linear tree dynamics, point positions and the serial criterion's
       compiled integrator loop (relocate.inversion.classical_compiled) on preset
       ``serial``;
-    - ``quadratic``: the same on the quadratic kinematics (relocate.model._quadratic_kernels);
     - ``loops``: the parallel machine's weights criterion (relocate.inversion.servo_compiled,
-      also with its states recorded as the robust weights criterion asks).
+      also with its states recorded as the robust weights criterion asks) on preset
+      ``parallel``;
+    - ``quadratic``: both on the quadratic kinematics (relocate.model._quadratic_kernels).
     """
     from ..plant import make_plant
     from ..relocation.criterion import evaluate_gammas
 
+    if name not in GROUPS:
+        raise ValueError(f"unknown kernel group {name!r}; choose from {', '.join(GROUPS)}")
     t0 = time.perf_counter()
+    kinematics = "quadratic" if name == "quadratic" else "linear"
     if name in ("serial", "quadratic"):
-        plant = make_plant("serial", kinematics="linear" if name == "serial" else name)
+        plant = make_plant("serial", kinematics=kinematics)
         system = plant.system
         z = np.zeros((2, system.f))
         system.dynamics(z, z)
         system.point_position(z)
         geometric = plant.objective()[0].geometric
         evaluate_gammas(system, plant.trajectory, 0.9 * geometric[None])
-    elif name == "loops":
+    if name in ("loops", "quadratic"):
         from ..inversion.servo_compiled import integrate_weights
         from ..relocation.weights import WeightsObjective
 
-        objective = WeightsObjective(make_plant("parallel").spec)
+        objective = WeightsObjective(make_plant("parallel", kinematics=kinematics).spec)
         w = np.full((1, objective.dimensions), 0.5)
         objective.evaluate(w)
         integrate_weights(objective.inverse, w, grid_dt=0.01, rtol=1e-3, atol=1e-6,
                           max_steps=50, bound=1.0, record=True)
-    else:
-        raise ValueError(f"unknown kernel group {name!r}; choose from {', '.join(GROUPS)}")
     return time.perf_counter() - t0
 
 

@@ -59,9 +59,14 @@ def test_a_feedforward_designed_on_the_quadratic_model_is_verified_as_predicted(
     assert gaps["quadratic"] <= 3e-3 < 10e-3 < gaps["linear"]  # the issue's goal: 3 mm
 
 
-def test_optimize_refuses_quadratic_kinematics_on_a_machine_with_loops(capsys):
-    """The weights swarm of the parallel machine runs compiled kernels of the linear
-    model only: refused with a one-line error (exit code 2), not a traceback."""
+def test_optimize_runs_the_weights_swarm_on_the_quadratic_kinematics(tmp_path, capsys):
+    """The weights swarm of the parallel machine runs on the quadratic model (the
+    compiled servo engine implements both kinematics), and its result says so."""
+    import json
+
+    out = tmp_path / "opt"
     assert main(["optimize", "parallel", "--parameters", "weights", "--kinematics",
-                 "quadratic", "--particles", "2", "--iters", "1"]) == 2
-    assert "takes the linear kinematics only" in capsys.readouterr().err
+                 "quadratic", "--particles", "2", "--iters", "1", "--seed", "1",
+                 "--out", str(out)]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["fidelity"]["kinematics"] == "quadratic"
