@@ -297,6 +297,33 @@ def test_compiled_kernel_equals_the_array_reference(system, make_states, rng):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * np.abs(b).max())
 
 
+@pytest.mark.parametrize("name", ["serial", "parallel"])
+def test_compiled_kernel_equals_the_array_reference_with_gravity_and_row0(name, make_states,
+                                                                          rng):
+    """The kernel's body-level shape integrals (relocate.model._quadratic_kernels) against
+    the per-mass-point sums of ``_dynamics_numpy`` on the presets' trees (the serial arm,
+    the parallel machine's cut tree: prismatic cars, a 6-mode body) with in-plane gravity
+    along both axes, for all rows and for the elastic rows only (row0 = n_r, as the
+    internal dynamics call it): equal to rounding (measured below 1e-15 relative)."""
+    from relocate.model._quadratic_kernels import quadratic_dynamics
+
+    base = preset(name).with_options(kinematics="quadratic").build()
+    base = getattr(base, "tree", base)
+    system = QuadraticSystem(base.bodies, base.joints, base.points, gravity=(2.0, -9.81))
+    q, qd = make_states(system, 30, rng)
+    ref = system._dynamics_numpy(q, qd)
+    # gravity moves g (by the weight of the deformed mass points)
+    assert np.abs(ref[2] - base._dynamics_numpy(q, qd)[2]).max() > 1e-2 * np.abs(ref[2]).max()
+    for row0 in (0, system.n_r):
+        out = quadratic_dynamics(system._quadratic_data, q, qd, row0)
+        Mr, kr, gr = (x.copy() for x in ref)
+        # rows < row0: M and k zero, g only its stiffness and damping terms
+        Mr[:, :row0], kr[:, :row0] = 0.0, 0.0
+        gr[:, :row0] = -(q @ system.stiffness.T + qd @ system.damping.T)[:, :row0]
+        for a, b in zip(out, (Mr, kr, gr), strict=True):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * np.abs(b).max())
+
+
 @pytest.mark.parametrize("sys_name, i", CASES)
 def test_compiled_point_position_equals_the_array_point(request, make_states, rng,
                                                         sys_name, i):

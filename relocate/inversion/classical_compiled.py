@@ -135,10 +135,7 @@ def _workspace_impl(model, f):  # pragma: no cover - compiled
 def _dynamics_impl(model, q, qd, ws, row0, M, k, g):  # pragma: no cover - compiled
     if _is_quadratic(model):
         def quadratic(model, q, qd, ws, row0, M, k, g):
-            (parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, kb, m, p0, Sk, Qk, rb, J,
-             Psir, K, D, grav) = model[0]
-            quadratic_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, kb,
-                            m, p0, Sk, Qk, rb, J, Psir, K, D, grav, ws, row0, M, k, g)
+            quadratic_state(q, qd, *model[0], ws, row0, M, k, g)
         return quadratic
 
     def linear(model, q, qd, ws, row0, M, k, g):

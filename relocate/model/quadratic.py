@@ -205,8 +205,9 @@ class QuadraticSystem(FlexibleMultibodySystem):
     def dynamics(self, q, qd):
         """``M(q)``, ``k(q, qd)``, ``g(q, qd)`` of Eq. (1) from the kinetic energy of the
         quadratic displacement field (module docstring); shapes as the linear model's.
-        Evaluated by the compiled kernel of relocate.model._quadratic_kernels (the
-        recursion of ``_dynamics_numpy``, per member)."""
+        Evaluated by the compiled kernel of relocate.model._quadratic_kernels (the frames
+        of ``_dynamics_numpy``, its sums over the mass points taken once per body through
+        shape integrals, per member)."""
         q, qd, single = self._batch(q, qd)
         M, k, g = quadratic_dynamics(self._quadratic_data, q, qd)
         if single:
