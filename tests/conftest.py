@@ -205,12 +205,20 @@ def pytest_configure(config):
     (``relocate compile``, one process per kernel group), so that the workers load them
     instead of each compiling every group itself (30-50 s per group and process on a
     fresh clone; a few seconds when the cache is already warm). Only in the controller of a
-    distributed run; a run in one process compiles what it uses as it goes."""
+    distributed run; a run in one process compiles what it uses as it goes.
+
+    The workers also get single-threaded BLAS (unless the environment says otherwise):
+    with one worker per core, OpenBLAS's own threads only compete for the same cores
+    (measured: the stable inversions of tests/test_nearest.py took 53 CPU-s in 29 s
+    with its default threads, 26 CPU-s in 25 s with one)."""
+    import os
     import subprocess
     import sys
 
     if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
         return
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")  # inherited by the workers started after this
     from relocate.commands.compile import GROUPS
 
     procs = [subprocess.Popen([sys.executable, "-m", "relocate.cli", "compile", group],

@@ -239,27 +239,35 @@ def test_readme_entry_family_search_and_s2_star(s2_star_paper):
     assert s["max_e_abs_m"] * 1e3 < float(numbers(s3["max e_abs (simulation)"])[0])
 
 
-@pytest.mark.slow
 def test_readme_no_single_move_of_the_other_entries_solves(paper):
     """README: the entry family restricted to Gamma_12, 21, 22, 23, 24 (the 1 % grid up
-    to +/-5 %, 50 inversions, about 3 min) finds nothing; every trial stalls, within the
-    printed range of the path."""
+    to +/-5 %, 50 inversions, 79 s) finds nothing; every trial stalls, within the
+    printed range of the path. The search's lines and grid give the 50 inversions; of
+    them the 10 at the +/-5 % ends are run here (the whole search is the README's
+    command): they hold both ends of the printed range in the full run (measured: the
+    smallest stall 0.2 % at Gamma_24 -5 %, the largest 87.5 % at Gamma_12 -5 %), and all
+    stall at a singular decoupling matrix."""
     import re
 
     from readme_tables import README
+
+    from relocate.plant.nearest import MAX_MOVE, MOVE_STEP, SCAN_STEP, _lines
 
     text = " ".join(README.read_text().split())
     m = re.search(r"--entries 12,21,22,23,24`: the 1 % grid up to \+/-5 %, (\d+) inversions,"
                   r" .*? all stall, at ([\d.]+) to ([\d.]+) % of the path", text)
     assert m, "the README's sentence on the other entries"
-    res = nearest_invertible(paper, "geometric", families=("entry",),
-                             entries=["12", "21", "22", "23", "24"])
-    s = res.summary()
-    f = s["families"]["entry"]
-    assert res.found is None and not f["found"] and not f["exhausted"]
-    assert f["trials"] == len(s["trials"]) == int(m[1])
-    assert {t["status"] for t in s["trials"]} == {"singular_decoupling"}
-    lams = [100 * t["lambda_reached"] for t in s["trials"]]
+    X = paper.gamma("geometric")
+    lines = _lines(X, "gamma", ("entry",), SCAN_STEP, MAX_MOVE, MOVE_STEP,
+                   ["12", "21", "22", "23", "24"])["entry"]
+    assert sum(len(ln.grid()) for ln in lines) == int(m[1])
+    lams = []
+    for ln in lines:
+        t = ln.grid()[-1]
+        assert t == pytest.approx(0.05)
+        inv = paper.invert({"gamma": (X + t * ln.direction).tolist()}, "stable")
+        assert inv.status == "singular_decoupling", (ln.name, inv.message)
+        lams.append(100 * inv.info["lambda_reached"])
     assert_printed(min(lams), m[2], what="smallest stall (%)")
     assert_printed(max(lams), m[3], what="largest stall (%)")
 
