@@ -25,8 +25,8 @@ Each side is timed for at least 2 s per round, best of 3 rounds (benchmarks/timi
 ``--swarm`` adds the wall and CPU time of the serial system's full 100 x 50
 optimisation (seed 1) with 1 worker and with 2 workers (loky processes and threads;
 the compiled kernel releases the GIL). ``--reduction`` and ``--modes`` choose the serial
-model (default: the preset ``serial``), ``--kinematics`` its deformation kinematics
-(``quadratic``: the compiled engine on relocate.model._quadratic_kernels).
+model (default: the preset ``serial``), ``--kinematics`` the deformation kinematics of
+both machines (``quadratic``: the compiled engines on relocate.model._quadratic_kernels).
 
 ``--weights-swarm`` adds the same for the parallel machine's weights swarm (100 x 50,
 seed 1, 1 worker and 2 threads); ``--no-serial`` and ``--no-parallel`` skip a machine's
@@ -147,8 +147,14 @@ def serial_ratio(n: int, rng, obj) -> dict:
                      "reference_tight_rtol": TIGHT_RTOL, "reference_tight_method": "DOP853"})
 
 
-def parallel_ratio(n: int, rng) -> dict:
+def parallel_spec(kinematics=None):
+    """The parallel preset, with the deformation kinematics ``kinematics`` if given."""
     spec = preset("parallel")
+    return spec if kinematics is None else spec.with_options(kinematics=kinematics)
+
+
+def parallel_ratio(n: int, rng, kinematics=None) -> dict:
+    spec = parallel_spec(kinematics)
     obj = WeightsObjective(spec)
     plant = LoopPlant(spec)
     family = ServoFamily(obj.system, obj.trajectory)
@@ -186,7 +192,8 @@ def parallel_ratio(n: int, rng) -> dict:
                      "engine_rtol": rtol, "engine_atol": atol, "reference_rtol": rtol,
                      "reference_atol": atol, "reference_method": "RK45",
                      "reference_max_step": H_MAX, "reference_radau_rtol": rtol,
-                     "reference_tight_rtol": TIGHT_RTOL, "reference_tight_method": "Radau"})
+                     "reference_tight_rtol": TIGHT_RTOL, "reference_tight_method": "Radau",
+                     "kinematics": spec.kinematics})
 
 
 def _timed_swarm(obj, opts, parallel=None):
@@ -211,11 +218,11 @@ def swarm_times(obj, iterations: int = 50) -> dict:
             "best_f_m": r1.best_cost, "same_result": bool(same)}
 
 
-def weights_swarm_times(iterations: int = 50) -> dict:
+def weights_swarm_times(iterations: int = 50, kinematics=None) -> dict:
     """The parallel machine's weights swarm (100 x ``iterations``, seed 1, the bounds
     [-1, 1] of case P2) with 1 worker and with 2 threads (the compiled loop releases
     the GIL); wall and CPU time of this process."""
-    obj = WeightsObjective(preset("parallel"))
+    obj = WeightsObjective(parallel_spec(kinematics))
     opts = SwarmOptions(particles=100, iterations=iterations, seed=1)
     obj.evaluate(np.zeros((1, obj.dimensions)))  # compiled and warm
     r1, t1, c1 = _timed_swarm(obj, opts)
@@ -239,7 +246,8 @@ def main(argv=None) -> int:
     ap.add_argument("--reduction", choices=("bare", "arm"), default=None)
     ap.add_argument("--modes", type=int, default=None, help="shape functions per part")
     ap.add_argument("--kinematics", choices=("linear", "quadratic"), default=None,
-                    help="deformation kinematics of the serial model (default: the spec's)")
+                    help="deformation kinematics of both machines' models (default: the "
+                    "spec's)")
     ap.add_argument("--no-parallel", action="store_true", help="skip the parallel machine")
     ap.add_argument("--weights-swarm", action="store_true",
                     help="also time the parallel machine's weights swarm, 100 x 50, with 1 "
@@ -252,11 +260,11 @@ def main(argv=None) -> int:
     if not args.no_serial:
         out["serial"] = serial_ratio(args.candidates, rng, obj)
     if not args.no_parallel:
-        out["parallel"] = parallel_ratio(max(2, args.candidates // 4), rng)
+        out["parallel"] = parallel_ratio(max(2, args.candidates // 4), rng, args.kinematics)
     if args.swarm:
         out["swarm"] = swarm_times(obj)
     if args.weights_swarm:
-        out["weights_swarm"] = weights_swarm_times()
+        out["weights_swarm"] = weights_swarm_times(kinematics=args.kinematics)
     if args.json:
         print(json.dumps(out, indent=2))
         return 0

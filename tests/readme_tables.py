@@ -42,6 +42,21 @@ def printed_tolerance(text: str) -> float:
     return 0.5 * 10.0 ** (-decimals) * 10.0 ** (int(exp) if exp else 0)
 
 
+#: Below a nanometre an end-effector error is the servo solver's noise (case P4, the
+#: exact output; measured 2.86e-8 mm with OpenBLAS's default threads and 3.70e-8 mm with
+#: one thread, as the test workers run): such a printed value is pinned to
+#: SOLVER_NOISE_REL of itself instead of its printed digits.
+NOISE_FLOOR_MM = 1e-6
+SOLVER_NOISE_REL = 0.35
+
+
+def assert_printed_mm(value_m: float, text: str, what: str = "") -> None:
+    """An end-effector error ``value_m`` (m) equals the printed millimetres ``text`` to its
+    printed precision, or to SOLVER_NOISE_REL below NOISE_FLOOR_MM."""
+    rel = SOLVER_NOISE_REL if abs(float(text)) < NOISE_FLOOR_MM else 0.0
+    assert_printed(value_m, text, scale=1e3, rel=rel, what=what)
+
+
 def assert_printed(value: float, text: str, *, scale: float = 1.0, rel: float = 0.0,
                    what: str = "") -> None:
     """``value * scale`` equals the printed number ``text`` to its printed precision

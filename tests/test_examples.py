@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from readme_tables import assert_printed, numbers, table_after
+from readme_tables import assert_printed, assert_printed_mm, numbers, table_after
 
 from relocate.cases import run_cases
 from relocate.plant import make_plant
@@ -48,7 +48,7 @@ def _check_table(marker, rows):
         if r["max_e_abs_m"] is None:
             assert cell.startswith("no bounded inverse"), (name, r["message"])
             continue
-        assert_printed(r["max_e_abs_m"], numbers(cell)[0], scale=1e3, what=f"{name} e_abs")
+        assert_printed_mm(r["max_e_abs_m"], numbers(cell)[0], what=f"{name} e_abs")
         for v, text in zip(r["peak_input"], numbers(row["peak inputs"]), strict=True):
             assert_printed(v, text, rel=0.01, what=f"{name} peak")
 

@@ -375,3 +375,24 @@ def test_requests_and_results_name_the_kinematics():
     assert plant_of({"system": "serial-paper"}).fidelity_note()["kinematics"] == "linear"
     validate_request({"kind": "optimize", "system": "parallel", "parameters": "weights",
                       "kinematics": "quadratic"})  # accepted: no exception
+
+
+def test_a_model_beyond_the_compiled_kernels_runs_the_array_code(serial_dict, make_states,
+                                                                 rng):
+    """A body with more than MAX_COMPILED_MODES shape functions (the compiled kernels'
+    body tensors grow as n^4) gets the array code's dynamics and points, and the
+    compiled engines refuse it with the reason."""
+    from relocate.model.quadratic import MAX_COMPILED_MODES
+
+    spec = load_spec({**serial_dict, "kinematics": "quadratic", "reduction": "full",
+                      "elements": 6})
+    system = spec.build()
+    assert max(b.n_modes for b in system.bodies) > MAX_COMPILED_MODES
+    assert not system.compiled
+    q, qd = make_states(system, 3, rng)
+    M, k, g = system.dynamics(q, qd)
+    M_ref, k_ref, g_ref = system._dynamics_numpy(q, qd)
+    assert np.array_equal(M, M_ref) and np.array_equal(k, k_ref)
+    assert np.array_equal(system.point_position(q), system.point(q).r)
+    with pytest.raises(ValueError, match=f"at most {MAX_COMPILED_MODES} shape functions"):
+        system.quadratic_kernel_data()

@@ -20,7 +20,7 @@ import pickle
 
 import numpy as np
 import pytest
-from readme_tables import README, assert_printed, numbers, table_after
+from readme_tables import README, assert_printed, assert_printed_mm, numbers, table_after
 
 from relocate.cases import TABLE_KEYS, cases_for, solve_case
 from relocate.cli import main
@@ -86,9 +86,10 @@ def test_parallel_case_table(runs):
     give the same bits (P2's swarm is seeded); tightening the servo integration (rtol
     1e-8 -> 1e-9), the BVP tolerance (1e-6 -> 5e-7) and the simulation (rtol 1e-8 ->
     1e-9) moves P1's and P3's errors by 4.8e-10 and 2.3e-9 relative, their peak forces
-    by < 3e-9. P4's error is the solver's
-    (2.9e-8 mm, printed to 2 digits), and the constraint residuals are rounding (3e-16 m):
-    those are checked to be below 1e-9 m and within a factor 10 of what is printed."""
+    by < 3e-9. P4's error is the solver's noise (2.9e-8 mm, printed to 2 digits; 3.7e-8
+    mm with single-threaded BLAS): checked to SOLVER_NOISE_REL (tests/readme_tables.py).
+    The constraint residuals are rounding (3e-16 m): checked to be below 1e-9 m and
+    within a factor 10 of what is printed."""
     printed = {row["case"]: row for row in table_after("### Parallel manipulator: cases P1-P4")}
     assert list(printed) == ["P1", "P2", "P3", "P4"] == cases_for("loops")
     verdicts = {"minimum phase": "minimum_phase", "non-minimum phase": "non_minimum_phase"}
@@ -97,7 +98,7 @@ def test_parallel_case_table(runs):
         assert s["status"] == "ok", (name, s["message"])
         assert s["verdict"] == verdicts[row["verdict"]], name
         e_text = numbers(row["max e_abs (simulation)"])[0]
-        assert_printed(s["max_e_abs_m"], e_text, scale=1e3, what=f"{name} e_abs (mm)")
+        assert_printed_mm(s["max_e_abs_m"], e_text, what=f"{name} e_abs (mm)")
         for v, text in zip(s["peak_input"], numbers(row["peak F1, F2 (N)"]), strict=True):
             assert_printed(v, text, what=f"{name} peak force")
         res = float(numbers(row["max constraint residual"])[0])

@@ -14,7 +14,7 @@ elements and by 1.5e-6 with a 5e-5 s step (README); a run repeats to the bit.
 from __future__ import annotations
 
 import pytest
-from readme_tables import assert_printed, numbers, table_after
+from readme_tables import assert_printed, assert_printed_mm, numbers, table_after
 
 from relocate.outputs import geometric_gamma
 
@@ -95,7 +95,7 @@ def test_engine_verification_table(verified, row):
     assert result["status"] == "ok", result.get("message")
     predicted = numbers(printed["project's prediction (its simulation, PID)"])[0]
     open_loop = numbers(printed["engine, open loop: max e_abs (e_ip, e_op)"])
-    assert_printed(result["max_e_abs_m"], predicted, scale=1e3, what=f"{row} predicted")
+    assert_printed_mm(result["max_e_abs_m"], predicted, what=f"{row} predicted")
     assert_printed(result["engine_open_loop_m"], open_loop[0], scale=1e3, what=f"{row} engine")
     ol = result["verify"]["open_loop"]
     assert_printed(ol["max_e_ip_m"], open_loop[1], scale=1e3, what=f"{row} engine e_ip")

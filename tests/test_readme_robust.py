@@ -14,7 +14,7 @@ import re
 
 import numpy as np
 import pytest
-from readme_tables import README, assert_printed, numbers, table_after
+from readme_tables import README, assert_printed, assert_printed_mm, numbers, table_after
 
 from relocate.plant import make_plant
 from relocate.simulation.ensemble import Feedforwards, simulate_rows
@@ -85,8 +85,8 @@ def test_parallel_payload_table():
     factors = [float(r["payload factor"]) for r in rows]
     out = sensitivity(make_plant("parallel"), "exact", "stable", ranges={"payload": factors})
     for r, got in zip(rows, out["rows"], strict=True):
-        assert_printed(got["max_e_abs_m"], numbers(r["P4 (w = 1, stable)"])[0], scale=1e3,
-                       what=f"P4 at payload x{got['factor']}")
+        assert_printed_mm(got["max_e_abs_m"], numbers(r["P4 (w = 1, stable)"])[0],
+                          what=f"P4 at payload x{got['factor']}")
 
 
 @pytest.mark.slow

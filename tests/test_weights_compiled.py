@@ -25,13 +25,17 @@ def objective():
     return WeightsObjective(preset("parallel"))
 
 
-@pytest.fixture(scope="module")
-def weights(objective):
+def _test_weights(objective, seed: int) -> np.ndarray:
     """w = 0 (P1), two random step-1-feasible weight vectors and w = 1 (unstable)."""
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng(seed)
     w = rng.uniform(-0.6, 0.6, (40, 6))
     margin, _ = servo_batch_margins(objective.inverse, w)
     return np.vstack([np.zeros(6), w[margin < 0][:2], np.ones(6)])
+
+
+@pytest.fixture(scope="module")
+def weights(objective):
+    return _test_weights(objective, 5)
 
 
 def test_the_preset_is_supported(objective):
@@ -122,11 +126,7 @@ def qobjective():
 
 @pytest.fixture(scope="module")
 def qweights(qobjective):
-    """w = 0, two random step-1-feasible weight vectors and w = 1 (unstable)."""
-    rng = np.random.default_rng(1)
-    w = rng.uniform(-0.6, 0.6, (40, 6))
-    margin, _ = servo_batch_margins(qobjective.inverse, w)
-    return np.vstack([np.zeros(6), w[margin < 0][:2], np.ones(6)])
+    return _test_weights(qobjective, 1)
 
 
 def test_the_quadratic_preset_is_supported(qobjective, objective):

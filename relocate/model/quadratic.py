@@ -59,11 +59,17 @@ from .beam import ArmFE, ElasticPart, hermite
 from .body import E2, Body
 from .system import FlexibleMultibodySystem, MarkedPoint, PointKinematics, _Frame
 
-__all__ = ["KINEMATICS", "foreshortening_matrix", "quadratic_term", "QuadraticSystem",
-           "FORESHORTENING_GAUSS"]
+__all__ = ["KINEMATICS", "MAX_COMPILED_MODES", "foreshortening_matrix", "quadratic_term",
+           "QuadraticSystem", "FORESHORTENING_GAUSS"]
 
 #: the model options
 KINEMATICS = ("linear", "quadratic")
+
+#: the most shape functions of a body for the compiled kernels: their body tensors
+#: (relocate.model._quadratic_kernels) hold about 3/4 (n + 1)^4 numbers per body and as
+#: many multiply-adds per state; a model with more (an unreduced FE model, as the
+#: fidelity note's reference) runs the array code, which sums over the mass points
+MAX_COMPILED_MODES = 16
 
 #: Gauss-Legendre points per (partial) element of the foreshortening integral: the slope
 #: of a Hermite cubic is quadratic, so psi psi^T is of degree 4 and 3 points are exact.
@@ -170,7 +176,13 @@ class QuadraticSystem(FlexibleMultibodySystem):
         """``(QuadraticData, body, p0, S, Q)``: the quadratic kernels' arrays
         (relocate.model._quadratic_kernels) and a marked point's p0, S and Q zero-padded
         to their nmax, for compiled callers that implement these kinematics
-        (relocate.inversion.classical_compiled)."""
+        (relocate.inversion.classical_compiled). Raises ValueError for a model beyond
+        MAX_COMPILED_MODES."""
+        if not self.compiled:
+            raise ValueError(f"the quadratic kinematics' compiled kernels take at most "
+                             f"{MAX_COMPILED_MODES} shape functions per body, not "
+                             f"{max(b.n_modes for b in self.bodies)} (their body tensors "
+                             "grow as n^4)")
         mp, S, _ = self._marked(name)
         data = self._quadratic_data
         Sp, Qp = quadratic_point_padded(data, S, self.quadratic_term(mp))
@@ -207,12 +219,20 @@ class QuadraticSystem(FlexibleMultibodySystem):
         quadratic displacement field (module docstring); shapes as the linear model's.
         Evaluated by the compiled kernel of relocate.model._quadratic_kernels (the frames
         of ``_dynamics_numpy``, its sums over the mass points taken once per body through
-        shape integrals, per member)."""
+        shape integrals, per member); beyond MAX_COMPILED_MODES by ``_dynamics_numpy``."""
+        if not self.compiled:
+            return self._dynamics_numpy(q, qd)
         q, qd, single = self._batch(q, qd)
         M, k, g = quadratic_dynamics(self._quadratic_data, q, qd)
         if single:
             return M[0], k[0], g[0]
         return M, k, g
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the compiled kernels run this model (every body has at most
+        MAX_COMPILED_MODES shape functions)."""
+        return max([0] + [b.n_modes for b in self.bodies]) <= MAX_COMPILED_MODES
 
     @functools.cached_property
     def _quadratic_data(self):
@@ -246,7 +266,9 @@ class QuadraticSystem(FlexibleMultibodySystem):
 
     def point_position(self, q, name="end_effector") -> np.ndarray:
         """Only the position r (B, 2) of a marked point (``point(q).r``), by the compiled
-        kernel (relocate.model._quadratic_kernels)."""
+        kernel (relocate.model._quadratic_kernels; beyond MAX_COMPILED_MODES ``point``)."""
+        if not self.compiled:
+            return self.point(q, name=name).r
         q, _, single = self._batch(q)
         mp, S, _ = self._marked(name)
         r = quadratic_point_position(self._quadratic_data, q, mp.body, (mp.x, mp.y), S,

@@ -74,8 +74,10 @@ def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None) -> d
     Returns
     -------
     dict ``locked_hz``, ``free_hz`` (lists), ``coordinates`` (elastic coordinates)
+    Linear kinematics for any ``spec.kinematics``: at rest (q_e = 0) both have the same
+    M and K, and the quadratic kernels' data grow as n^4 in an unreduced model.
     """
-    system = spec.build()
+    system = spec.with_options(kinematics="linear").build()
     tree = system.tree if spec.loops else system
     q = np.zeros(tree.f)
     q[: tree.n_r] = q_r0

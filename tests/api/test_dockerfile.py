@@ -63,7 +63,7 @@ def test_installs_the_checkout_and_runs_as_non_root(docker):
     first_user = next(i for i, (w, _) in enumerate(docker) if w == "USER")
     assert installs and max(installs) < first_user
     # ... into a cache the user owns
-    assert any(w == "RUN" and "s.dynamics" in rest for w, rest in docker[first_user:])
+    assert any(w == "RUN" and "relocate compile" in rest for w, rest in docker[first_user:])
     env = " ".join(args_of(docker, "ENV"))
     assert re.search(r"NUMBA_CACHE_DIR=/home/relocate/", env)
 
