@@ -206,3 +206,22 @@ def test_quadratic_recorded_states_give_the_criterion(qobjective, qweights):
     q, _ = inv.solve_driven(xrec[0, :, :9], xrec[0, :, 9:], tg)
     e = np.linalg.norm(traj.end_effector(tg) - qobjective.system.tree.point(q).r, axis=1)
     assert e.max() == pytest.approx(emax[0], rel=1e-9)
+
+
+def test_readme_p2_weights_on_both_kinematics(objective, qobjective):
+    """README (issue 14 B, Cost): the criterion f of P2's printed weights on the quadratic
+    model and on the linear one, both minimum phase."""
+    import re
+
+    from readme_tables import README, assert_printed, numbers
+
+    text = " ".join(README.read_text().split())
+    m = re.search(r"P2 weights give f = ([\d.]+) mm on the quadratic model against ([\d.]+) "
+                  r"mm on the linear one", text)
+    assert m, "the README's sentence on P2's weights on both models"
+    head = text.index("P2's weights ") + len("P2's weights ")
+    w = np.array([float(v) for v in numbers(text[head:text.index(" from a swarm", head)])])
+    for obj, printed in ((qobjective, m[1]), (objective, m[2])):
+        c = obj.evaluate(w[None])
+        assert c.reason[0] == "ok" and c.margin[0] < 0
+        assert_printed(c.cost[0], printed, scale=1e3, what=f"{obj.spec.kinematics} f (mm)")
