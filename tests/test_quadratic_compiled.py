@@ -69,3 +69,34 @@ def test_quadratic_compiled_engine_runs_the_quadratic_kinematics():
     fl = evaluate_gammas(lin.system, lin.trajectory, G, engine="compiled").cost[0]
     assert fq == pytest.approx(fq_ref, rel=RTOL)
     assert abs(fq - fl) > 1e3 * RTOL * fl
+
+
+@pytest.mark.slow
+def test_readme_swarm_on_the_quadratic_model(tmp_path, capsys):
+    """README (issue 14 B): ``relocate optimize serial --kinematics quadratic --particles
+    100 --iters 50 --seed 1`` finds the printed best f and Gamma (the seeded swarm repeats
+    to the bit; 26 s of optimisation here) on the quadratic model."""
+    import json
+    import re
+
+    from readme_tables import README, assert_printed, numbers
+
+    from relocate.cli import main
+
+    text = " ".join(README.read_text().split())
+    m = re.search(r"The swarm on the quadratic model \(`relocate optimize serial --kinematics "
+                  r"quadratic --particles 100 --iters 50 --seed 1`.*?finds ([\d.]+) mm "
+                  r"\(Gamma (\[\[.*?\]\])\)", text)
+    assert m, "the README's sentence on the quadratic model's swarm"
+    out = tmp_path / "opt"
+    assert main(["optimize", "serial", "--kinematics", "quadratic", "--particles", "100",
+                 "--iters", "50", "--seed", "1", "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    r = json.loads((out / "result.json").read_text())
+    assert r["fidelity"]["kinematics"] == "quadratic" and r["verdict"] == "minimum_phase"
+    assert_printed(r["best_cost"], m[1], scale=1e3, what="best f (mm)")
+    printed = numbers(m[2])
+    got = [v for row in r["gamma"] for v in row]
+    assert len(printed) == len(got) == 12
+    for v, t in zip(got, printed, strict=True):
+        assert_printed(v, t, what="Gamma entry")
