@@ -59,7 +59,7 @@ def compiled_supported(inv) -> bool:
             and (getattr(inv.output, "Q", None) is not None) == quadratic)
 
 
-def _geometry(inv, nmax):
+def _geometry(inv, nmax, quadratic: bool):
     """The padded point data (output, loop a, loop b): bodies, p0, S and, on the quadratic
     model, Q (3, 2, nmax, nmax) (the output's axial term Q_w written per candidate), and
     the closed-form start's data."""
@@ -72,7 +72,7 @@ def _geometry(inv, nmax):
     for i, mp in ((1, lp.a), (2, lp.b)):
         S = tree.bodies[mp.body].shape_at(mp.x, mp.y)[0]
         pS[i, :, :S.shape[1]] = S
-        if hasattr(tree, "quadratic_term"):
+        if quadratic:
             k = S.shape[1]
             pQ[i, :, :k, :k] = tree.quadratic_term(mp)
     S_long = np.ascontiguousarray(tree.bodies[lp.b.body].shape_at(lp.b.x)[0], float)
@@ -94,7 +94,7 @@ def _arguments(inv, weights):
     data = (tree.quadratic_kernel_data if quadratic else tree.kernel_data)()[0]
     frames = (data.parent, data.prismatic, data.angle, data.axis, data.at, data.S,
               data.Psi, data.e0, data.n)
-    pbody, pp0, pS, pQ, gl = _geometry(inv, data.S.shape[2])
+    pbody, pp0, pS, pQ, gl = _geometry(inv, data.S.shape[2], quadratic)
     W = np.atleast_2d(np.asarray(weights, float))
     cw = np.atleast_2d(out.coefficients(W))
     if quadratic:
