@@ -27,9 +27,11 @@ from relocate.relocation.swarm import SwarmOptions, particle_swarm
 from relocate.systems.presets import serial_spec
 
 
-def run(reduction: str, modes: int, particles: int, iterations: int) -> dict:
+def run(reduction: str, modes: int, particles: int, iterations: int,
+        kinematics: str = "quadratic") -> dict:
     """One optimisation with its times and the integrator's work."""
-    obj = SerialObjective(serial_spec(modes=modes, reduction=reduction))
+    obj = SerialObjective(serial_spec(modes=modes, reduction=reduction,
+                                      kinematics=kinematics))
     lo, hi = obj.bounds
     obj.evaluate(lo[None])  # compile and warm up
     steps = []
@@ -99,6 +101,8 @@ def main(argv=None) -> int:
     ap.add_argument("--reduction", choices=("bare", "arm"), default="arm")
     ap.add_argument("--modes", type=int, default=3)
     ap.add_argument("--iterations", type=int, default=50)
+    ap.add_argument("--kinematics", choices=("linear", "quadratic"), default="quadratic",
+                    help="deformation kinematics (default the preset's, quadratic)")
     ap.add_argument("--budget", type=float, default=60.0)
     ap.add_argument("--out", default="bench_growth.png")
     ap.add_argument("--replot", help="only draw the figure from this JSON output")
@@ -109,13 +113,14 @@ def main(argv=None) -> int:
         figure(args.out, d["swarm"], d["shape_functions"], d["largest"], d["budget_s"])
         return 0
     it = args.iterations
-    swarm = [run(args.reduction, args.modes, n, it) for n in (25, 100, 400)]
-    shapes = [run(args.reduction, m, 100, it) for m in (2, 3, 6)]
+    kin = args.kinematics
+    swarm = [run(args.reduction, args.modes, n, it, kin) for n in (25, 100, 400)]
+    shapes = [run(args.reduction, m, 100, it, kin) for m in (2, 3, 6)]
     # CPU time grows with the integrated (step-1-feasible) candidates; per particle the
     # largest swarm's rate is the one that applies near the budget
     per_particle = swarm[-1]["cpu_s"] / swarm[-1]["particles"]
     n_max = int(args.budget / per_particle // 25 * 25)
-    largest = run(args.reduction, args.modes, n_max, it) if n_max > 0 else None
+    largest = run(args.reduction, args.modes, n_max, it, kin) if n_max > 0 else None
     figure(args.out, swarm, shapes, largest, args.budget)
     print(json.dumps({"swarm": swarm, "shape_functions": shapes, "largest": largest,
                       "budget_s": args.budget, "figure": args.out}, indent=2))

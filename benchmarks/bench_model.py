@@ -3,12 +3,13 @@
 10 000 states, beside the array-code reference of the same recursion
 (``_dynamics_numpy``) in the same run.
 
-Run: ``python benchmarks/bench_model.py [--system serial] [--repeat 5]``. Prints the time
-per state for each batch size and both implementations, the ratio (batch 1) / (batch 100)
-per state of the compiled kernel (the aim: at least 20) and the ratio array reference /
-compiled per batch size. The batch of 1 is a single state ``(f,)``, as a caller looping
-over states one at a time would pass it. Each figure is the best of ``--repeat`` rounds, each round
-timing enough calls to last about ``--round-time`` seconds.
+Run: ``python benchmarks/bench_model.py [--system serial] [--kinematics linear] [--repeat
+5]``. Prints the time per state for each batch size and both implementations, the ratio
+(batch 1) / (batch 100) per state of the compiled kernel (the aim: at least 20) and the
+ratio array reference / compiled per batch size. The batch of 1 is a single state
+``(f,)``, as a caller looping over states one at a time would pass it. Each figure is the
+best of ``--repeat`` rounds, each round timing enough calls to last about ``--round-time``
+seconds.
 """
 
 from __future__ import annotations
@@ -67,10 +68,12 @@ def main(argv=None) -> int:
     """Run the benchmark and print the results; returns the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--system", default="serial", help="preset name or spec file")
+    parser.add_argument("--kinematics", choices=("linear", "quadratic"), default=None,
+                        help="deformation kinematics (default: the spec's)")
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--round-time", type=float, default=0.2)
     args = parser.parse_args(argv)
-    system = resolve(args.system).build()
+    system = resolve(args.system, kinematics=args.kinematics).build()
     rng = np.random.default_rng(0)
     print(f"system {args.system!r}: f = {system.f} (n_r = {system.n_r}, n_e = {system.n_e}); "
           f"numpy {np.__version__}, Python {platform.python_version()}")
