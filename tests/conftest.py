@@ -73,14 +73,16 @@ def s2_star_paper(tmp_path_factory, worker_id):
 
 @pytest.fixture(scope="session")
 def s3_case(tmp_path_factory, worker_id):
-    """``s3_case(system)``: case S3's summary (its 100 x 50 swarm, seed 1, and the
-    simulation) on ``system`` as ``relocate cases`` gives it, computed once per run
+    """``s3_case(system, kinematics=None)``: case S3's summary (its 100 x 50 swarm, seed
+    1, and the simulation) on ``system`` (with its spec's deformation kinematics, or
+    ``kinematics``) as ``relocate cases`` gives it, computed once per run
     (once_per_run) for the README's case table and the engine's verification table."""
     from relocate.cases import run_case
 
-    def get(system: str) -> dict:
-        return once_per_run(tmp_path_factory, worker_id, f"s3_case_{system}",
-                            lambda: run_case("S3", system))
+    def get(system: str, kinematics: str | None = None) -> dict:
+        return once_per_run(tmp_path_factory, worker_id,
+                            f"s3_case_{system}_{kinematics or 'spec'}",
+                            lambda: run_case("S3", system, kinematics=kinematics))
     return get
 
 

@@ -65,3 +65,27 @@ def assert_printed(value: float, text: str, *, scale: float = 1.0, rel: float = 
     tol = max(printed_tolerance(text), rel * abs(printed)) * (1 + 1e-9)
     got = value * scale
     assert abs(got - printed) <= tol, f"{what}: computed {got!r}, README {text} (+/- {tol:g})"
+
+
+#: verdict cells of the README's case tables -> the summaries' verdicts
+VERDICTS = {"minimum phase": "minimum_phase", "non-minimum phase": "non_minimum_phase"}
+
+
+def assert_parallel_case_table(printed: list[dict], runs: dict, residual: float) -> None:
+    """A README table of cases P1-P4 (``relocate cases parallel``) against the case runs
+    (name -> relocate.cases.CaseRun): status, verdict, max e_abs (assert_printed_mm),
+    peak forces at their printed digits, and the largest constraint residual below
+    ``residual`` (m) and within a factor 10 of what is printed (it is rounding or a
+    Newton tolerance, not a figure with digits)."""
+    rows = {row["case"]: row for row in printed}
+    assert list(rows) == ["P1", "P2", "P3", "P4"]
+    for name, row in rows.items():
+        s = runs[name].summary
+        assert s["status"] == "ok", (name, s["message"])
+        assert s["verdict"] == VERDICTS[row["verdict"]], name
+        assert_printed_mm(s["max_e_abs_m"], numbers(row["max e_abs (simulation)"])[0],
+                          what=f"{name} e_abs (mm)")
+        for v, text in zip(s["peak_input"], numbers(row["peak F1, F2 (N)"]), strict=True):
+            assert_printed(v, text, what=f"{name} peak force")
+        res = float(numbers(row["max constraint residual"])[0])
+        assert s["max_constraint_residual"] < min(residual, 10 * res), name

@@ -182,7 +182,7 @@ def test_jacobian_and_local_acceleration_match_finite_differences(request, make_
 def test_equals_the_linear_model_to_first_order(make_states, rng):
     """End-effector: quadratic - linear = O(q_e^2) (halving the amplitude quarters it);
     M: equal at q_e = 0, different at first order."""
-    lin = preset("serial").build()
+    lin = preset("serial").with_options(kinematics="linear").build()
     quad = preset("serial").with_options(kinematics="quadratic").build()
     q, _ = make_states(lin, 4, rng, qe_scale=1.0)
     diffs = []
@@ -358,7 +358,7 @@ def test_parallel_machine_tree_kernel_and_loop_closure():
         C_fd[..., j] = (system.residual(q + e) - system.residual(q - e)) / (2 * h)
     np.testing.assert_allclose(C, C_fd, rtol=0, atol=1e-8 * np.abs(C_fd).max())
     # and the residual differs from the linear model's at second order in q_e
-    lin = preset("parallel").build()
+    lin = preset("parallel").with_options(kinematics="linear").build()
     assert np.abs(system.residual(q) - lin.residual(q)).max() > 1e-7
 
 

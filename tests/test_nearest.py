@@ -152,8 +152,10 @@ def paper():
 def _plant(reduction: str, paper_plant):
     if reduction.startswith("bare 2"):
         return paper_plant
-    assert reduction == "arm 3", reduction
-    return make_plant(PAPER_SYSTEM, modes=3, reduction="arm")
+    if reduction == "arm 3 (quadratic)":  # the default model
+        return make_plant("serial", kinematics="quadratic")
+    assert reduction == "arm 3 (linear)", reduction
+    return make_plant(PAPER_SYSTEM, modes=3, reduction="arm", kinematics="linear")
 
 
 def _rows():
@@ -178,14 +180,17 @@ def _gamma_of(plant, row):
 
 @pytest.mark.parametrize("reduction, family", [
     ("bare 2 (paper)", "scale"), ("bare 2 (paper)", "entry"),
-    pytest.param("arm 3", "scale", marks=pytest.mark.slow),
-    pytest.param("arm 3", "entry", marks=pytest.mark.slow)])
+    pytest.param("arm 3 (linear)", "scale", marks=pytest.mark.slow),
+    pytest.param("arm 3 (linear)", "entry", marks=pytest.mark.slow),
+    pytest.param("arm 3 (quadratic)", "scale", marks=pytest.mark.slow),
+    pytest.param("arm 3 (quadratic)", "entry", marks=pytest.mark.slow)])
 def test_readme_brackets_of_the_nearest_invertible_output(paper, reduction, family):
     """Each row: the found output is invertible along the whole path, with the printed
     distance, inverse-model error and verification-simulation error (joint PID); the
     printed other end of the bracket (one resolution nearer) is not invertible. (The
-    arm-3 rows' failing ends take 30 s each, hence slow; their trial counts come from the
-    README's 14.5-min run of the whole search, which no test repeats.)"""
+    arm-3 rows' failing ends take 10-30 s each, hence slow; their trial counts come from
+    the README's runs of the whole search, 14.5 min on the linear kinematics and 2.5 min
+    on the quadratic, which no test repeats.)"""
     plant = _plant(reduction, paper)
     row = _rows()[(reduction, family)]
     G_found, G_fail = _gamma_of(plant, row)
@@ -329,7 +334,9 @@ def test_cli_nearest_invertible_json(tmp_path, capsys):
 # ------------------------------------------------------------ the parallel machine
 @pytest.fixture(scope="module")
 def parallel():
-    return make_plant("parallel")
+    """The parallel preset on the linear kinematics, on which the README's search of the
+    weights was made."""
+    return make_plant("parallel", kinematics="linear")
 
 
 def test_parallel_weights_lines_and_an_invertible_request(parallel):

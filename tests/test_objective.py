@@ -106,7 +106,7 @@ def test_compiled_engine_equals_batched_reference(reduction, modes):
     feasible candidates; 1e-9 leaves room for other compilers and BLAS)."""
     from relocate.systems.presets import serial_spec
 
-    obj = SerialObjective(serial_spec(modes=modes, reduction=reduction))
+    obj = SerialObjective(serial_spec(modes=modes, reduction=reduction, kinematics="linear"))
     lo, hi = obj.bounds
     rng = np.random.default_rng(3)
     p = lo + (hi - lo) * rng.random((60, lo.size))

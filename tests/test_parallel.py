@@ -102,7 +102,7 @@ def test_preset_and_initial_configuration(spec, par):
 def test_serial_preset_unchanged():
     s = preset("serial")
     assert s.loops == []
-    assert type(s.build()).__name__ == "FlexibleMultibodySystem"
+    assert type(s.build()).__name__ == "QuadraticSystem"  # a tree, no ConstrainedSystem
 
 
 def test_loop_spec_validation(spec):

@@ -20,7 +20,13 @@ import pickle
 
 import numpy as np
 import pytest
-from readme_tables import README, assert_printed, assert_printed_mm, numbers, table_after
+from readme_tables import (
+    README,
+    assert_parallel_case_table,
+    assert_printed,
+    numbers,
+    table_after,
+)
 
 from relocate.cases import TABLE_KEYS, cases_for, solve_case
 from relocate.cli import main
@@ -42,7 +48,9 @@ RESIDUAL = 1e-9
 
 @pytest.fixture(scope="module")
 def problem():
-    return LoopPlant()
+    """The parallel preset on the linear kinematics, on which the README's discussion of
+    P1-P4 was made (its default model, quadratic, in tests/test_parallel_default.py)."""
+    return LoopPlant(preset("parallel").with_options(kinematics="linear"))
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +89,8 @@ def runs(p1, p2, p3, p4):
 
 # ------------------------------------------------------------ the README's table
 def test_parallel_case_table(runs):
-    """Every number of the README's table of P1-P4 (``relocate cases parallel``), at the
+    """Every number of the README's table of P1-P4 on the linear kinematics (``relocate
+    cases parallel --kinematics linear``), at the
     precision it is printed with (tests/readme_tables.py). Measured spread: repeated runs
     give the same bits (P2's swarm is seeded); tightening the servo integration (rtol
     1e-8 -> 1e-9), the BVP tolerance (1e-6 -> 5e-7) and the simulation (rtol 1e-8 ->
@@ -90,19 +99,9 @@ def test_parallel_case_table(runs):
     mm with single-threaded BLAS): checked to SOLVER_NOISE_REL (tests/readme_tables.py).
     The constraint residuals are rounding (3e-16 m): checked to be below 1e-9 m and
     within a factor 10 of what is printed."""
-    printed = {row["case"]: row for row in table_after("### Parallel manipulator: cases P1-P4")}
-    assert list(printed) == ["P1", "P2", "P3", "P4"] == cases_for("loops")
-    verdicts = {"minimum phase": "minimum_phase", "non-minimum phase": "non_minimum_phase"}
-    for name, row in printed.items():
-        s = runs[name].summary
-        assert s["status"] == "ok", (name, s["message"])
-        assert s["verdict"] == verdicts[row["verdict"]], name
-        e_text = numbers(row["max e_abs (simulation)"])[0]
-        assert_printed_mm(s["max_e_abs_m"], e_text, what=f"{name} e_abs (mm)")
-        for v, text in zip(s["peak_input"], numbers(row["peak F1, F2 (N)"]), strict=True):
-            assert_printed(v, text, what=f"{name} peak force")
-        res = float(numbers(row["max constraint residual"])[0])
-        assert s["max_constraint_residual"] < min(RESIDUAL, 10 * res), name
+    assert_parallel_case_table(table_after("The same cases on the linear kinematics"), runs,
+                               RESIDUAL)
+    assert cases_for("loops") == ["P1", "P2", "P3", "P4"]
     # "P2 is 7.6 times better than P1"
     assert_printed(runs["P1"].summary["max_e_abs_m"] / runs["P2"].summary["max_e_abs_m"], "7.6",
                    what="P1 / P2")
@@ -215,7 +214,8 @@ def test_p4_stable_inversion_converges_under_mode_refinement(p4):
     twice the 48 s of 10)."""
     from relocate.systems.parallel import parallel_spec
 
-    fine = LoopPlant(parallel_spec(10, 3)).invert("exact", "stable", approach="servo")
+    fine = LoopPlant(parallel_spec(10, 3, kinematics="linear")).invert("exact", "stable",
+                                                                     approach="servo")
     assert fine.ok, fine.message
     assert np.max(fine.e_abs) < 1e-9
     coarse = p4.inverse

@@ -59,7 +59,7 @@ def test_quadratic_compiled_engine_runs_the_quadratic_kinematics():
     collocated output the two models' f differ far beyond RTOL."""
     spec = serial_spec(modes=2, reduction="bare")
     quad = SerialObjective(spec.with_options(kinematics="quadratic"))
-    lin = SerialObjective(spec)
+    lin = SerialObjective(spec.with_options(kinematics="linear"))
     tree, point = model_data(quad.system)
     assert len(point) == 4 and np.any(point[3])
     assert len(model_data(lin.system)[1]) == 3
@@ -72,31 +72,25 @@ def test_quadratic_compiled_engine_runs_the_quadratic_kinematics():
 
 
 @pytest.mark.slow
-def test_readme_swarm_on_the_quadratic_model(tmp_path, capsys):
+def test_readme_swarm_on_the_quadratic_model(s3_case):
     """README (issue 14 B): ``relocate optimize serial --kinematics quadratic --particles
-    100 --iters 50 --seed 1`` finds the printed best f and Gamma (the seeded swarm repeats
-    to the bit; 26 s of optimisation here) on the quadratic model."""
-    import json
+    100 --iters 50 --seed 1``, the swarm of case S3 on the default model (conftest: once
+    per run, shared with command 1's printout), finds the printed best f and Gamma (the
+    seeded swarm repeats to the bit; 26 s of optimisation here)."""
     import re
 
     from readme_tables import README, assert_printed, numbers
-
-    from relocate.cli import main
 
     text = " ".join(README.read_text().split())
     m = re.search(r"The swarm on the quadratic model \(`relocate optimize serial --kinematics "
                   r"quadratic --particles 100 --iters 50 --seed 1`.*?finds ([\d.]+) mm "
                   r"\(Gamma (\[\[.*?\]\])\)", text)
     assert m, "the README's sentence on the quadratic model's swarm"
-    out = tmp_path / "opt"
-    assert main(["optimize", "serial", "--kinematics", "quadratic", "--particles", "100",
-                 "--iters", "50", "--seed", "1", "--out", str(out), "--quiet"]) == 0
-    capsys.readouterr()
-    r = json.loads((out / "result.json").read_text())
-    assert r["fidelity"]["kinematics"] == "quadratic" and r["verdict"] == "minimum_phase"
-    assert_printed(r["best_cost"], m[1], scale=1e3, what="best f (mm)")
+    r = s3_case("serial")  # the preset: quadratic kinematics
+    assert r["verdict"] == "minimum_phase" and r["modes"] == 3
+    assert_printed(r["max_e_inverse_m"], m[1], scale=1e3, what="best f (mm)")
     printed = numbers(m[2])
-    got = [v for row in r["gamma"] for v in row]
+    got = [v for row in r["Gamma"] for v in row]
     assert len(printed) == len(got) == 12
     for v, t in zip(got, printed, strict=True):
         assert_printed(v, t, what="Gamma entry")

@@ -2,7 +2,8 @@
 kinematics (relocate.outputs.weighted, "Second order"; issue 14 B): w = 1 is the quadratic
 model's exact end-effector, w = 0 the chord point, the Jacobian and the local acceleration
 agree with finite differences, the zero-dynamics linearization about rest is the linear
-model's, and case P4 inverts to the servo tolerance on the quadratic model.
+model's (case P4 on the quadratic model, inverted and replayed in the engine, is in
+tests/test_parallel_default.py).
 
 Every check can fail: each compares with an independent construction (the model's own
 point kinematics, finite differences, the chord through the loop joint, a numerically
@@ -20,7 +21,6 @@ from relocate.inversion.linearization import rest_configurations, servo_zero_dyn
 from relocate.inversion.servo_setup import parallel_servo
 from relocate.kinematics import desired_trajectories
 from relocate.model.system import MarkedPoint
-from relocate.plant import make_plant
 from relocate.systems import preset
 
 
@@ -36,7 +36,7 @@ def qpar(qspec):
 
 @pytest.fixture(scope="module")
 def lpar():
-    return preset("parallel").build()
+    return preset("parallel").with_options(kinematics="linear").build()
 
 
 @pytest.fixture(scope="module")
@@ -186,37 +186,3 @@ def test_zero_dynamics_about_rest_are_the_linear_models(qpar, lpar, target):
             E = np.eye(A.shape[0])
             J = (qinv.internal_dynamics(t, h * E) - qinv.internal_dynamics(t, -h * E)) / (2 * h)
             np.testing.assert_allclose(J, A, rtol=0, atol=1e-8 * scale)
-
-
-@pytest.mark.slow
-def test_p4_on_the_quadratic_model_inverts_to_the_servo_tolerance(tmp_path):
-    """P4 (w = 1, servo-constraints, stable inversion, ~30 s): on the quadratic model
-    its end-effector error is at the Newton tolerance of the servo-constraints (1e-12 m;
-    measured 1.4e-12 m), where the linear output left 6.8e-5 m (the foreshortening); and
-    the engine replays its feedforward within the issue's 0.03 mm, as the README prints
-    (8 ANCF elements, 1e-4 s, open loop and with the car PID, 20 s)."""
-    import re
-
-    from readme_tables import README, assert_printed
-
-    from relocate.report import write_csv
-    from relocate.verify.feedforward import read_feedforward
-    from relocate.verify.report import verify_feedforward
-
-    plant = make_plant("parallel", kinematics="quadratic")
-    inv = plant.invert("exact", "stable")
-    assert inv.ok, inv.message
-    assert inv.info["residual_ends"] <= 1e-11
-    assert np.max(inv.e_abs) < 1e-10
-    assert np.max(inv.loop_residual) < 1e-11
-    assert np.max(inv.output_residual) < 1e-11
-    csv = write_csv(tmp_path / "p4q.csv", plant.columns(inv))
-    out = verify_feedforward(plant.spec, read_feedforward(csv, plant.spec))
-    text = " ".join(README.read_text().split())
-    m = re.search(r"engine ([\d.]+) mm open loop and ([\d.]+) mm with the car PID \(goal "
-                  r"0\.03 mm", text)
-    assert m, "the README's sentence on P4's replay on the quadratic model"
-    for key, printed in (("open_loop", m[1]), ("pid", m[2])):
-        e = out[key]["max_e_abs_m"]
-        assert_printed(e, printed, scale=1e3, what=f"P4 quadratic, engine {key}")
-        assert e <= 0.03e-3  # the issue's goal

@@ -18,12 +18,18 @@ from readme_tables import assert_printed, assert_printed_mm, numbers, table_afte
 
 from relocate.outputs import geometric_gamma
 
+#: the kinematics of the README's verification table: the feedforwards were designed on
+#: the linear model (``--kinematics linear`` for the presets whose default is quadratic)
+KINEMATICS = {"serial": "linear", "serial-paper": "linear", "parallel": "linear"}
+
 
 @pytest.fixture(scope="module")
 def s3_gammas(s3_case):
-    """Case S3's swarm optimum (100 x 50, seed 1) on the default model and on the
-    paper's, as in ``relocate cases serial|serial-paper`` (conftest: once per run)."""
-    return {system: s3_case(system)["Gamma"] for system in ("serial", "serial-paper")}
+    """Case S3's swarm optimum (100 x 50, seed 1) on the default reduction with linear
+    kinematics and on the paper's model, as in ``relocate cases serial --kinematics
+    linear`` and ``relocate cases serial-paper`` (conftest: once per run)."""
+    return {"serial": s3_case("serial", "linear")["Gamma"],
+            "serial-paper": s3_case("serial-paper")["Gamma"]}
 
 
 # ------------------------------------------------------------------ engine verification
@@ -47,11 +53,11 @@ def _s2_star_gamma(system: str):
     tests/test_nearest.py and tests/test_readme_numbers.py)."""
     from relocate.plant import make_plant
 
-    reduction = {"serial": "arm 3", "serial-paper": "bare 2 (paper)"}[system]
+    reduction = {"serial": "arm 3 (linear)", "serial-paper": "bare 2 (paper)"}[system]
     row = next(r for r in table_after("#### S2: the nearest invertible output")
                if r["reduction"] == reduction and r["family"] == "entry")
     entry, move = numbers(row["found"])
-    G = geometric_gamma(make_plant(system).system).copy()
+    G = geometric_gamma(make_plant(system, kinematics=KINEMATICS[system]).system).copy()
     G[int(entry[0]) - 1, int(entry[1]) - 1] *= 1 + float(move) / 100
     return G
 
@@ -74,10 +80,12 @@ def verified(s3_gammas, tmp_path_factory):
             elif output == "S2*":
                 output = {"gamma": _s2_star_gamma(system).tolist()}
             elif output == "S2-0.97":
-                output = {"gamma": (0.97 * geometric_gamma(make_plant(system).system)).tolist()}
+                output = {"gamma": (0.97 * geometric_gamma(
+                    make_plant(system, kinematics=KINEMATICS[system]).system)).tolist()}
             work = tmp_path_factory.mktemp("verify")
             done[row] = run_task({"kind": "verify", "system": system, "output": output,
-                                  "method": method}, work), work
+                                  "method": method, "kinematics": KINEMATICS[system]},
+                                 work), work
         return done[row]
     return run
 
@@ -110,7 +118,7 @@ def test_engine_verification_table(verified, row):
 
 
 @pytest.mark.parametrize("row, label", [("S3 on `serial-paper`", "S3 on `serial-paper`, with PID"),
-                                        ("S3", "S3 (default model), with PID")])
+                                        ("S3", "S3 (`arm` x 3, linear), with PID")])
 def test_engine_pid_bandwidth_table(verified, row, label):
     """The README's bandwidth table: the engine with the joint PID at 2, 5, 10, 20 Hz
     under S3's feedforward (the 5 Hz column is the verification table's)."""
@@ -121,7 +129,8 @@ def test_engine_pid_bandwidth_table(verified, row, label):
     result, work = verified(row)
     printed = next(r for r in table_after("How the PID's bandwidth matters")
                    if r["bandwidth"] == label)
-    spec = resolve(VERIFY_ROWS[row][0])
+    system = VERIFY_ROWS[row][0]
+    spec = resolve(system, kinematics=KINEMATICS[system])
     ff = read_feedforward(work / "inversion.csv", spec)
     for hz in (2.0, 5.0, 10.0, 20.0):
         col = next(c for c in printed if c.startswith(f"{hz:g} Hz"))
@@ -215,7 +224,7 @@ def test_second_order_kinematics_gap_table(verified):
     from relocate.verify.feedforward import read_feedforward
     from relocate.verify.fidelity import engine_fidelity
 
-    spec = resolve("serial")
+    spec = resolve("serial", kinematics="linear")
     ffs = [(label, read_feedforward(verified(label)[1] / "inversion.csv", spec))
            for label in ("S1", "S3")]
     out = engine_fidelity(spec, start_configuration(spec), ffs, [("arm", 3), ("bare", 2)],

@@ -2,9 +2,10 @@
 the README prints (tests/readme_tables.py reads the tables): the fidelity table
 (``relocate fidelity serial``), the geometric Gamma against the paper's Eq. (22) (on
 ``serial-paper``, the paper's 2 bare modes per arm) and the default model's, the case
-tables S1-S3 on the default model (``relocate cases serial``, 3 ``arm`` modes per part)
-and on the paper's (``relocate cases serial-paper``), command 1's printout (the default
-S3 swarm). The engine verification tables are pinned in tests/test_readme_engine.py,
+tables S1-S3 on the default model (``relocate cases serial``, 3 ``arm`` modes per part,
+quadratic kinematics), on its reduction with linear kinematics (``--kinematics linear``)
+and on the paper's model (``relocate cases serial-paper``), command 1's printout (the
+default S3 swarm). The engine verification tables are pinned in tests/test_readme_engine.py,
 the parallel case table in tests/test_parallel_cases.py, beside its fixtures.
 
 Tolerances. A number is compared at the precision the README prints it with (half a unit
@@ -53,17 +54,43 @@ def readme_text():
 
 SERIAL_CASES = ("S1", "S2", "S2-0.97")
 
+#: the README's serial case tables: the default model (preset ``serial``: 3 ``arm`` modes
+#: per part, quadratic kinematics), the same reduction on the linear kinematics
+#: (``--kinematics linear``) and the paper's model (``serial-paper``): table key ->
+#: (system, kinematics override, the README's marker of the table, the row of the
+#: nearest-invertible table that gives S2*'s bracket)
+SERIAL_MODELS = {
+    "serial": ("serial", None, "On the default model (3 `arm` modes per elastic part",
+               "arm 3 (quadratic)"),
+    "serial-linear": ("serial", "linear", "(`relocate cases serial --kinematics linear`), on which",
+                      "arm 3 (linear)"),
+    "serial-paper": ("serial-paper", None, "On the paper's model (`relocate cases", None),
+}
+
+
+def _serial_cases(key: str, s3_case) -> dict:
+    """``relocate cases`` on one of SERIAL_MODELS: S1, S2, S2-0.97, S3 with its 100 x 50
+    swarm, seed 1 (shared, conftest), and S2* from the bracket its search ended with
+    (the search itself, 14.5 min or more on these models, is not rerun:
+    tests/test_nearest.py runs it on the paper's model and checks the brackets)."""
+    system, kinematics, _, bracket = SERIAL_MODELS[key]
+    cases = {name: run_case(name, system, kinematics=kinematics) for name in SERIAL_CASES}
+    cases["S3"] = s3_case(system, kinematics)
+    cases["S2*"] = _s2_star_from_its_bracket(system, kinematics, bracket)
+    return cases
+
 
 @pytest.fixture(scope="module")
 def serial_cases(s3_case):
-    """``relocate cases serial`` on the default model: S1, S2, S2-0.97, S3 with its 100 x 50
-    swarm, seed 1, and S2* from the bracket its search ended with (the search itself,
-    14.5 min on this model, is not rerun: tests/test_nearest.py runs it on the paper's
-    model and checks this model's bracket)."""
-    cases = {name: run_case(name, "serial") for name in SERIAL_CASES}
-    cases["S3"] = s3_case("serial")
-    cases["S2*"] = _s2_star_from_its_bracket("serial")
-    return cases
+    """The cases on the default model (``relocate cases serial``)."""
+    return _serial_cases("serial", s3_case)
+
+
+@pytest.fixture(scope="module")
+def linear_cases(s3_case):
+    """The cases on the default reduction with linear kinematics (``relocate cases serial
+    --kinematics linear``)."""
+    return _serial_cases("serial-linear", s3_case)
 
 
 @pytest.fixture(scope="module")
@@ -75,21 +102,23 @@ def paper_cases(s2_star_paper, s3_case):
 
 
 @pytest.fixture(scope="module")
-def cases_of(serial_cases, paper_cases):
-    return {"serial": serial_cases, "serial-paper": paper_cases}
+def cases_of(serial_cases, linear_cases, paper_cases):
+    return {"serial": serial_cases, "serial-linear": linear_cases,
+            "serial-paper": paper_cases}
 
 
-def _s2_star_from_its_bracket(system: str) -> dict:
-    """Case S2*'s summary on ``system`` from the README's nearest-invertible table: the
-    found entry move (printed to its bisection digits) inverted and simulated as the
-    case does, and the other end of the bracket not invertible."""
+def _s2_star_from_its_bracket(system: str, kinematics: str | None, reduction: str) -> dict:
+    """Case S2*'s summary on ``system`` (with ``kinematics``) from the README's
+    nearest-invertible table's entry row of ``reduction``: the found entry move (printed
+    to its bisection digits) inverted and simulated as the case does, and the other end
+    of the bracket not invertible."""
     from relocate.plant import make_plant
 
     row = next(r for r in table_after("#### S2: the nearest invertible output")
-               if r["reduction"] == "arm 3" and r["family"] == "entry")
+               if r["reduction"] == reduction and r["family"] == "entry")
     entry, move = numbers(row["found"])
     other = numbers(row["not invertible at"])[-1]
-    plant = make_plant(system)
+    plant = make_plant(system, kinematics=kinematics)
     G0 = geometric_gamma(plant.system)
     i, j = int(entry[0]) - 1, int(entry[1]) - 1
     gammas = []
@@ -163,13 +192,9 @@ def test_fidelity_table(fidelity_rows):
 
 
 # ------------------------------------------------------------------ cases S1-S3
-CASE_TABLES = {"serial": "### Serial manipulator: cases S1-S3",
-               "serial-paper": "On the paper's model (`relocate cases"}
-
-
-@pytest.mark.parametrize("system", list(CASE_TABLES))
+@pytest.mark.parametrize("system", list(SERIAL_MODELS))
 def test_serial_case_table(cases_of, system):
-    printed = {row["case"]: row for row in table_after(CASE_TABLES[system])}
+    printed = {row["case"]: row for row in table_after(SERIAL_MODELS[system][2])}
     assert list(printed) == ["S1", "S2", "S2*", "S2-0.97", "S3"] == [c for c in CASES if
                                                                      c in printed]
     for name, row in printed.items():
@@ -194,27 +219,32 @@ def test_serial_case_table(cases_of, system):
             assert_printed(v, text, rel=0.01 if name == "S3" else 0.0, what=f"{name} peak")
 
 
-@pytest.mark.parametrize("system, stall", [("serial", "1.4"), ("serial-paper", "6.8")])
+@pytest.mark.parametrize("system, stall", [("serial", "14.3"), ("serial-linear", "1.4"),
+                                           ("serial-paper", "6.8")])
 def test_s2_stalls_where_the_readme_says(cases_of, system, stall):
-    """README: the continuation stalls at 1.4 % of the path on the default model, at
-    6.8 % on the paper's."""
+    """README: the continuation stalls at 14.3 % of the path on the default model, at
+    1.4 % on its reduction with linear kinematics, at 6.8 % on the paper's model."""
     info = cases_of[system]["S2"]["inversion"]
     assert_printed(100 * info["lambda_reached"], stall, what="S2 stall (% of the path)")
     assert "decoupling matrix" in cases_of[system]["S2"]["message"]
+    if system == "serial":  # "where the decoupling matrix's sigma_min/sigma_max falls to 4.5e-5"
+        assert "sigma_min/sigma_max 4.5e-05 " in cases_of[system]["S2"]["message"]
 
 
-@pytest.mark.parametrize("system, s2, s3", [("serial", "96", "80"),
+@pytest.mark.parametrize("system, s2, s3", [("serial", "93", "83"),
+                                            ("serial-linear", "96", "80"),
                                             ("serial-paper", "94", "109")])
 def test_s2_097_and_s3_factors_over_s1(cases_of, system, s2, s3):
-    """README: S2-0.97 is 96 times better than S1, S3 80 times (94 and 109 on the
+    """README: S2-0.97 is 96 times better than S1, S3 80 times on the default reduction
+    with linear kinematics (93 and 83 times on the default model, 94 and 109 on the
     paper's model)."""
     c = cases_of[system]
     s1 = c["S1"]["max_e_abs_m"]
     assert_printed(s1 / c["S2-0.97"]["max_e_abs_m"], s2, what="S1/S2-0.97")
     assert_printed(s1 / c["S3"]["max_e_abs_m"], s3, what="S1/S3")
-    # the orderings the README states: S2-0.97 < S3 on the default model, S3 < S2-0.97 on
-    # the paper's
-    assert (c["S2-0.97"]["max_e_abs_m"] < c["S3"]["max_e_abs_m"]) == (system == "serial")
+    # the orderings the README states: S2-0.97 < S3 on the default reduction (both
+    # kinematics), S3 < S2-0.97 on the paper's model
+    assert (c["S2-0.97"]["max_e_abs_m"] < c["S3"]["max_e_abs_m"]) == (system != "serial-paper")
 
 
 @pytest.mark.parametrize("options, stall", [({"modes": 3, "reduction": "bare"}, "1.2"),
@@ -228,20 +258,25 @@ def test_s2_stalls_with_other_reductions(options, stall):
 
 
 def test_serial_1_27_s1_and_s2(readme_text):
-    """README: on ``serial-1.27`` (default reduction) S1 misses by 24.2 mm and S2 stalls
-    at 5.5 % of the path."""
-    s1, s2 = (run_case(n, "serial-1.27") for n in ("S1", "S2"))
+    """README: on ``serial-1.27`` (default reduction, linear kinematics) S1 misses by
+    24.2 mm and S2 stalls at 5.5 % of the path."""
+    s1, s2 = (run_case(n, "serial-1.27", kinematics="linear") for n in ("S1", "S2"))
     assert_printed(s1["max_e_abs_m"], "24.2", scale=1e3, what="serial-1.27 S1")
     assert s2["status"] == "singular_decoupling"
     assert_printed(100 * s2["inversion"]["lambda_reached"], "5.5", what="serial-1.27 S2")
 
 
-def test_command_1_printout(serial_cases, readme_text):
+def test_command_1_printout(serial_cases, linear_cases, readme_text):
     """Command 1 (``relocate optimize serial --particles 100 --iters 50 --seed 1``) is
-    the swarm of case S3: its best f (the inverse model's max e, Eq. (21)), the margin
-    and the optimum's Gamma as the README prints them."""
+    the swarm of case S3 on the default model: its best f (the inverse model's max e,
+    Eq. (21)), the margin and the optimum's Gamma as the README prints them; and the
+    same swarm's best f on the linear kinematics, which the text beside it names."""
     s3 = serial_cases["S3"]
     assert (s3["reduction"], s3["modes"]) == ("arm", 3)
+    head = readme_text.index("(`--kinematics linear`) gives best f = ")
+    assert_printed(linear_cases["S3"]["max_e_inverse_m"],
+                   numbers(readme_text[head + 20:head + 60])[0], scale=1e3,
+                   what="best f on the linear kinematics (mm)")
     head = readme_text.index("best f = ")
     f_text, margin_text = numbers(readme_text[head:head + 120])[:2]
     assert_printed(s3["max_e_inverse_m"], f_text, scale=1e3, what="best f (mm)")

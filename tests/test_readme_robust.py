@@ -32,7 +32,7 @@ def _outputs() -> dict:
 
 @pytest.fixture(scope="module")
 def plant():
-    return make_plant("serial", modes=3, reduction="arm")
+    return make_plant("serial", kinematics="linear")  # arm x 3, as the tables were made
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,8 @@ def test_parallel_payload_table():
 
     rows = table_after("| payload factor | P4 (w = 1, stable) |")
     factors = [float(r["payload factor"]) for r in rows]
-    out = sensitivity(make_plant("parallel"), "exact", "stable", ranges={"payload": factors})
+    out = sensitivity(make_plant("parallel", kinematics="linear"), "exact", "stable",
+                      ranges={"payload": factors})
     for r, got in zip(rows, out["rows"], strict=True):
         assert_printed_mm(got["max_e_abs_m"], numbers(r["P4 (w = 1, stable)"])[0],
                           what=f"P4 at payload x{got['factor']}")
@@ -163,8 +164,8 @@ def test_parallel_robust_weights_table():
     from relocate.relocation.robust_weights import RobustWeightsObjective
 
     W = _weights_block()
-    rob = RobustWeightsObjective(make_plant("parallel").spec, ranges={"payload": 0.2},
-                                 sim_rtol=1e-6)
+    rob = RobustWeightsObjective(make_plant("parallel", kinematics="linear").spec,
+                                 ranges={"payload": 0.2}, sim_rtol=1e-6)
     crit = rob.evaluate(np.stack(list(W.values())))
     assert list(crit.reason) == ["ok", "ok"]
     rows = table_after("| payload factor | P2 (swarm) | robust weights |")

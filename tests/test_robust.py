@@ -37,7 +37,7 @@ def test_ensemble_is_the_corners_and_centre_or_a_seeded_latin_hypercube():
 
 @pytest.fixture(scope="module")
 def serial():
-    plant = make_plant("serial", modes=2, reduction="bare")  # the paper's model
+    plant = make_plant("serial-paper")  # the paper's model
     return plant, plant.objective()[0]
 
 
@@ -153,7 +153,7 @@ def test_around_bounds_enclose_the_given_output(tmp_path, capsys):
 
     from relocate.commands.optimize import around_bounds
 
-    plant = make_plant("serial", modes=2, reduction="bare")
+    plant = make_plant("serial-paper")
     G = 0.9 * plant.gamma("geometric")
     path = tmp_path / "g.json"
     path.write_text(json.dumps({"gamma": G.tolist()}))

@@ -63,7 +63,7 @@ def test_batched_rows_are_the_single_simulations():
     """Factor 1.0 is the nominal verification simulation (Plant.simulate, Radau) and a
     varied row the single simulation of the varied spec, to the integrators' tolerance:
     both run at rtol 1e-8; measured 2e-10 relative, so 1e-7 is a failure, not noise."""
-    plant = make_plant("serial", modes=2, reduction="bare")  # the paper's model
+    plant = make_plant("serial-paper")  # the paper's model
     inv = plant.invert("rigid")
     systems = [plant.system, vary_spec(plant.spec, "payload", 0.8).build()]
     res = simulate_rows(systems, Feedforwards.of([inv]), [0, 1], [0, 0], plant.trajectory,
@@ -81,7 +81,7 @@ def test_batched_rows_are_the_single_simulations():
 def test_error_grows_away_from_the_nominal_payload():
     """An accurate output (0.97 x geometric, stable inversion: 1.23 mm on the nominal
     model) loses its accuracy on a lighter or heavier payload (feedforward only)."""
-    plant = make_plant("serial", modes=2, reduction="bare")  # the paper's model
+    plant = make_plant("serial-paper")  # the paper's model
     G = 0.97 * geometric_gamma(plant.system)
     out = sensitivity(plant, {"gamma": G.tolist()}, "stable",
                       ranges={"payload": [0.8, 1.0, 1.2]}, feedback=False)

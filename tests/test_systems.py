@@ -25,15 +25,21 @@ def test_presets_exist_with_both_thicknesses():
 
 
 def test_the_default_serial_model_and_the_papers():
-    """``serial`` is the machine on 3 ``arm`` modes per elastic part (the README's choice
-    by the engine verification), ``serial-paper`` the same machine on the paper's 2 bare
-    modes per arm: nothing else differs."""
+    """``serial`` is the machine on 3 ``arm`` modes per elastic part and the quadratic
+    kinematics (the README's choices by the engine verification), ``serial-paper`` the
+    same machine on the paper's 2 bare modes per arm and linear kinematics: nothing else
+    differs. A spec that leaves the kinematics out is linear, the paper's."""
     default, paper = preset("serial"), preset("serial-paper")
-    assert (default.reduction, default.modes) == ("arm", 3)
-    assert (paper.reduction, paper.modes) == ("bare", 2)
-    assert default.model_copy(update={"name": "x", "reduction": "bare", "modes": 2}) == \
+    assert (default.reduction, default.modes, default.kinematics) == ("arm", 3, "quadratic")
+    assert (paper.reduction, paper.modes, paper.kinematics) == ("bare", 2, "linear")
+    assert default.model_copy(update={"name": "x", "reduction": "bare", "modes": 2,
+                                      "kinematics": "linear"}) == \
         paper.model_copy(update={"name": "x"})
     assert default.build().n_e == 6 and paper.build().n_e == 4
+    data = default.model_dump(mode="json")
+    del data["kinematics"]
+    assert load_spec(data).kinematics == "linear"
+    assert preset("parallel").kinematics == preset("serial-1.27").kinematics == "quadratic"
 
 
 def test_serial_preset_builds_the_paper_machine(serial, serial_spec):
@@ -173,10 +179,11 @@ def test_default_ground_joint_builds():
 
 
 def test_heavy_tip_example_is_the_parallel_preset_but_for_the_end_effector():
-    """examples/parallel_heavy_tip.yaml, compared in the README with the preset, differs
-    from it only in rigid C's mass and inertia (both doubled)."""
+    """examples/parallel_heavy_tip.yaml, compared in the README with the preset on the
+    linear kinematics (the example leaves the kinematics out), differs from it only in
+    rigid C's mass and inertia (both doubled)."""
     heavy = load_spec(EXAMPLE.parent / "parallel_heavy_tip.yaml").model_dump(mode="json")
-    base = preset("parallel").model_dump(mode="json")
+    base = preset("parallel").with_options(kinematics="linear").model_dump(mode="json")
     tip_h, tip_b = heavy["bodies"][2]["parts"].pop(), base["bodies"][2]["parts"].pop()
     assert (tip_h["mass"], tip_h["inertia"]) == (2 * tip_b["mass"], 2 * tip_b["inertia"])
     assert {k: v for k, v in tip_h.items() if k not in ("mass", "inertia")} == \

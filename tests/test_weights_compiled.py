@@ -22,7 +22,8 @@ from relocate.zero_dynamics import servo_batch_margins
 
 @pytest.fixture(scope="module")
 def objective():
-    return WeightsObjective(preset("parallel"))
+    """The weights criterion on the linear kinematics (the quadratic one: qobjective)."""
+    return WeightsObjective(preset("parallel").with_options(kinematics="linear"))
 
 
 def _test_weights(objective, seed: int) -> np.ndarray:

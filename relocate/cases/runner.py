@@ -177,13 +177,15 @@ def _nearest(plant: Plant, output, case, tol, grid_dt):
 
 
 def run_case(name: str, system=None, modes: int | None = None,
-             reduction: str | None = None, **kwargs) -> dict:
+             reduction: str | None = None, kinematics: str | None = None,
+             **kwargs) -> dict:
     """The summary of case ``name`` (see solve_case) on ``system`` (a preset name, spec
     file, spec dict or ManipulatorSpec; default the case's preset) with the shape
-    functions and reduction overridden if given."""
+    functions, the reduction and the deformation kinematics (``linear``, ``quadratic``)
+    overridden if given."""
     case = get_case(name)
     plant = make_plant(_DEFAULT_SYSTEM[case.machine] if system is None else system, modes,
-                       reduction)
+                       reduction, kinematics)
     return solve_case(name, plant, **kwargs).summary
 
 

@@ -36,7 +36,9 @@ def positive_int(text: str) -> int:
 KINEMATICS_HELP = ("deformation kinematics of the project's model: linear (p = p0 + S q_e, "
                    "the paper's) or quadratic (adds the foreshortening of bent parts and its "
                    "geometric stiffening; the swarms' compiled criteria run on both, the "
-                   "quadratic one 3-4x slower per candidate); default: the spec's")
+                   "quadratic one 1.4-2x slower per candidate); default: the spec's "
+                   "(quadratic for the presets serial, serial-1.27 and parallel, linear for "
+                   "serial-paper and for a spec that does not say)")
 
 
 def add_kinematics(parser, multiple: bool = False) -> None:

@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from ..cases import TABLE_KEYS, cases_for, format_table, get_case, run_cases
 from ..report import to_jsonable
-from ._args import positive_int
+from ._args import add_kinematics, positive_int
 
 __all__ = ["register", "run"]
 
@@ -34,6 +34,7 @@ def register(subparsers) -> None:
                    help="shape functions per elastic part (default: the spec's)")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None,
                    help="bare or arm reduction (default: the spec's)")
+    add_kinematics(p)
     p.add_argument("--particles", type=positive_int, default=None,
                    help="swarm size of the optimised cases (default: each case's own, "
                    "S3 100, P2 100)")
@@ -57,7 +58,7 @@ def run(args) -> int:
     optimised case's swarm reports its progress on stderr."""
     from ..plant import make_plant
 
-    plant = make_plant(args.system, args.modes, args.reduction)
+    plant = make_plant(args.system, args.modes, args.reduction, args.kinematics)
     names = args.case or cases_for(plant.kind)
     for n in names:
         get_case(n)  # KeyError naming the known cases

@@ -65,7 +65,7 @@ def _steel(start, end, elements):
 
 
 def parallel_spec(modes_long: int = 6, modes_short: int = 3, elements: int = 16,
-                  car_mass: float = 2.0) -> ManipulatorSpec:
+                  car_mass: float = 2.0, kinematics: str = "quadratic") -> ManipulatorSpec:
     """The parallel flexible manipulator of REFERENCE.md section 2 as a ManipulatorSpec.
 
     Parameters
@@ -75,6 +75,9 @@ def parallel_spec(modes_long: int = 6, modes_short: int = 3, elements: int = 16,
     modes_short : shape functions of the short arm
     elements : finite elements per elastic link
     car_mass : mass of each car (kg, *chosen* 2.0)
+    kinematics : deformation kinematics, ``quadratic`` (default: P4 replayed in the
+        independent engine to 0.002 mm instead of the linear model's 0.074 mm) or
+        ``linear`` (the paper's)
 
     Returns
     -------
@@ -115,6 +118,7 @@ def parallel_spec(modes_long: int = 6, modes_short: int = 3, elements: int = 16,
         "material": {"E": 2.1e11, "rho": 7850.0, "damping": 1.0e-3},
         "modes": modes_short,
         "reduction": "arm",
+        "kinematics": kinematics,
         "bodies": [
             {"name": "car_1", "joint": {"kind": "prismatic", "parent": "ground",
                                         "at": [0.0, 0.0], "axis": 0.0}, "parts": [car]},

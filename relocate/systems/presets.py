@@ -15,7 +15,8 @@ __all__ = ["PRESETS", "preset", "serial_spec"]
 
 
 def serial_spec(thickness_e1: float = 0.9e-3, modes: int = 3, reduction: str = "arm",
-                elements: int = 16, name: str | None = None) -> ManipulatorSpec:
+                elements: int = 16, name: str | None = None,
+                kinematics: str = "quadratic") -> ManipulatorSpec:
     """The serial flexible manipulator of paper Sec. 3-4 (Fig. 1).
 
     ``thickness_e1`` (m): 0.9 mm reproduces the paper's Eq. (22); the text says 1.27 mm
@@ -27,6 +28,11 @@ def serial_spec(thickness_e1: float = 0.9e-3, modes: int = 3, reduction: str = "
     independent engine's and whose verified swarm optimum is within 10 % of its
     prediction (README, "Verification in an independent engine"); the paper's 2 ``bare``
     modes per arm are preset ``serial-paper``.
+
+    ``kinematics``: ``quadratic`` by default, the second-order deformation kinematics
+    whose open-loop gap to the independent engine is 94 times smaller than the linear
+    model's under S1's torques (README, "Second-order deformation kinematics");
+    ``serial-paper`` keeps the paper's ``linear`` one.
     """
     arm1 = {
         "name": "arm1",
@@ -55,6 +61,7 @@ def serial_spec(thickness_e1: float = 0.9e-3, modes: int = 3, reduction: str = "
         "material": {"E": 2.1e11, "rho": 7850.0, "damping": 1.0e-3},
         "modes": modes,
         "reduction": reduction,
+        "kinematics": kinematics,
         "bodies": [arm1, arm2],
         "end_effector": {"body": "arm2"},
         "trajectory": {"start": [0.15, -0.45], "end": [0.35, -0.45], "t0": 0.2, "tf": 1.2,
@@ -64,9 +71,10 @@ def serial_spec(thickness_e1: float = 0.9e-3, modes: int = 3, reduction: str = "
 
 PRESETS = {
     "serial": lambda: serial_spec(0.9e-3),
-    # the paper's model: 2 bare clamped-free modes per arm (its Eq. (22) is computed on it)
+    # the paper's model: 2 bare clamped-free modes per arm and linear kinematics (its
+    # Eq. (22) is computed on it)
     "serial-paper": lambda: serial_spec(0.9e-3, modes=2, reduction="bare",
-                                        name="serial-paper"),
+                                        name="serial-paper", kinematics="linear"),
     "serial-1.27": lambda: serial_spec(1.27e-3),
     # lazy: relocate.systems.parallel imports this package's schema
     "parallel": lambda: __import__("relocate.systems.parallel",

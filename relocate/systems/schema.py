@@ -228,7 +228,10 @@ class ManipulatorSpec(_Strict):
         "linear", description="deformation kinematics of the floating-frame model: "
         "'linear' (p = p0 + S q_e, the paper's) or 'quadratic' (adds the axial "
         "foreshortening -1/2 int (w')^2 dx of bent parts and the geometric stiffening that "
-        "comes with it; relocate.model.quadratic)")
+        "comes with it; relocate.model.quadratic). Left out it is 'linear', the paper's "
+        "model, as modes and reduction default to the paper's; the presets serial, "
+        "serial-1.27 and parallel set 'quadratic', chosen by the independent engine's "
+        "verification")
     elements: int | None = Field(None, ge=1, le=400,
                                  description="override the element count of every elastic part")
     bodies: list[BodySpec] = Field(min_length=1, max_length=16)

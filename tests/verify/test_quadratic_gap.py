@@ -12,10 +12,10 @@ from relocate.cli import build_parser, main
 
 @pytest.fixture(scope="module")
 def s1_csv(tmp_path_factory):
-    """S1's feedforward on the default model (linear kinematics, as case S1), 10 s."""
+    """S1's feedforward on the default reduction with linear kinematics, 10 s."""
     path = tmp_path_factory.mktemp("s1") / "s1.csv"
     assert main(["invert", "serial", "--output", "rigid", "--method", "classical",
-                 "--csv", str(path)]) == 0
+                 "--kinematics", "linear", "--csv", str(path)]) == 0
     return path
 
 
@@ -41,9 +41,9 @@ def test_a_feedforward_designed_on_the_quadratic_model_is_verified_as_predicted(
     model by 6.8 mm (128.2 against 121.4 mm)."""
     import json
 
-    q_csv = tmp_path / "s1q.csv"
+    q_csv = tmp_path / "s1q.csv"  # the default model's (quadratic kinematics)
     assert main(["invert", "serial", "--output", "rigid", "--method", "classical",
-                 "--kinematics", "quadratic", "--csv", str(q_csv)]) == 0
+                 "--csv", str(q_csv)]) == 0
     off, gaps = {}, {}
     for name, csv in (("linear", s1_csv), ("quadratic", q_csv)):
         out = tmp_path / f"{name}.json"
