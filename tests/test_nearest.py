@@ -181,13 +181,13 @@ def _gamma_of(plant, row):
 @pytest.mark.parametrize("reduction, family", [
     ("bare 2 (paper)", "scale"), ("bare 2 (paper)", "entry"),
     pytest.param("arm 3 (linear)", "scale", marks=pytest.mark.slow),
-    pytest.param("arm 3 (linear)", "entry", marks=pytest.mark.slow),
-    pytest.param("arm 3 (quadratic)", "scale", marks=pytest.mark.slow),
-    pytest.param("arm 3 (quadratic)", "entry", marks=pytest.mark.slow)])
+    pytest.param("arm 3 (quadratic)", "scale", marks=pytest.mark.slow)])
 def test_readme_brackets_of_the_nearest_invertible_output(paper, reduction, family):
     """Each row: the found output is invertible along the whole path, with the printed
     distance, inverse-model error and verification-simulation error (joint PID); the
-    printed other end of the bracket (one resolution nearer) is not invertible. (The
+    printed other end of the bracket (one resolution nearer) is not invertible. The arm-3
+    entry rows are S2* of the default model and of its linear kinematics, checked so by
+    tests/test_readme_numbers.py beside the case tables that print them. (The
     arm-3 rows' failing ends take 10-30 s each, hence slow; their trial counts come from
     the README's runs of the whole search, 14.5 min on the linear kinematics and 2.5 min
     on the quadratic, which no test repeats.)"""

@@ -110,8 +110,9 @@ def cases_of(serial_cases, linear_cases, paper_cases):
 def _s2_star_from_its_bracket(system: str, kinematics: str | None, reduction: str) -> dict:
     """Case S2*'s summary on ``system`` (with ``kinematics``) from the README's
     nearest-invertible table's entry row of ``reduction``: the found entry move (printed
-    to its bisection digits) inverted and simulated as the case does, and the other end
-    of the bracket not invertible."""
+    to its bisection digits) inverted and simulated as the case does, with the row's
+    distance and errors, and the other end of the bracket not invertible (the row's
+    check, done here once instead of in tests/test_nearest.py as well)."""
     from relocate.plant import make_plant
 
     row = next(r for r in table_after("#### S2: the nearest invertible output")
@@ -127,8 +128,19 @@ def _s2_star_from_its_bracket(system: str, kinematics: str | None, reduction: st
         G[i, j] *= 1 + m / 100
         gammas.append(G)
     inv = plant.invert({"gamma": gammas[0].tolist()}, "stable")
-    summary = {"case": "S2*", **plant.summary(inv, plant.simulate(inv) if inv.ok else None)}
-    assert not plant.invert({"gamma": gammas[1].tolist()}, "stable").ok
+    sim = plant.simulate(inv) if inv.ok else None
+    summary = {"case": "S2*", **plant.summary(inv, sim)}
+    fail = plant.invert({"gamma": gammas[1].tolist()}, "stable")
+    assert fail.status == "singular_decoupling", (fail.status, fail.message)
+    # the rest of the nearest-invertible table's row (tests/test_nearest.py checks its
+    # other rows the same way)
+    assert inv.ok and sim.ok, (inv.message, sim.message)
+    assert_printed(np.linalg.norm(gammas[0] - G0) / np.linalg.norm(G0), row["distance"],
+                   what="S2* distance")
+    assert_printed(inv.max_error, numbers(row["inverse model max e"])[0], scale=1e3,
+                   what="S2* inverse model max e (mm)")
+    assert_printed(sim.max_e_abs, numbers(row["simulation max e_abs"])[0], scale=1e3,
+                   what="S2* simulation max e_abs (mm)")
     summary["nearest"] = {"found": {
         "entry": [i + 1, j + 1], "move": float(move) / 100,
         "distance": float(np.linalg.norm(gammas[0] - G0) / np.linalg.norm(G0))}}

@@ -119,7 +119,7 @@ def test_optimize_job_reports_the_nominal_and_the_aggregate(tmp_path, serial):
     p0 = nominal.parameterization.parameters(0.9 * nominal.geometric)
     lo, hi = np.minimum(0.99 * p0, 1.01 * p0), np.maximum(0.99 * p0, 1.01 * p0)
     req = JobRequest.model_validate({
-        "system": "serial", "modes": 2, "reduction": "bare",
+        "system": "serial-paper",
         "bounds": {"lower": lo.tolist(), "upper": hi.tolist()},
         "robust": {"ranges": {"payload": 0.2}},
         "options": {"particles": 2, "iterations": 1, "seed": 1}}).model_dump(mode="json")
