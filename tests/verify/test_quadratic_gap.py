@@ -22,6 +22,7 @@ def s1_csv(tmp_path_factory):
 @pytest.mark.parametrize("command", [
     ["invert", "serial", "--output", "rigid", "--method", "classical"],
     ["optimize", "serial"],
+    ["cases", "serial"],
     ["fidelity", "serial"],
     ["verify", "serial", "--feedforward", "s1.csv"],
 ])
@@ -70,3 +71,17 @@ def test_optimize_runs_the_weights_swarm_on_the_quadratic_kinematics(tmp_path, c
                  "--out", str(out)]) == 0
     result = json.loads((out / "result.json").read_text())
     assert result["fidelity"]["kinematics"] == "quadratic"
+
+
+def test_cases_runs_the_kinematics_it_is_given(capsys):
+    """``relocate cases serial --kinematics linear`` runs the linear model, without the
+    option the preset's quadratic one: case S1 misses by 128.2 and 124.6 mm (the
+    README's two serial case tables)."""
+    import json
+
+    e = {}
+    for kin in ("linear", None):
+        argv = ["cases", "serial", "--case", "S1", "--json"]
+        assert main(argv + (["--kinematics", kin] if kin else [])) == 0
+        e[kin] = json.loads(capsys.readouterr().out)[0]["max_e_abs_m"]
+    assert round(1e3 * e["linear"], 1) == 128.2 and round(1e3 * e[None], 1) == 124.6
