@@ -10,6 +10,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
+
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 _NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", re.IGNORECASE)
@@ -89,3 +91,43 @@ def assert_parallel_case_table(printed: list[dict], runs: dict, residual: float)
             assert_printed(v, text, what=f"{name} peak force")
         res = float(numbers(row["max constraint residual"])[0])
         assert s["max_constraint_residual"] < min(residual, 10 * res), name
+
+
+def nearest_row_gammas(G: np.ndarray, row: dict[str, str]) -> tuple[np.ndarray, np.ndarray]:
+    """The output a row of the README's nearest-invertible table names, from the
+    geometric Gamma ``G``: scale s x G, or one entry moved by m %; and the other end of
+    its bracket."""
+    found, fail = numbers(row["found"]), numbers(row["not invertible at"])
+    if row["family"] == "scale":
+        return G * float(found[0]), G * float(fail[0])
+    i, j = (int(c) - 1 for c in found[0])
+    moved = []
+    for text in (found[1], fail[0]):
+        X = G.copy()
+        X[i, j] *= 1 + float(text) / 100
+        moved.append(X)
+    return moved[0], moved[1]
+
+
+def assert_nearest_row(plant, row: dict[str, str]):
+    """A row of the README's nearest-invertible table on ``plant`` (a serial plant): the
+    found output inverts (stable) along the whole path with the printed distance,
+    inverse-model error and verification-simulation error, and the other end of the
+    bracket has no bounded inverse (singular decoupling). Returns (found Gamma, its
+    inverse, its simulation)."""
+    G = plant.gamma("geometric")
+    G_found, G_fail = nearest_row_gammas(G, row)
+    what = f"{row['reduction']} {row['family']}"
+    found = plant.invert({"gamma": G_found}, "stable")
+    assert found.ok, found.message
+    assert_printed(np.linalg.norm(G_found - G) / np.linalg.norm(G), row["distance"],
+                   what=f"{what} distance")
+    assert_printed(found.max_error, numbers(row["inverse model max e"])[0], scale=1e3,
+                   what=f"{what} max e (mm)")
+    sim = plant.simulate(found)
+    assert sim.ok, sim.message
+    assert_printed(sim.max_e_abs, numbers(row["simulation max e_abs"])[0], scale=1e3,
+                   what=f"{what} simulation (mm)")
+    fail = plant.invert({"gamma": G_fail}, "stable")
+    assert fail.status == "singular_decoupling", (fail.status, fail.message)
+    return G_found, found, sim

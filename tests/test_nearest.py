@@ -23,7 +23,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from readme_tables import assert_printed, numbers, table_after
+from readme_tables import assert_nearest_row, assert_printed, numbers, table_after
 
 from relocate.cli import main
 from relocate.plant import make_plant
@@ -162,22 +162,6 @@ def _rows():
     return {(r["reduction"], r["family"]): r for r in table_after(SECTION)}
 
 
-def _gamma_of(plant, row):
-    """The output a README row names: scale s x geometric, or one entry moved by m; and
-    the other end of its bracket."""
-    G = plant.gamma("geometric")
-    found, fail = numbers(row["found"]), numbers(row["not invertible at"])
-    if row["family"] == "scale":
-        return G * float(found[0]), G * float(fail[0])
-    i, j = (int(c) - 1 for c in found[0])
-    moved = []
-    for text in (found[1], fail[0]):
-        X = G.copy()
-        X[i, j] *= 1 + float(text) / 100
-        moved.append(X)
-    return moved
-
-
 @pytest.mark.parametrize("reduction, family", [
     ("bare 2 (paper)", "scale"), ("bare 2 (paper)", "entry"),
     pytest.param("arm 3 (linear)", "scale", marks=pytest.mark.slow),
@@ -191,22 +175,7 @@ def test_readme_brackets_of_the_nearest_invertible_output(paper, reduction, fami
     arm-3 rows' failing ends take 10-30 s each, hence slow; their trial counts come from
     the README's runs of the whole search, 14.5 min on the linear kinematics and 2.5 min
     on the quadratic, which no test repeats.)"""
-    plant = _plant(reduction, paper)
-    row = _rows()[(reduction, family)]
-    G_found, G_fail = _gamma_of(plant, row)
-    G = plant.gamma("geometric")
-    found = plant.invert({"gamma": G_found}, "stable")
-    assert found.ok, found.message
-    assert_printed(np.linalg.norm(G_found - G) / np.linalg.norm(G), row["distance"],
-                   what=f"{family} distance")
-    assert_printed(found.max_error, numbers(row["inverse model max e"])[0], scale=1e3,
-                   what=f"{family} max e (mm)")
-    sim = plant.simulate(found)
-    assert sim.ok, sim.message
-    assert_printed(sim.max_e_abs, numbers(row["simulation max e_abs"])[0], scale=1e3,
-                   what=f"{family} simulation (mm)")
-    fail = plant.invert({"gamma": G_fail}, "stable")
-    assert fail.status == "singular_decoupling", (fail.status, fail.message)
+    assert_nearest_row(_plant(reduction, paper), _rows()[(reduction, family)])
 
 
 def test_readme_scale_family_search(paper):

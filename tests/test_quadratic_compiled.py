@@ -86,7 +86,8 @@ def test_readme_swarm_on_the_quadratic_model(s3_case):
                   r"quadratic --particles 100 --iters 50 --seed 1`.*?finds ([\d.]+) mm "
                   r"\(Gamma (\[\[.*?\]\])\)", text)
     assert m, "the README's sentence on the quadratic model's swarm"
-    r = s3_case("serial")  # the preset: quadratic kinematics
+    assert preset("serial").kinematics == "quadratic"
+    r = s3_case("serial")  # case S3 on that preset
     assert r["verdict"] == "minimum_phase" and r["modes"] == 3
     assert_printed(r["max_e_inverse_m"], m[1], scale=1e3, what="best f (mm)")
     printed = numbers(m[2])

@@ -14,13 +14,20 @@ elements and by 1.5e-6 with a 5e-5 s step (README); a run repeats to the bit.
 from __future__ import annotations
 
 import pytest
-from readme_tables import assert_printed, assert_printed_mm, numbers, table_after
+from readme_tables import (
+    assert_printed,
+    assert_printed_mm,
+    nearest_row_gammas,
+    numbers,
+    table_after,
+)
 
 from relocate.outputs import geometric_gamma
 
-#: the kinematics of the README's verification table: the feedforwards were designed on
-#: the linear model (``--kinematics linear`` for the presets whose default is quadratic)
-KINEMATICS = {"serial": "linear", "serial-paper": "linear", "parallel": "linear"}
+#: the kinematics of the README's verification table on every system: the feedforwards
+#: were designed on the linear model (``--kinematics linear`` for the presets whose
+#: default is quadratic)
+KINEMATICS = "linear"
 
 
 @pytest.fixture(scope="module")
@@ -56,10 +63,8 @@ def _s2_star_gamma(system: str):
     reduction = {"serial": "arm 3 (linear)", "serial-paper": "bare 2 (paper)"}[system]
     row = next(r for r in table_after("#### S2: the nearest invertible output")
                if r["reduction"] == reduction and r["family"] == "entry")
-    entry, move = numbers(row["found"])
-    G = geometric_gamma(make_plant(system, kinematics=KINEMATICS[system]).system).copy()
-    G[int(entry[0]) - 1, int(entry[1]) - 1] *= 1 + float(move) / 100
-    return G
+    G = geometric_gamma(make_plant(system, kinematics=KINEMATICS).system)
+    return nearest_row_gammas(G, row)[0]
 
 
 @pytest.fixture(scope="module")
@@ -81,10 +86,10 @@ def verified(s3_gammas, tmp_path_factory):
                 output = {"gamma": _s2_star_gamma(system).tolist()}
             elif output == "S2-0.97":
                 output = {"gamma": (0.97 * geometric_gamma(
-                    make_plant(system, kinematics=KINEMATICS[system]).system)).tolist()}
+                    make_plant(system, kinematics=KINEMATICS).system)).tolist()}
             work = tmp_path_factory.mktemp("verify")
             done[row] = run_task({"kind": "verify", "system": system, "output": output,
-                                  "method": method, "kinematics": KINEMATICS[system]},
+                                  "method": method, "kinematics": KINEMATICS},
                                  work), work
         return done[row]
     return run
@@ -130,7 +135,7 @@ def test_engine_pid_bandwidth_table(verified, row, label):
     printed = next(r for r in table_after("How the PID's bandwidth matters")
                    if r["bandwidth"] == label)
     system = VERIFY_ROWS[row][0]
-    spec = resolve(system, kinematics=KINEMATICS[system])
+    spec = resolve(system, kinematics=KINEMATICS)
     ff = read_feedforward(work / "inversion.csv", spec)
     for hz in (2.0, 5.0, 10.0, 20.0):
         col = next(c for c in printed if c.startswith(f"{hz:g} Hz"))

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from readme_tables import assert_printed, numbers, table_after
+from readme_tables import assert_nearest_row, assert_printed, numbers, table_after
 
 from relocate.cases import CASES, run_case
 from relocate.outputs import geometric_gamma
@@ -118,32 +118,13 @@ def _s2_star_from_its_bracket(system: str, kinematics: str | None, reduction: st
     row = next(r for r in table_after("#### S2: the nearest invertible output")
                if r["reduction"] == reduction and r["family"] == "entry")
     entry, move = numbers(row["found"])
-    other = numbers(row["not invertible at"])[-1]
     plant = make_plant(system, kinematics=kinematics)
-    G0 = geometric_gamma(plant.system)
-    i, j = int(entry[0]) - 1, int(entry[1]) - 1
-    gammas = []
-    for m in (float(move), float(other)):
-        G = G0.copy()
-        G[i, j] *= 1 + m / 100
-        gammas.append(G)
-    inv = plant.invert({"gamma": gammas[0].tolist()}, "stable")
-    sim = plant.simulate(inv) if inv.ok else None
+    G0 = plant.gamma("geometric")
+    G, inv, sim = assert_nearest_row(plant, row)
     summary = {"case": "S2*", **plant.summary(inv, sim)}
-    fail = plant.invert({"gamma": gammas[1].tolist()}, "stable")
-    assert fail.status == "singular_decoupling", (fail.status, fail.message)
-    # the rest of the nearest-invertible table's row (tests/test_nearest.py checks its
-    # other rows the same way)
-    assert inv.ok and sim.ok, (inv.message, sim.message)
-    assert_printed(np.linalg.norm(gammas[0] - G0) / np.linalg.norm(G0), row["distance"],
-                   what="S2* distance")
-    assert_printed(inv.max_error, numbers(row["inverse model max e"])[0], scale=1e3,
-                   what="S2* inverse model max e (mm)")
-    assert_printed(sim.max_e_abs, numbers(row["simulation max e_abs"])[0], scale=1e3,
-                   what="S2* simulation max e_abs (mm)")
     summary["nearest"] = {"found": {
-        "entry": [i + 1, j + 1], "move": float(move) / 100,
-        "distance": float(np.linalg.norm(gammas[0] - G0) / np.linalg.norm(G0))}}
+        "entry": [int(c) for c in entry], "move": float(move) / 100,
+        "distance": float(np.linalg.norm(G - G0) / np.linalg.norm(G0))}}
     return summary
 
 
