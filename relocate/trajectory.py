@@ -82,12 +82,18 @@ class StraightLine:
 
     @property
     def length(self) -> float:
-        return float(np.hypot(*(np.subtract(self.end, self.start))))
+        """Distance (m) between the start and end positions (x, y)."""
+        return float(np.hypot(*(np.subtract(self.end, self.start)[:2])))
+
+    @property
+    def dim(self) -> int:
+        """Coordinates of a point of the path: 2 (x, y), 3 (x, y, phi) or the joints'."""
+        return len(self.start)
 
     @property
     def direction(self) -> np.ndarray:
-        """Unit vector along the path."""
-        d = np.subtract(self.end, self.start)
+        """Unit vector along the path (of its positions x, y)."""
+        d = np.subtract(self.end, self.start)[:2]
         return d / np.linalg.norm(d)
 
     def __call__(self, t):
@@ -102,15 +108,34 @@ class StraightLine:
         a = (sdd / T**2)[..., None] * d
         return r, v, a
 
+    def precise(self, t):
+        """``__call__`` with s(tau) = 1 - s(1 - tau) for tau > 1/2: Horner's sum loses
+        7e-14 in s near tau = 1, which the Hermite interpolation of the rigid inverse
+        kinematics (relocate.kinematics.KinematicTrajectory) would amplify by ~60 / h^2
+        in the accelerations."""
+        t = np.asarray(t, float)
+        T = self.tf - self.t0
+        tau = (t - self.t0) / T
+        late = tau > 0.5
+        s, sd, sdd = rest_to_rest(np.where(late, 1.0 - tau, tau))
+        s = np.where(late, 1.0 - s, s)
+        sdd = np.where(late, -sdd, sdd)
+        d = np.subtract(self.end, self.start)
+        return (np.asarray(self.start, float) + s[:, None] * d, (sd / T)[:, None] * d,
+                (sdd / T**2)[:, None] * d)
+
 
 class WorkspaceError(ValueError):
-    """A desired end-effector point outside the workspace of the rigid kinematics."""
+    """A desired end-effector point (or pose, or joint configuration: ``what``) outside
+    the workspace of the rigid kinematics, with its time ``t`` and ``point``."""
 
-    def __init__(self, t: float, point, reason: str):
+    def __init__(self, t: float, point, reason: str, what: str = "end-effector point"):
         self.t, self.point = float(t), tuple(float(x) for x in point)
+        values = ", ".join(f"{x:.6g}" for x in self.point)
+        unit = " m" if what == "end-effector point" else ""
         super().__init__(
-            f"desired end-effector point ({self.point[0]:.6g}, {self.point[1]:.6g}) m at "
-            f"t = {self.t:.6g} s is outside the workspace: {reason}")
+            f"desired {what} ({values}){unit} at t = {self.t:.6g} s is outside the "
+            f"workspace: {reason}")
 
 
 class PathTrajectory:

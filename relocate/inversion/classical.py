@@ -14,6 +14,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..model.constraints import EVALUATION_ERRORS
+from .equilibrium import static_deflection
 from .normal_form import SingularDecouplingError, check_gamma, inverse_model
 
 __all__ = ["InversionResult", "TrajectoryResultStatus", "classical_inversion", "internal_rhs",
@@ -137,7 +138,9 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
 
     Returns
     -------
-    InversionResult, with status ``diverged`` (and ``t_blowup``) when the internal
+    InversionResult from the rest state at t = 0: q_e = 0, or in the vertical plane the
+    static equilibrium with the beams deflected (relocate.inversion.equilibrium); with
+    status ``diverged`` (and ``t_blowup``) when the internal
     dynamics grow without bound or the step size collapses before the horizon,
     ``singular_decoupling`` when Eq. (4) is singular at the start, ``failed`` (with the
     reason) when the integrator or the model fails otherwise. States where the model
@@ -152,8 +155,11 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
     y0, yd0, ydd0 = trajectory(np.array([0.0]))
     try:
         inverse_model(system, G, y0, yd0, ydd0, np.zeros((1, n_e)), np.zeros((1, n_e)))
+        qe0 = static_deflection(system, G, y0[0])
     except SingularDecouplingError as exc:
         return unsolved(system, G, trajectory, t_eval, "classical", "singular_decoupling", str(exc))
+    except ValueError as exc:  # no static equilibrium under gravity
+        return unsolved(system, G, trajectory, t_eval, "classical", "failed", str(exc))
     f_model = internal_rhs(system, G, trajectory)
 
     def f(t, x):
@@ -166,7 +172,7 @@ def classical_inversion(system, Gamma, trajectory, *, t_eval=None, rtol: float =
         return bound - np.max(np.abs(x[:n_e])) if np.all(np.isfinite(x)) else -1.0
 
     blowup.terminal = True
-    x0 = np.zeros(2 * n_e)
+    x0 = np.concatenate([qe0, np.zeros(n_e)])
     with np.errstate(all="ignore"):
         try:
             sol = solve_ivp(f, (0.0, T), x0, method=method, t_eval=t_eval, rtol=rtol,

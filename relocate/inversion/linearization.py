@@ -14,6 +14,11 @@ g = -K q - D qd is linear. With the normal-form matrix N = [M T_e, -B] at q0,
     N [dqdd_e; du] = -K T_e dq_e - D T_e dqd_e,
 
 so the elastic rows of N^-1 give A(p) = [[0, I], [A_21, A_22]] (Eq. (18) linearized).
+
+In the vertical plane (in-plane gravity) the rest is the static equilibrium with the
+beams deflected, and M(q) qdd and the gravity forces' dependence on q enter the
+linearization: there A(p) is the numerical Jacobian about that deflected state
+(relocate.inversion.equilibrium).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..outputs.weighted import WeightedOutput
+from .equilibrium import has_gravity, numerical_zero_dynamics
 from .normal_form import _input_matrix, check_gamma
 from .servo import ServoConstraintInversion, projections
 
@@ -38,21 +44,22 @@ def zero_dynamics_matrix(system, Gamma, y0) -> np.ndarray:
 
     Parameters
     ----------
-    system : FlexibleMultibodySystem (constant K and D, no in-plane gravity)
+    system : FlexibleMultibodySystem (constant K and D)
     Gamma : (m, f_e) or a batch (P, m, f_e)
     y0 : (m,) output at rest
 
     Returns
     -------
-    A : (2 f_e, 2 f_e) or (P, 2 f_e, 2 f_e)
+    A : (2 f_e, 2 f_e) or (P, 2 f_e, 2 f_e): in closed form about q_e = 0 without in-plane
+    gravity; with it, numerically about the static equilibrium with the beams deflected
+    (relocate.inversion.equilibrium.numerical_zero_dynamics)
     """
     G = check_gamma(system, Gamma)
+    if has_gravity(system):
+        return numerical_zero_dynamics(system, G, y0)
     single = G.ndim == 2
     Gb = G[None] if single else G
     P = Gb.shape[0]
-    if np.any(getattr(system, "gravity", np.zeros(2))):
-        raise ValueError("zero_dynamics_matrix: the closed-form linearization assumes no "
-                         "in-plane gravity (q_e = 0 must be an equilibrium)")
     n_r, n_e, f = system.n_r, system.n_e, system.f
     q0 = np.zeros((1, f))
     q0[0, :n_r] = np.asarray(y0, float)

@@ -8,7 +8,9 @@ linearized internal dynamics at the start equilibrium and ends in the stable eig
 E^s_f at the end equilibrium. These are the local approximations of the unstable and
 stable manifolds W^u_0, W^s_f; with the output at rest at both ends, the linearization is
 the zero-dynamics matrix A(p) of Eq. (18) (relocate.inversion.linearization), the equilibria are
-q_e = 0 (no in-plane gravity).
+q_e = 0 without in-plane gravity and the static equilibria with the beams deflected with it
+(relocate.inversion.equilibrium): the boundary conditions then hold for x minus the
+equilibrium at each end.
 
 Boundary conditions: relocate.inversion.bvp.boundary_matrices.
 
@@ -67,6 +69,7 @@ from .bvp import (
     quasi_static_motion,
 )
 from .classical import InversionResult, evaluate_inverse_model, unsolved
+from .equilibrium import static_deflection
 from .linearization import zero_dynamics_matrix
 from .normal_form import (
     SingularDecouplingError,
@@ -102,9 +105,16 @@ class _Problem(ScaledBVP):
 
     nonfinite = "the decoupling matrix is singular at a Newton iterate"
 
-    def __init__(self, system, G, trajectory, W0, WT, scale):
+    def __init__(self, system, G, trajectory, W0, WT, scale, rest=None):
         super().__init__(W0, WT, scale)
         self.system, self.G, self.trajectory = system, G, trajectory
+        n = scale.size
+        self.za, self.zb = ((np.zeros(n), np.zeros(n)) if rest is None
+                            else (rest[0] / scale, rest[1] / scale))
+
+    def bc(self, za, zb):
+        """W0 (x(0) - x_0) = 0, WT (x(T) - x_T) = 0 about the rest states x_0, x_T."""
+        return np.concatenate([self.W0s @ (za - self.za), self.WTs @ (zb - self.zb)])
 
     def rhs(self, t, X):
         y, yd, ydd = self.trajectory(t)
@@ -131,6 +141,7 @@ class _StableRun:
                            "mesh_dt": mesh_dt}
         self.history: list[dict] = []
         self.solves = 0
+        self.rest: dict = {}
         self.failure = self._prepare()
 
     def done(self, status, message, **extra) -> InversionResult:
@@ -140,12 +151,17 @@ class _StableRun:
                         message, jsonable_info(self.info))
 
     def setup(self, lam):
-        """The trajectory at amplitude ``lam`` and its boundary matrices."""
+        """The trajectory at amplitude ``lam`` and its boundary matrices (and the rest
+        states x_0, x_T they hold about: ``self.rest[lam]``)."""
         tr = AmplitudeScaled(self.trajectory, lam)
         y_end = tr(np.array([self.T]))[0][0]
         A0 = zero_dynamics_matrix(self.system, self.G, self.ends[0][0])
         AT = zero_dynamics_matrix(self.system, self.G, y_end)
         W0, WT, counts = boundary_matrices(A0, AT)
+        z = np.zeros(self.n_e)
+        self.rest[lam] = (
+            np.concatenate([static_deflection(self.system, self.G, self.ends[0][0]), z]),
+            np.concatenate([static_deflection(self.system, self.G, y_end), z]))
         return tr, A0, W0, WT, counts
 
     def _prepare(self) -> InversionResult | None:
@@ -196,7 +212,7 @@ class _StableRun:
             history.append({"lambda": lam, "ok": False,
                             "reason": "eigenvalue splitting changes along the amplitude"})
             return None, tr
-        prob = _Problem(self.system, self.G, tr, W0_, WT_, self.scale)
+        prob = _Problem(self.system, self.G, tr, W0_, WT_, self.scale, self.rest[lam])
         t_att = time.perf_counter()
         try:
             with np.errstate(all="ignore"):
@@ -300,7 +316,7 @@ class _StableRun:
         n_e = self.n_e
         _, _, W0, WT, _ = self.full
         x_sol = sol.sol(self.t_eval) * self.scale[:, None]
-        bcres = _bc_residual(sol, W0, WT, self.scale)
+        bcres = _bc_residual(sol, W0, WT, self.scale, self.rest[1.0])
         self.info.update(residual=float(np.max(sol.rms_residuals)), bc_residual=bcres,
                          mesh_nodes=int(sol.x.size), niter=int(sol.niter),
                          lambda_reached=1.0, seconds=time.perf_counter() - self.t_start)
@@ -386,9 +402,10 @@ def stable_inversion(system, Gamma, trajectory, *, tol: float = STABLE_TOL,
     return run.result(sol)
 
 
-def _bc_residual(sol, W0, WT, scale) -> float:
-    """Largest boundary residual |W0 x(0)|, |WT x(T)| in unscaled states."""
-    xa = sol.y[:, 0] * scale
-    xb = sol.y[:, -1] * scale
+def _bc_residual(sol, W0, WT, scale, rest) -> float:
+    """Largest boundary residual |W0 (x(0) - x_0)|, |WT (x(T) - x_T)| in unscaled states
+    (x_0, x_T the rest states, zero without gravity)."""
+    xa = sol.y[:, 0] * scale - rest[0]
+    xb = sol.y[:, -1] * scale - rest[1]
     r = np.concatenate([W0 @ xa, WT @ xb])
     return float(np.abs(r).max(initial=0.0))

@@ -10,6 +10,10 @@ preset length enters:
 square for n_r = 2 + n_c (serial: 2 + 0; parallel two-car machine: 4 = 2 + 2). The rates
 follow from J qd_r = [rd ; 0] and J qdd_r = [rdd - a ; -c''] (Eq. (27)). The closed forms
 (two_link_ik; long_arm_ik + rigid_closure) are only starting guesses and test oracles.
+
+The spec's task chooses the first equations: the end-effector point (2, as above), the
+pose (the point and the angle phi of the end-effector body's axis, 3) or the actuated
+joint coordinates themselves (one per joint); n_r = n_task + n_c in every case.
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ from ..model.constraints import COND_MAX, ConstrainedSystem, points_and_frames
 from ..trajectory import WorkspaceError
 from .closed_forms import long_arm_ik, rigid_closure, two_link_ik
 
-__all__ = ["RigidKinematics", "start_configuration", "chain_coordinates", "NEWTON_TOL"]
+__all__ = ["RigidKinematics", "start_configuration", "chain_coordinates", "NEWTON_TOL",
+           "TASKS", "task_size"]
 
 #: Newton tolerance of the rigid inverse kinematics: largest |F| (m) accepted.
 NEWTON_TOL = 1e-13
@@ -49,42 +54,71 @@ def chain_coordinates(system) -> tuple[int, ...]:
     return tuple(reversed(out))
 
 
+#: the tasks of a spec: what the trajectory prescribes (relocate.systems.schema)
+TASKS = ("end_effector", "pose", "joints")
+#: how an error names a point of each task's coordinates
+_WHAT = {"end_effector": "end-effector point", "pose": "pose (x, y, phi)",
+         "joints": "joint configuration"}
+
+
+def task_size(task: str, actuated: int) -> int:
+    """The number of coordinates of ``task``: 2 (x, y), 3 (x, y, phi) or one per actuated
+    joint."""
+    if task not in TASKS:
+        raise ValueError(f"task must be one of {', '.join(TASKS)}, not {task!r}")
+    return {"end_effector": 2, "pose": 3}.get(task, actuated)
+
+
 class RigidKinematics:
-    """The rigid (q_e = 0) end-effector and loop-closure equations of a built system.
+    """The rigid (q_e = 0) task and loop-closure equations of a built system.
 
     Parameters
     ----------
     system : FlexibleMultibodySystem or ConstrainedSystem (``spec.build()``) with
-        ``n_r == 2 + n_c``
+        ``n_r == n_task + n_c``
+    task : ``end_effector`` (the point (x, y), n_task = 2), ``pose`` (the point and the
+        angle phi of the end-effector body's axis from the inertial x axis, 3) or
+        ``joints`` (the actuated joint coordinates, one each)
 
     Notes
     -----
-    F(q_r) = [r_ee(q_r, 0) - r_d ; c(q_r, 0)] (B, 2 + n_c), m (Eq. (10) or (57) with
-    w = 0, and Eq. (24)); J = the rigid columns of the model's H and C.
+    F(q_r) = [T(q_r, 0) - T_d ; c(q_r, 0)] (B, n_task + n_c) (Eq. (10) or (57) with
+    w = 0, and Eq. (24)); J = the rigid columns of the model's H (and of the body frame's
+    angle row for phi, selection rows for the joints) and C.
     """
 
-    def __init__(self, system):
+    def __init__(self, system, task: str = "end_effector"):
         self.system = system
         self.tree = _tree(system)
         self.loops = isinstance(system, ConstrainedSystem)
         self.n_c = system.n_c if self.loops else 0
         self.n_r, self.f = self.tree.n_r, self.tree.f
-        if self.n_r != 2 + self.n_c:
+        self.task = task
+        self.n_task = task_size(task, self.tree.m)
+        if self.n_r != self.n_task + self.n_c:
+            label = {"end_effector": "end-effector", "pose": "pose", "joints": "joint"}[task]
             raise ValueError(
                 f"rigid inverse kinematics needs as many joint coordinates as equations: "
-                f"{system.name!r} has n_r = {self.n_r} joint coordinates for 2 end-effector "
-                f"equations and {self.n_c} loop-closure equations")
+                f"{system.name!r} has n_r = {self.n_r} joint coordinates for "
+                f"{self.n_task} {label} equations and {self.n_c} loop-closure equations")
         ee = self.tree.points["end_effector"]
+        self._ee_body = ee.body
         self._points: list[MarkedPoint] = [ee] + (system.loop_points if self.loops else [])
+
+    @property
+    def what(self) -> str:
+        """How errors name a point of the task's coordinates."""
+        return _WHAT[self.task]
 
     def evaluate(self, q_r, qd_r=None):
         """The rigid kinematics at q_r (B, n_r) with rates qd_r (default 0).
 
         Returns
         -------
-        r : (B, 2) end-effector point (m); c : (B, n_c) loop closures (Eq. (24), m)
-        J : (B, 2 + n_c, n_r) [H_r ; C_r]
-        a : (B, 2 + n_c) local accelerations [a_ee ; c''], [rdd ; cdd] = J qdd_r + a
+        r : (B, n_task) task coordinates (end-effector point (m), pose (m, m, rad) or
+            actuated joint coordinates); c : (B, n_c) loop closures (Eq. (24), m)
+        J : (B, n_task + n_c, n_r) [H_r ; C_r]
+        a : (B, n_task + n_c) local accelerations, [rdd ; cdd] = J qdd_r + a
         """
         q_r = np.atleast_2d(np.asarray(q_r, float))
         q = np.zeros((q_r.shape[0], self.f))
@@ -92,15 +126,27 @@ class RigidKinematics:
         qd = np.zeros_like(q)
         if qd_r is not None:
             qd[:, : self.n_r] = qd_r
-        pks, _ = points_and_frames(self.tree, q, qd, self._points)
+        pks, frames = points_and_frames(self.tree, q, qd, self._points)
         ee, nr = pks[0], self.n_r
+        if self.task == "end_effector":
+            r, H, a_t = ee.r, ee.H[:, :, :nr], ee.a
+        elif self.task == "pose":
+            fr = frames[self._ee_body]
+            r = np.concatenate([ee.r, fr.th[:, None]], axis=1)
+            H = np.concatenate([ee.H, fr.Jth[:, None, :]], axis=1)[:, :, :nr]
+            a_t = np.concatenate([ee.a, fr.ath[:, None]], axis=1)
+        else:
+            act = self.tree.actuated
+            r = q_r[:, act]
+            H = np.broadcast_to(np.eye(nr)[act], (q.shape[0], len(act), nr))
+            a_t = np.zeros((q.shape[0], len(act)))
         if self.loops:
             ck = self.system.constraints_from(pks[1:])
-            c, J = ck.c, np.concatenate([ee.H[:, :, :nr], ck.C[:, :, :nr]], axis=1)
-            a = np.concatenate([ee.a, ck.local], axis=1)
+            c, J = ck.c, np.concatenate([H, ck.C[:, :, :nr]], axis=1)
+            a = np.concatenate([a_t, ck.local], axis=1)
         else:
-            c, J, a = np.zeros((q.shape[0], 0)), ee.H[:, :, :nr], ee.a
-        return ee.r, c, J, a
+            c, J, a = np.zeros((q.shape[0], 0)), np.array(H), a_t
+        return r, c, J, a
 
     def residual(self, q_r, r):
         """F(q_r) (B, 2 + n_c) and J."""
@@ -108,19 +154,19 @@ class RigidKinematics:
         return np.concatenate([ree - np.atleast_2d(r), c], axis=1), J
 
     def solve(self, r, guess, tol: float = NEWTON_TOL, max_iter: int = 30, t=None):
-        """q_r with the rigid end-effector at r and the loops closed: batched Newton on
+        """q_r with the rigid task coordinates at r and the loops closed: batched Newton on
         F(q_r) = 0 (Eq. (10) or (57) with w = 0, and Eq. (24)), each row its own point.
 
         Parameters
         ----------
-        r : (B, 2) or (2,) end-effector points (m)
+        r : (B, n_task) or (n_task,) task coordinates (end-effector points, m)
         guess : (B, n_r) or (n_r,) starting q_r (it selects the branch)
         tol : largest |F| (m) accepted; max_iter : iterations before giving up
         t : optional times (B,) named in errors
 
         Returns
         -------
-        q_r : (B, n_r), or (n_r,) for r of shape (2,)
+        q_r : (B, n_r), or (n_r,) for r of shape (n_task,)
 
         Raises
         ------
@@ -141,14 +187,14 @@ class RigidKinematics:
             bad = ~(cond <= COND_MAX) | ~np.isfinite(res)
             if np.any(bad):
                 k = int(np.argmax(bad))
-                self._raise(t, r, act[k], q[act[k]], "the Jacobian of the end-effector and "
+                self._raise(t, r, act[k], q[act[k]], "the Jacobian of the task and "
                             f"loop equations is singular there (condition number "
                             f"{cond[k]:.3g} > {COND_MAX:.0e}): a singular pose or the edge of "
                             "the workspace")
             done = res <= tol
             if it == max_iter and not np.all(done):
                 k = int(np.argmax(~done))
-                self._raise(t, r, act[k], q[act[k]], f"Newton on the end-effector and loop "
+                self._raise(t, r, act[k], q[act[k]], f"Newton on the task and loop "
                             f"equations did not converge in {max_iter} iterations (residual "
                             f"{res[k]:.3g} m > {tol:.1g} m): out of reach, or no root near the "
                             "guess")
@@ -163,19 +209,21 @@ class RigidKinematics:
     def _raise(self, t, r, i, q_r, reason):
         where = f" (point {i} of the batch)" if np.isnan(t[i]) else ""
         conf = ", ".join(f"{v:.6g}" for v in q_r)
-        raise WorkspaceError(t[i], r[i], f"{reason}; last iterate q_r = [{conf}]{where}")
+        raise WorkspaceError(t[i], r[i], f"{reason}; last iterate q_r = [{conf}]{where}",
+                             self.what)
 
     def rates(self, q_r, rd, rdd):
-        """qd_r, qdd_r (B, n_r) at consistent q_r (B, n_r) for the end-effector velocity
-        rd and acceleration rdd (B, 2): J qd_r = [rd ; 0] and, with the local
-        accelerations at (q_r, qd_r), J qdd_r = [rdd - a ; -c''] (Eq. (27))."""
+        """qd_r, qdd_r (B, n_r) at consistent q_r (B, n_r) for the task velocity rd and
+        acceleration rdd (B, n_task): J qd_r = [rd ; 0] and, with the local accelerations
+        at (q_r, qd_r), J qdd_r = [rdd - a ; -c''] (Eq. (27))."""
         q_r = np.atleast_2d(np.asarray(q_r, float))
         _, _, J, _ = self.evaluate(q_r)  # at the solution (Newton's last J is one step off)
         rhs = np.zeros((q_r.shape[0], self.n_r))
-        rhs[:, :2] = rd
+        nt = self.n_task
+        rhs[:, :nt] = rd
         qd = np.linalg.solve(J, rhs[..., None])[..., 0]
         _, _, _, a = self.evaluate(q_r, qd)
-        rhs[:, :2] = rdd
+        rhs[:, :nt] = rdd
         qdd = np.linalg.solve(J, (rhs - a)[..., None])[..., 0]
         return qd, qdd
 
@@ -191,7 +239,7 @@ class RigidKinematics:
 
         Parameters
         ----------
-        t : (T,) increasing times (s); r, rd, rdd : (T, 2) the path and its rates
+        t : (T,) increasing times (s); r, rd, rdd : (T, n_task) the path and its rates
         q_start : (n_r,) or (f,) guess at t[0] (it selects the branch)
         tol, max_iter : as ``solve``; block : times solved together
 
@@ -288,9 +336,11 @@ def _two_car_guess(system, point, t):
     return q
 
 
-def _closed_form_guess(system, point, t=0.0):
+def _closed_form_guess(system, point, t=0.0, task: str = "end_effector"):
     """A starting guess of q_r at ``point`` from a closed form of the topology, or None."""
     tree = _tree(system)
+    if task != "end_effector":
+        return None
     if not isinstance(system, ConstrainedSystem) and tree.n_r == 2:
         return _two_link_guess(tree, point, t)
     if isinstance(system, ConstrainedSystem) and tree.n_r == 4 and len(system.loops) == 1:
@@ -298,32 +348,70 @@ def _closed_form_guess(system, point, t=0.0):
     return None
 
 
-def start_configuration(spec_or_system, point, guess=None, t: float = 0.0) -> np.ndarray:
-    """The rigid configuration q (f,) (q_e = 0) with the end-effector at ``point`` and
-    the loops closed (Eq. (24)), by RigidKinematics.solve.
+#: steps of the homotopy from the zero configuration (start_configuration's last resort)
+HOMOTOPY_STEPS = 16
+
+
+def _homotopy(kin: RigidKinematics, point, t: float, q0) -> np.ndarray:
+    """q_r at ``point`` continued from q0: the targets T(q0) + s (point - T(q0)) for s
+    from 0 to 1, each solved from the last (a step that fails is halved, down to 1/1024)."""
+    q = np.array(q0, float)
+    T0 = kin.evaluate(q)[0][0]
+    s, step = 0.0, 1.0 / HOMOTOPY_STEPS
+    while s < 1.0:
+        nxt = min(1.0, s + step)
+        try:
+            q = kin.solve(T0 + nxt * (point - T0), q, t=[t])
+        except WorkspaceError:
+            if step < 1.0 / 1024:
+                raise
+            step /= 2
+            continue
+        s = nxt
+    return q
+
+
+def start_configuration(spec_or_system, point, guess=None, t: float = 0.0,
+                        task: str = "end_effector") -> np.ndarray:
+    """The rigid configuration q (f,) (q_e = 0) with the task coordinates at ``point``
+    and the loops closed (Eq. (24)), by RigidKinematics.solve.
 
     Parameters
     ----------
     spec_or_system : a ManipulatorSpec (built here) or its built system
-    point : (2,) end-effector point (m)
+    point : (n_task,) task coordinates: the end-effector point (m), the pose (x, y, phi)
+        or the actuated joint coordinates
     guess : (n_r,) starting q_r (it selects the branch); default a closed form where the
-        topology has one, with the model's stations: two revolute arms in series, Eq. (10)
-        (two_link_ik, 0 < y2 < pi; l1 = joint 2's station, l2 = the end-effector's); two
-        cars with an arm each and one loop, long_arm_ik (cos alpha > 0) and rigid_closure
-        (beta in 90-180 deg); else q_r = 0 (the spec's joint angles)
+        topology has one (end-effector task), with the model's stations: two revolute arms
+        in series, Eq. (10) (two_link_ik, 0 < y2 < pi; l1 = joint 2's station, l2 = the
+        end-effector's); two cars with an arm each and one loop, long_arm_ik
+        (cos alpha > 0) and rigid_closure (beta in 90-180 deg); else q_r = 0 (the spec's
+        joint angles); where Newton from the guess or q_r = 0 fails, the homotopy from
+        there to the point (the branch reached continuously from that configuration)
     t : the time named in errors
+    task : ``end_effector``, ``pose`` or ``joints`` (RigidKinematics)
 
     Raises
     ------
     WorkspaceError where the point is out of reach or Newton does not converge.
     """
     system = spec_or_system.build() if hasattr(spec_or_system, "build") else spec_or_system
-    kin = RigidKinematics(system)
+    kin = RigidKinematics(system, task)
     point = np.asarray(point, float)
+    if np.shape(point) != (kin.n_task,):
+        raise ValueError(f"the task {task!r} has {kin.n_task} coordinates, not "
+                         f"{np.size(point)}")
+    homotopy = guess is not None
     if guess is None:
-        guess = _closed_form_guess(system, point, t)
+        guess = _closed_form_guess(system, point, t, task)
     if guess is None:
-        guess = np.zeros(kin.n_r)
+        guess, homotopy = np.zeros(kin.n_r), True
+    guess = np.asarray(guess, float)[: kin.n_r]
     q = np.zeros(kin.f)
-    q[: kin.n_r] = kin.solve(point, np.asarray(guess, float)[: kin.n_r], t=[t])
+    try:
+        q[: kin.n_r] = kin.solve(point, guess, t=[t])
+    except WorkspaceError:
+        if not homotopy:
+            raise
+        q[: kin.n_r] = _homotopy(kin, point, t, guess)
     return q

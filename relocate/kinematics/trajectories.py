@@ -12,10 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..trajectory import PathTrajectory, StraightLine, rest_to_rest
+from ..trajectory import PathTrajectory, StraightLine
 from .newton import RigidKinematics, _tree, chain_coordinates, start_configuration
+from .paths import chord_direction, make_path
 
-__all__ = ["KinematicTrajectory", "EndEffectorTrajectory", "desired_trajectories", "GRID_DT"]
+__all__ = ["KinematicTrajectory", "EndEffectorTrajectory", "desired_trajectories", "GRID_DT",
+           "path_task"]
 
 #: largest node spacing (s) of KinematicTrajectory. Not finer: the truncation error falls
 #: as h^6 (y), h^4 (ydd), but the nodes' rounding enters ydd as ~60 noise / h^2; on 1 s
@@ -46,20 +48,9 @@ _ROWS[0, :6] = _ROWS[1, 6:11] = _ROWS[2, 11:] = 1.0
 
 
 def _path_at(path, t):
-    """r, rd, rdd (T, 2) of the path at the nodes t; a StraightLine by the symmetry
-    s(tau) = 1 - s(1 - tau) for tau > 1/2 (StraightLine's Horner sum loses 7e-14 in s near
-    tau = 1, which the Hermite interpolation would amplify by ~60 / h^2 in ydd)."""
-    if type(path) is not StraightLine:
-        return path(t)
-    T = path.tf - path.t0
-    tau = (t - path.t0) / T
-    late = tau > 0.5
-    s, sd, sdd = rest_to_rest(np.where(late, 1.0 - tau, tau))
-    s = np.where(late, 1.0 - s, s)
-    sdd = np.where(late, -sdd, sdd)
-    d = np.subtract(path.end, path.start)
-    return (np.asarray(path.start, float) + s[:, None] * d, (sd / T)[:, None] * d,
-            (sdd / T**2)[:, None] * d)
+    """p, pd, pdd (T, d) of the path at the nodes t, by its ``precise`` evaluation where
+    it has one (StraightLine.precise: the rest-to-rest law from its nearer end)."""
+    return getattr(path, "precise", path)(t)
 
 
 @dataclass(frozen=True)
@@ -70,12 +61,16 @@ class KinematicTrajectory(PathTrajectory):
 
     Parameters
     ----------
-    system : the built model; path : StraightLine, at rest outside [t0, tf]
+    system : the built model; path : StraightLine (or any path of
+        relocate.kinematics.paths) in the coordinates of ``task``, at rest outside
+        [t0, tf]
     horizon : end of the analysis horizon (s)
     coordinates : y = q_r[coordinates]; default ``chain_coordinates``: [alpha, beta]
         (Eq. (10)'s y = q_r + Gamma q_e at q_e = 0) serial, [s1, alpha] (Eq. (34)) parallel
     guess : (n_r,) guess at the path's start (the branch); default ``start_configuration``'s
     dt : largest node spacing (s) on [t0, tf]
+    task : the coordinates of ``path``: ``end_effector`` (x, y), ``pose`` (x, y, phi) or
+        ``joints`` (the actuated joints; the ``joint`` kind of trajectory)
 
     Notes
     -----
@@ -93,13 +88,14 @@ class KinematicTrajectory(PathTrajectory):
     coordinates: tuple[int, ...] | None = None
     guess: tuple[float, ...] | None = None
     dt: float = GRID_DT
+    task: str = "end_effector"
     nodes: tuple = field(init=False, repr=False, compare=False)
     _coef: np.ndarray = field(init=False, repr=False, compare=False)
     _ycoef: np.ndarray = field(init=False, repr=False, compare=False)
     _h: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        kin = RigidKinematics(self.system)
+        kin = RigidKinematics(self.system, self.task)
         coords = (chain_coordinates(self.system) if self.coordinates is None
                   else tuple(int(i) for i in self.coordinates))
         if not all(0 <= i < kin.n_r for i in coords):
@@ -108,7 +104,8 @@ class KinematicTrajectory(PathTrajectory):
         if self.guess is not None:
             object.__setattr__(self, "guess", tuple(float(x) for x in self.guess))
         p = self.path
-        q_start = start_configuration(self.system, p.start, self.guess, t=p.t0)
+        q_start = start_configuration(self.system, p.start, self.guess, t=p.t0,
+                                      task=self.task)
         n = max(1, math.ceil((p.tf - p.t0) / self.dt - 1e-9))
         t = np.linspace(p.t0, p.tf, n + 1)
         q, qd, qdd = kin.along(t, *_path_at(p, t), q_start)
@@ -122,13 +119,46 @@ class KinematicTrajectory(PathTrajectory):
     @classmethod
     def from_spec(cls, spec, system=None, coordinates=None, guess=None,
                   dt: float = GRID_DT) -> KinematicTrajectory:
-        """The trajectory of a spec's straight test path (``spec.trajectory``)."""
+        """The trajectory of a spec's test path (``spec.trajectory`` of any kind, in the
+        coordinates of ``spec.task``; the ``joint`` kind in the joints'); ``guess``
+        defaults to the trajectory's own."""
         if spec.trajectory is None:
             raise ValueError(f"the spec {spec.name!r} has no trajectory")
         tr = spec.trajectory
-        path = StraightLine(tuple(tr.start), tuple(tr.end), tr.t0, tr.tf)
+        path = make_path(tr)
         system = spec.build() if system is None else system
-        return cls(system, path, tr.horizon, coordinates, guess, dt)
+        if guess is None:
+            guess = getattr(tr, "guess", None)
+        return cls(system, path, tr.horizon, coordinates, guess, dt, path_task(spec))
+
+    def end_effector(self, t):
+        """The desired end-effector point r_d (T, 2) at times t: the path's position,
+        or for a path in joint coordinates the rigid end-effector of the joint motion."""
+        t = np.atleast_1d(np.asarray(t, float))
+        if self.task != "joints":
+            return self.path(t)[0][:, :2]
+        return _tree(self.system).point_position(self.configuration(t))
+
+    def pose(self, t):
+        """The desired pose (x, y, phi) (T, 3): the path's for the pose task, else the
+        rigid end-effector and its body's axis angle along the joint motion."""
+        t = np.atleast_1d(np.asarray(t, float))
+        if self.task == "pose":
+            return self.path(t)[0]
+        tree = _tree(self.system)
+        q = self.configuration(t)
+        body = tree.points["end_effector"].body
+        return np.concatenate([self.end_effector(t), tree.frame(q, body=body)[1][:, None]],
+                              axis=1)
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vector of the desired end-effector path's chord (start to end), along
+        which e_ip is measured."""
+        if self.task != "joints":
+            return self.path.direction
+        r = self.end_effector(np.array([0.0, self.horizon]))
+        return chord_direction(r[0], r[1])
 
     def _interpolate(self, t, coef):
         """(y, yd, ydd) (T, m) of the piecewise polynomials ``coef`` (n, 15, m) at t."""
@@ -182,12 +212,26 @@ class EndEffectorTrajectory(PathTrajectory):
         return self.path(np.atleast_1d(np.asarray(t, float)))
 
 
+def path_task(spec) -> str:
+    """The coordinates of a spec's trajectory: those of its task, or the joints' for a
+    trajectory of kind ``joint``."""
+    if getattr(spec.trajectory, "kind", "line") == "joint":
+        return "joints"
+    return getattr(spec, "task", "end_effector")
+
+
 def desired_trajectories(spec, system=None):
-    """The desired trajectories of a spec's straight test path: a KinematicTrajectory of
-    the rigid output (all joint coordinates of the end-effector's chain), and for a
-    machine with loops also the EndEffectorTrajectory of the servo-constraints. Returns
-    ``(output_trajectory, end_effector_trajectory or None)``."""
+    """The desired trajectories of a spec's test path: a KinematicTrajectory of the rigid
+    output (all joint coordinates of the end-effector's chain), and for a machine with
+    loops also the EndEffectorTrajectory of the servo-constraints (the end-effector
+    task along a line). Returns ``(output_trajectory, end_effector_trajectory or
+    None)``."""
     system = spec.build() if system is None else system
+    if spec.loops and (getattr(spec, "task", "end_effector") != "end_effector"
+                       or getattr(spec.trajectory, "kind", "line") != "line"):
+        raise ValueError(f"{spec.name!r}: a machine with kinematic loops tracks its "
+                         "end-effector (task 'end_effector') along a line (trajectory kind "
+                         "'line')")
     output = KinematicTrajectory.from_spec(spec, system)
     if not spec.loops:
         return output, None

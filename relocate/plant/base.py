@@ -161,7 +161,10 @@ class Plant(ABC):
         from ..kinematics import start_configuration
         from ..verify.fidelity import project_frequencies
 
-        q_r = start_configuration(self.system, self.path.start)[: len(self.spec.bodies)]
+        traj = self.trajectory
+        q_r = start_configuration(self.system, self.path.start, getattr(traj, "guess", None),
+                                  task=getattr(traj, "task", "end_effector"))
+        q_r = q_r[: len(self.spec.bodies)]
         reduced = project_frequencies(self.spec, q_r, n)
         full = project_frequencies(self.spec.with_options(reduction="full"), q_r, n)
         errors = [abs(a / b - 1.0) for key in ("locked_hz", "free_hz")
@@ -196,7 +199,9 @@ class Plant(ABC):
         if simulation is not None and simulation.ok:
             return simulation.e_ip, simulation.e_op, simulation.e_abs, \
                 "verification simulation"
-        e_ip, e_op, e_abs = path_errors(inverse.r_d, inverse.r_ee, self.path.direction)
+        direction = getattr(self.trajectory, "direction", None)
+        e_ip, e_op, e_abs = path_errors(inverse.r_d, inverse.r_ee,
+                                        self.path.direction if direction is None else direction)
         return e_ip, e_op, e_abs, "inverse model"
 
     def invert_with_artifacts(self, output, method: str = "classical",

@@ -27,6 +27,7 @@ from scipy.interpolate import CubicSpline
 
 from ..inversion.classical import TrajectoryResultStatus
 from ..inversion.normal_form import _input_matrix
+from ..outputs import pose_of
 from .common import path_errors
 
 __all__ = [
@@ -96,7 +97,9 @@ class SimulationResult(TrajectoryResultStatus):
     ``e_abs`` (T,) errors r_d - r_sim along the path, orthogonal to it and absolute (m);
     ``y`` (T, m) the simulated output q_r + Gamma q_e, ``y_d`` the desired one;
     ``feedback_share`` (m,) max|u_fb| / max|u_ff| per input; ``status`` ``ok`` or
-    ``failed`` (``message`` says why); ``info`` integrator data and gains.
+    ``failed`` (``message`` says why); ``info`` integrator data and gains. For the pose
+    task ``e_phi`` (T,) the orientation error phi_d - phi (rad), and e_abs includes it
+    weighed by the length l: sqrt(e_ip^2 + e_op^2 + (l e_phi)^2).
     """
 
     t: np.ndarray
@@ -117,10 +120,11 @@ class SimulationResult(TrajectoryResultStatus):
     status: str = "ok"
     message: str = ""
     info: dict = field(default_factory=dict)
+    e_phi: np.ndarray | None = None
 
     def summary(self) -> dict:
         """JSON-able maxima (m, N m) and integrator data."""
-        return {
+        out = {
             "status": self.status,
             "message": self.message,
             "feedback": self.feedback,
@@ -131,9 +135,14 @@ class SimulationResult(TrajectoryResultStatus):
             "feedback_share": self.feedback_share.tolist(),
             **{k: v for k, v in self.info.items() if k != "gains"},
         }
+        if self.e_phi is not None:
+            out["max_e_phi_rad"] = float(np.max(np.abs(self.e_phi)))
+        return out
 
 
 def _path_direction(trajectory):
+    if getattr(trajectory, "direction", None) is not None:
+        return np.asarray(trajectory.direction, float)
     path = getattr(trajectory, "path", None)
     if path is not None and hasattr(path, "direction"):
         return np.asarray(path.direction, float)
@@ -145,7 +154,8 @@ def _path_direction(trajectory):
 def simulate(system, inversion, trajectory, *, feedback: bool = True,
              gains: PIDGains | None = None, bandwidth_hz: float = PID_BANDWIDTH_HZ,
              rtol: float = SIM_RTOL, atol=None, method: str = "Radau",
-             t_eval=None, max_step: float | None = None) -> SimulationResult:
+             t_eval=None, max_step: float | None = None,
+             pose_length: float | None = None) -> SimulationResult:
     """Simulate the full model with the feedforward of ``inversion`` (and the joint PID).
 
     Parameters
@@ -163,6 +173,8 @@ def simulate(system, inversion, trajectory, *, feedback: bool = True,
         modes; its finite-difference Jacobian is one vectorised call) or ``BDF``
     t_eval : output times (default: the inversion grid)
     max_step : largest integrator step (s); default unbounded
+    pose_length : for the pose task, the length l (m) weighing the orientation error in
+        e_abs (``trajectory.pose`` gives phi_d); None: the end-effector point only
 
     Returns
     -------
@@ -239,8 +251,12 @@ def simulate(system, inversion, trajectory, *, feedback: bool = True,
     G = inversion.Gamma
     y = q[:, :n_r] + q[:, n_r:] @ G.T
     share = np.max(np.abs(fb), axis=0) / np.maximum(np.max(np.abs(u_ff), axis=0), 1e-300)
+    e_phi = None
+    if pose_length is not None:
+        e_phi = trajectory.pose(t_eval)[:, 2] - pose_of(system, q)[:, 2]
+        e_abs = np.sqrt(e_abs**2 + (pose_length * e_phi) ** 2)
     return SimulationResult(t_eval, q, qd, u, u_ff, fb, r_sim, r_d, e_ip, e_op, e_abs, y,
-                            y_d, use_fb, share, info=info)
+                            y_d, use_fb, share, info=info, e_phi=e_phi)
 
 
 def _relative_atol(inversion, rtol, n_r, f) -> np.ndarray:

@@ -15,7 +15,7 @@ from pydantic import ValidationError
 from .schema import ManipulatorSpec
 
 __all__ = ["load_spec", "SpecError", "format_validation_error", "input_path",
-           "split_cross_ref"]
+           "split_cross_ref", "read_samples_csv"]
 
 
 class SpecError(ValueError):
@@ -108,7 +108,49 @@ def load_spec(source: str | Path | dict) -> ManipulatorSpec:
             raise SpecError(name, [("(file)", f"not valid {kind}: {exc}")]) from exc
         if not isinstance(data, dict):
             raise SpecError(name, [("(root)", "the spec must be a mapping")])
+        data = _inline_samples(data, path, name)
     try:
         return ManipulatorSpec.model_validate(data)
     except ValidationError as exc:
         raise SpecError(name, format_validation_error(exc)) from exc
+
+
+def read_samples_csv(path) -> tuple[list[float], list[list[float]]]:
+    """The samples of a CSV file: a header row, then rows of the time t (s) and the task
+    coordinates (the first column is t, the others the coordinates in order). Returns
+    ``(t, points)``; ValueError with a one-line reason for a file that is not such a
+    table."""
+    import csv
+
+    path = Path(path)
+    try:
+        with path.open(newline="") as fh:
+            rows = [r for r in csv.reader(fh) if r]
+    except OSError as exc:
+        raise ValueError(f"cannot read the samples {path}: {exc.strerror}") from None
+    if len(rows) < 3 or len(rows[0]) < 2:
+        raise ValueError(f"{path}: need a header row (t, coordinates...) and at least two "
+                         "rows of samples")
+    try:
+        data = [[float(x) for x in r] for r in rows[1:]]
+    except ValueError as exc:
+        raise ValueError(f"{path}: not a table of numbers below the header ({exc})") from None
+    if any(len(r) != len(rows[0]) for r in data):
+        raise ValueError(f"{path}: every row needs {len(rows[0])} values (t and the "
+                         "coordinates)")
+    return [r[0] for r in data], [r[1:] for r in data]
+
+
+def _inline_samples(data: dict, path: Path, name: str) -> dict:
+    """A spec file's ``trajectory: {kind: samples, csv: FILE}`` with the CSV's samples
+    read into ``t`` and ``points`` (FILE relative to the spec's folder): files are read
+    here, in the loader of files, never by the schema (the API's specs are data)."""
+    tr = data.get("trajectory")
+    if not (isinstance(tr, dict) and tr.get("kind") == "samples" and "csv" in tr):
+        return data
+    try:
+        t, points = read_samples_csv(path.parent / str(tr["csv"]))
+    except ValueError as exc:
+        raise SpecError(name, [("trajectory.csv", str(exc))]) from None
+    rest = {k: v for k, v in tr.items() if k != "csv"}
+    return {**data, "trajectory": {**rest, "t": t, "points": points}}

@@ -25,8 +25,6 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Discriminator,
     Field,
     Tag,
@@ -44,6 +42,17 @@ from ..model import (
 )
 from ..model.constraints import ConstrainedSystem, LoopClosure
 from ..model.quadratic import QuadraticSystem
+from .motion import (
+    TASKS,
+    ArcSpec,
+    JointTrajectorySpec,
+    SamplesSpec,
+    Trajectory,
+    TrajectorySpec,
+    WaypointsSpec,
+    _Strict,
+    check_task,
+)
 
 __all__ = [
     "Material",
@@ -53,17 +62,16 @@ __all__ = [
     "BodySpec",
     "PointSpec",
     "TrajectorySpec",
+    "JointTrajectorySpec",
+    "ArcSpec",
+    "WaypointsSpec",
+    "SamplesSpec",
+    "TASKS",
     "LoopSpec",
     "ManipulatorSpec",
 ]
 
 _GAP_TOL = 1e-9  # m: parts closer than this count as touching
-
-
-class _Strict(BaseModel):
-    # allow_inf_nan=False: every float of a spec is finite (NaN and +/-Inf, which Python's
-    # and pydantic's JSON readers accept, are refused with the field's path)
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Material(_Strict):
@@ -181,24 +189,6 @@ class PointSpec(_Strict):
     y: float = 0.0
 
 
-class TrajectorySpec(_Strict):
-    """Straight-line test trajectory of the end-effector from ``start`` to ``end`` (m),
-    with the ninth-order rest-to-rest polynomial from ``t0`` to ``tf`` (s) on the
-    analysis horizon ``[0, horizon]`` (s)."""
-
-    start: tuple[float, float]
-    end: tuple[float, float]
-    t0: float = Field(0.2, ge=0)
-    tf: float = Field(1.2, gt=0)
-    horizon: float = Field(1.6, gt=0, le=60)
-
-    @model_validator(mode="after")
-    def _times(self):
-        if not self.t0 < self.tf <= self.horizon:
-            raise ValueError(f"need t0 < tf <= horizon, got {self.t0}, {self.tf}, {self.horizon}")
-        return self
-
-
 class LoopSpec(_Strict):
     """A cut revolute joint closing a kinematic loop (Eq. (24)): the point at ``x_a`` (m)
     on the axis of body ``body_a`` and the point at ``x_b`` on body ``body_b`` must
@@ -236,9 +226,18 @@ class ManipulatorSpec(_Strict):
                                  description="override the element count of every elastic part")
     bodies: list[BodySpec] = Field(min_length=1, max_length=16)
     end_effector: PointSpec
-    trajectory: TrajectorySpec | None = None
+    task: Literal["end_effector", "pose", "joints"] = Field(
+        "end_effector", description="what the trajectory prescribes: 'end_effector' the "
+        "point (x, y), 'pose' the point and the end-effector body's axis angle phi, "
+        "'joints' the actuated joint coordinates; as many task coordinates as actuators")
+    trajectory: Trajectory | None = None
     gravity: tuple[float, float] = (0.0, 0.0)
     loops: list[LoopSpec] = Field(default_factory=list, max_length=8)
+
+    @model_validator(mode="after")
+    def _task(self):
+        check_task(self)
+        return self
 
     @model_validator(mode="after")
     def _loops(self):
