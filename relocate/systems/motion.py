@@ -152,11 +152,12 @@ Trajectory = Annotated[
 
 
 def check_task(spec) -> None:
-    """The task rule of a ManipulatorSpec (checked when it has a trajectory or names its
-    task): as many task coordinates as actuators, task plus loop equations as many as
-    joint coordinates, and the trajectory's points of the task's (or for the ``joint``
-    kind the actuated joints') dimension. Raises ValueError naming the field."""
-    if spec.trajectory is None and "task" not in spec.model_fields_set:
+    """The task rule of a ManipulatorSpec with a trajectory (without one the task
+    prescribes nothing: describe, fidelity and the models take any tree): as many task
+    coordinates as actuators, task plus loop equations as many as joint coordinates,
+    and the trajectory's points of the task's (or for the ``joint`` kind the actuated
+    joints') dimension. Raises ValueError naming the field."""
+    if spec.trajectory is None:
         return
     n_r, n_c = len(spec.bodies), 2 * len(spec.loops)
     n_act = sum(1 for b in spec.bodies if b.joint.actuated)
@@ -168,8 +169,6 @@ def check_task(spec) -> None:
             "coordinates: a spec needs as many task coordinates as actuators and as "
             "many joint coordinates as equations (task plus loop closures)")
     tr = spec.trajectory
-    if tr is None:
-        return
     dim = n_act if tr.kind == "joint" else n_task
     where = "the actuated joints" if dim == n_act and (
         tr.kind == "joint" or spec.task == "joints") else f"the task {spec.task!r}"

@@ -25,10 +25,12 @@ import math
 
 import numpy as np
 
+from .availability import EngineUnavailable, import_exudyn
 from .kinematics import close_loops, frame_rates, rigid_frames, rot, start_configuration
 from .linear import frequencies, lock_joints
 from .run import DEFAULT_STEP, SPECTRAL_RADIUS, EngineRun, PIDGains, simulate
 from .segments import rigid_group, segments
+from .statics import add_gravity, static_coordinates
 
 __all__ = [
     "EngineUnavailable",
@@ -47,28 +49,6 @@ DEFAULT_ELEMENTS = 8
 _TOL = 1e-9  # m: stations closer than this coincide
 
 
-class EngineUnavailable(ImportError):
-    """Exudyn is not installed (``pip install "relocate[verify]"``)."""
-
-
-def import_exudyn():
-    """Import Exudyn, or raise EngineUnavailable with the install command.
-
-    Returns
-    -------
-    module
-        the ``exudyn`` module.
-    """
-    try:
-        import exudyn  # noqa: F401
-        import exudyn.itemInterface  # noqa: F401
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise EngineUnavailable(
-            "the engine 'exudyn' is not installed: pip install 'relocate[verify]' "
-            "(or pip install 'exudyn>=1.9,<2')") from exc
-    return exudyn
-
-
 class EngineModel:
     """The Exudyn model of a ManipulatorSpec at a given start configuration.
 
@@ -85,10 +65,14 @@ class EngineModel:
     lock : lock every joint (for the locked-joint frequencies)
     stiffness_factor : multiplies E of every elastic part (rigid-limit studies)
     damping : use the spec's material damping (False: undamped)
+    static_start : with in-plane gravity, start from the static equilibrium with the
+        joints held at q_r0 (relocate.verify.statics; ``start_coordinates``,
+        ``static_start_info``), else undeformed
     """
 
     def __init__(self, spec, q_r0, qd_r0=None, *, elements: int = DEFAULT_ELEMENTS,
-                 lock: bool = False, stiffness_factor: float = 1.0, damping: bool = True):
+                 lock: bool = False, stiffness_factor: float = 1.0, damping: bool = True,
+                 static_start: bool = True):
         self.exu = import_exudyn()
         self.spec = spec
         self.elements = int(elements)
@@ -107,6 +91,11 @@ class EngineModel:
         self.stiffness_factor = float(stiffness_factor)
         self.damping = bool(damping)
         self._build()
+        self.start_coordinates, self.static_start_info = None, None
+        if static_start and not lock and np.any(spec.gravity):
+            self.start_coordinates, self.static_start_info = static_coordinates(
+                EngineModel, spec, self.q_r0, elements=elements,
+                stiffness_factor=stiffness_factor, damping=damping)
 
     # ------------------------------------------------------------------ building
     def _build(self):
@@ -138,7 +127,10 @@ class EngineModel:
         x_ee = self.spec.bodies[bi].length if ee.x is None else ee.x
         if abs(ee.y) > 0:
             raise ValueError("the engine takes end-effector points on the body axis (y = 0)")
-        self.ee_marker = self._point_marker(self._segment_at(bi, x_ee, prefer="rigid"), x_ee)
+        self.ee_segment, self.x_ee = self._segment_at(bi, x_ee, prefer="rigid"), x_ee
+        self.ee_marker = self._point_marker(self.ee_segment, x_ee)
+        if np.any(self.spec.gravity):
+            add_gravity(self)
         if self.lock:
             lock_joints(self)
         self.mbs.Assemble()
@@ -380,6 +372,11 @@ class EngineModel:
         """The current end-effector position (2,) (m)."""
         ov = self.exu.OutputVariableType
         return np.asarray(self.mbs.GetMarkerOutput(self.ee_marker, ov.Position))[:2]
+
+    def end_effector_angle(self) -> float:
+        """The current angle (rad) of the end-effector body's axis at the end-effector
+        (phi of the pose task): of its rigid part, or the cable's slope at its node."""
+        return self._angle(self.ee_segment, self.x_ee)[0]
 
     def loop_residual(self):
         """The largest distance (m) between the two points of a cut loop joint now."""

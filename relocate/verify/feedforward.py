@@ -61,7 +61,8 @@ class Feedforward:
     else differentiated by a cubic spline); ``r_d`` (T, 2) the desired end-effector;
     ``r_model`` (T, 2) the inverse model's end-effector (or None); ``predicted`` the
     project's simulated errors ``{"e_ip", "e_op", "e_abs"}`` when the CSV carries them
-    (else None); ``path`` the file.
+    (else None); ``path`` the file; ``phi_d`` (T,) the desired orientation of a pose
+    task's CSV and ``phi_model`` the inverse model's (else None).
     """
 
     t: np.ndarray
@@ -73,6 +74,8 @@ class Feedforward:
     r_model: np.ndarray | None
     predicted: dict | None
     path: str = ""
+    phi_d: np.ndarray | None = None
+    phi_model: np.ndarray | None = None
 
     def splines(self):
         """(u_ff(t), references(t) -> (q, qd)) as cubic splines (not-a-knot) through the
@@ -144,4 +147,5 @@ def read_feedforward(path, spec) -> Feedforward:
     pred = ({k: col[k] for k in ("e_ip", "e_op", "e_abs")}
             if all(k in col for k in ("e_ip", "e_op", "e_abs")) else None)
     return Feedforward(t, np.stack([col[h] for h in inputs], 1), inputs, q, qd,
-                       np.stack([col["x_d"], col["y_d"]], 1), r_model, pred, str(path))
+                       np.stack([col["x_d"], col["y_d"]], 1), r_model, pred, str(path),
+                       col.get("phi_d"), col.get("phi"))

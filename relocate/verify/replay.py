@@ -38,6 +38,7 @@ __all__ = [
     "replay",
     "error_summary",
     "predicted_errors",
+    "pose_errors",
     "START_TOL",
 ]
 
@@ -159,6 +160,17 @@ def error_summary(e_ip, e_op, e_abs) -> dict:
             "max_e_op_m": float(np.max(np.abs(e_op)))}
 
 
+def pose_errors(spec, e_abs, phi_d, phi):
+    """The pose task's e_abs = sqrt(e^2 + (l e_phi)^2) with e_phi = phi_d - phi (rad) and
+    l the end-effector's distance from its body's joint (relocate.plant.tree_objective),
+    and e_phi."""
+    ee = spec.end_effector
+    body = next(b for b in spec.bodies if b.name == ee.body)
+    length = float(np.hypot(body.length if ee.x is None else ee.x, ee.y))
+    e_phi = np.asarray(phi_d) - np.asarray(phi)
+    return np.sqrt(np.asarray(e_abs) ** 2 + (length * e_phi) ** 2), e_phi
+
+
 def replay(spec, ff: Feedforward, *, gains: PIDGains | None = None,
            elements: int = DEFAULT_ELEMENTS, step: float = DEFAULT_STEP,
            horizon: float | None = None, **engine_options) -> dict:
@@ -186,7 +198,11 @@ def replay(spec, ff: Feedforward, *, gains: PIDGains | None = None,
     t_wall = time.perf_counter()
     u_ff, refs = ff.splines()
     model = EngineModel(spec, ff.q[0], ff.qd[0], elements=elements, **engine_options)
-    gap = float(np.linalg.norm(model.end_effector() - ff.r_d[0]))
+    start = model.end_effector() if model.static_start_info is None else np.asarray(
+        model.static_start_info["end_effector"])
+    # under gravity the start is deflected: compare with the inverse model's own start
+    ref = ff.r_d[0] if model.static_start_info is None or ff.r_model is None else ff.r_model[0]
+    gap = float(np.linalg.norm(start - ref))
     if gap > START_TOL:
         raise ValueError(f"{ff.path}: at the CSV's start joint coordinates the end-effector of "
                          f"{spec.name!r} is {1e3 * gap:.3g} mm from the desired path's start; "
@@ -210,7 +226,14 @@ def replay(spec, ff: Feedforward, *, gains: PIDGains | None = None,
     t = ff.t[ff.t <= run.t[-1] + 1e-12]
     r = np.stack([np.interp(t, run.t, run.r_ee[:, k]) for k in range(2)], axis=1)
     e_ip, e_op, e_abs = path_errors(ff.r_d[: t.size], r, ff.direction)
+    e_phi = None
+    if ff.phi_d is not None:
+        e_abs, e_phi = pose_errors(spec, e_abs, ff.phi_d[: t.size], np.interp(t, run.t, run.phi))
     out.update(error_summary(e_ip, e_op, e_abs))
+    if e_phi is not None:
+        out["max_e_phi_rad"] = float(np.abs(e_phi).max())
+    if model.static_start_info is not None:
+        out["static_start"] = model.static_start_info
     out["max_loop_residual_m"] = float(np.max(run.loop_residual))
     q_eng = np.stack([np.interp(t, run.t, run.q_r[:, k]) for k in range(run.q_r.shape[1])], 1)
     dq = q_eng - ff.q[: t.size]
@@ -222,7 +245,7 @@ def replay(spec, ff: Feedforward, *, gains: PIDGains | None = None,
     return out
 
 
-def predicted_errors(ff: Feedforward, other: Feedforward | None = None):
+def predicted_errors(ff: Feedforward, other: Feedforward | None = None, spec=None):
     """The project's predicted error of a feedforward, and what it is.
 
     Parameters
@@ -230,6 +253,7 @@ def predicted_errors(ff: Feedforward, other: Feedforward | None = None):
     ff : the replayed feedforward
     other : optionally a second CSV of the same case with the project's simulation
         columns (``relocate invert --simulate --csv``)
+    spec : the ManipulatorSpec, for the pose task's inverse-model error (pose_errors)
 
     Returns
     -------
@@ -241,5 +265,8 @@ def predicted_errors(ff: Feedforward, other: Feedforward | None = None):
             p = src.predicted
             return "project simulation", (p["e_ip"], p["e_op"], p["e_abs"])
     if ff.r_model is not None:
-        return "project inverse model", path_errors(ff.r_d, ff.r_model, ff.direction)
+        e_ip, e_op, e_abs = path_errors(ff.r_d, ff.r_model, ff.direction)
+        if spec is not None and ff.phi_d is not None and ff.phi_model is not None:
+            e_abs = pose_errors(spec, e_abs, ff.phi_d, ff.phi_model)[0]
+        return "project inverse model", (e_ip, e_op, e_abs)
     return None, None

@@ -40,7 +40,7 @@ def verify_feedforward(spec, ff, *, elements: int = DEFAULT_ELEMENTS,
     if feedback:
         gains = default_gains(spec, ff.q[0], bandwidth_hz, kp, kd, ki)
         runs["pid"] = replay(spec, ff, gains=gains, elements=elements, step=step)
-    label, pred = predicted_errors(ff, predicted_from)
+    label, pred = predicted_errors(ff, predicted_from, spec)
     summary = {"engine": "exudyn", "engine_version": exu.__version__, "elements": elements,
                "step": step, "system": spec.name, "feedforward": ff.path,
                "predicted": None if pred is None else {"source": label,

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["PIDGains", "EngineRun", "simulate", "DEFAULT_STEP", "SPECTRAL_RADIUS",
+__all__ = ["PIDGains", "EngineRun", "simulate", "set_start", "DEFAULT_STEP", "SPECTRAL_RADIUS",
            "NEWTON_ATOL"]
 
 #: time step of the generalized-alpha integration (s)
@@ -61,7 +61,8 @@ class EngineRun:
     ``u`` (T, m) the total inputs at the start of each step (feedforward + feedback);
     ``loop_residual`` (T,) the largest distance of the two points of a cut loop joint
     (m, 0 without loops); ``status`` ``ok`` or ``failed`` (``message``); ``info`` solver
-    data.
+    data; ``phi`` (T,) the end-effector body's axis angle (rad) for a spec with the pose
+    task (zeros otherwise).
     """
 
     t: np.ndarray
@@ -73,6 +74,7 @@ class EngineRun:
     status: str = "ok"
     message: str = ""
     info: dict = field(default_factory=dict)
+    phi: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -88,6 +90,7 @@ class _Controller:
         self.model, self.u_ff, self.references, self.step = model, u_ff, references, step
         self.every = every
         self.use_fb = gains is not None
+        self.pose = getattr(model.spec, "task", "end_effector") == "pose"
         if self.use_fb and references is None:
             raise ValueError("a PID needs the joint references")
         z = np.zeros((m, m))
@@ -103,7 +106,7 @@ class _Controller:
         self.t_last, self.k, self.t = None, 0, 0.0
         self.pd = []                   # (kind, input index, connector)
         self.offset = {}
-        self.rec = {k: [] for k in ("t", "r", "q", "qd", "u", "c")}
+        self.rec = {k: [] for k in ("t", "r", "q", "qd", "u", "c", "phi")}
 
     def add_inputs(self):
         """One load (pair) per actuated joint, and its P-D connector with a PID."""
@@ -184,7 +187,8 @@ class _Controller:
         """Store the state at time t."""
         q, qd = self.model.joint_state()
         for key, v in (("t", t), ("r", self.model.end_effector()), ("q", q), ("qd", qd),
-                       ("u", self.u_now.copy()), ("c", self.model.loop_residual())):
+                       ("u", self.u_now.copy()), ("c", self.model.loop_residual()),
+                       ("phi", self.model.end_effector_angle() if self.pose else 0.0)):
             self.rec[key].append(v)
 
     def prestep(self, mbs_, t_end):
@@ -228,6 +232,16 @@ def _settings(exu, nsteps, step, spectral_radius, newton_tol, newton_atol):
     return sim
 
 
+def set_start(model) -> None:
+    """Make the static equilibrium under gravity (``model.start_coordinates``,
+    relocate.verify.statics) the assembled model's initial and current state, at rest."""
+    exu, data = model.exu, model.mbs.systemData
+    for conf in (exu.ConfigurationType.Initial, exu.ConfigurationType.Current):
+        data.SetODE2Coordinates(model.start_coordinates.tolist(), configuration=conf)
+        data.SetODE2Coordinates_t(np.zeros_like(model.start_coordinates).tolist(),
+                                  configuration=conf)
+
+
 def simulate(model, horizon: float, u_ff, *, step: float = DEFAULT_STEP, references=None,
              gains: PIDGains | None = None, loads=None, output_dt: float | None = None,
              spectral_radius: float = SPECTRAL_RADIUS, newton_tol: float = 1e-8,
@@ -267,6 +281,8 @@ def simulate(model, horizon: float, u_ff, *, step: float = DEFAULT_STEP, referen
     for extra in loads or []:
         extra(model)
     mbs.Assemble()
+    if getattr(model, "start_coordinates", None) is not None:
+        set_start(model)
     ctl.calibrate()
     mbs.SetPreStepUserFunction(ctl.prestep)
     nsteps = int(round(horizon / step))
@@ -292,4 +308,7 @@ def simulate(model, horizon: float, u_ff, *, step: float = DEFAULT_STEP, referen
     if gains is not None:
         info["gains"] = gains.to_dict()
     r = {k: np.asarray(v) for k, v in ctl.rec.items()}
-    return EngineRun(r["t"], r["r"], r["q"], r["qd"], r["u"], r["c"], status, message, info)
+    if getattr(model, "static_start_info", None) is not None:
+        info["static_start"] = model.static_start_info
+    return EngineRun(r["t"], r["r"], r["q"], r["qd"], r["u"], r["c"], status, message, info,
+                     r["phi"])
