@@ -22,11 +22,16 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
+from .inversion.equilibrium import has_gravity, rest_state
 from .inversion.normal_form import decoupling_matrix
+from .kinematics import KinematicTrajectory
 from .kinematics import start_configuration as kinematic_start
-from .model import ElasticPart, FlexibleMultibodySystem, RigidPart
-from .outputs import geometric_gamma
+from .kinematics.paths import make_path
+from .kinematics.trajectories import path_task
+from .model import ElasticPart, FlexibleMultibodySystem, MarkedPoint, RigidPart
+from .outputs import geometric_gamma, task_gamma
 from .systems import ManipulatorSpec, resolve
+from .zero_dynamics import minimum_phase_scale
 
 __all__ = [
     "start_configuration",
@@ -36,6 +41,8 @@ __all__ = [
     "decoupling_ratio",
     "spec_of",
     "build_tree",
+    "drawing",
+    "plot_drawing",
 ]
 
 
@@ -80,16 +87,15 @@ def start_configuration(system: FlexibleMultibodySystem, spec: ManipulatorSpec):
 
     Notes
     -----
-    Without a trajectory, or for a system whose joints the end-effector does not fix
-    (not two joint coordinates), ``q_r = 0``.
+    Without a trajectory ``q_r = 0``. The start is that of the spec's task (the point, the
+    pose, or the joints), and of the joints for a trajectory of kind ``joint``.
     """
     q0 = np.zeros(system.f)
-    if spec.trajectory is None or system.n_r != 2:
-        why = "no trajectory" if spec.trajectory is None else f"{system.n_r} joint coordinates"
+    if spec.trajectory is None:
         return q0, {"q_r": q0[: system.n_r].tolist(),
-                    "source": f"zero joint coordinates ({why})"}
-    start = tuple(spec.trajectory.start)
-    q0 = kinematic_start(system, start)
+                    "source": "zero joint coordinates (no trajectory)"}
+    start = tuple(make_path(spec.trajectory).start)
+    q0 = kinematic_start(system, start, spec.trajectory.guess, task=path_task(spec))
     r_model = system.point(q0).r
     return q0, {
         "q_r": q0[: system.n_r].tolist(),
@@ -231,6 +237,15 @@ def describe(spec) -> dict:
     - ``decoupling_ratio_geometric``: det(H M^-1 B) of the geometric output over that of
       the collocated one (Gamma = 0) at the start configuration (see decoupling_ratio);
       None without a geometric Gamma
+    - with a trajectory: ``task``; ``trajectory`` (kind, times, the joint coordinates
+      at the start and the end, the rigid inverse kinematics checked along the whole
+      path first: a point out of reach or a singular pose raises WorkspaceError with its
+      time and point); ``minimum_phase_scale``: where along s x the geometric Gamma the
+      zero dynamics at the start and end turn non-minimum phase
+      (relocate.zero_dynamics.minimum_phase_scale: ``scale``, ``bracket``, ``margins``)
+    - with gravity: ``gravity``: the rest state of the collocated output (Gamma = 0) at
+      the start, its end-effector's static deflection ``static_deflection_m`` (m) and the
+      ``holding_input`` (N m or N) of Eq. (8)
     """
     spec = spec_of(spec)
     system = build_tree(spec)
@@ -250,15 +265,47 @@ def describe(spec) -> dict:
         "frequencies_locked_hz": locked_frequencies(system, q0).tolist(),
         "frequencies_free_hz": free_frequencies(system, q0).tolist(),
     }
+    traj = None
+    if spec.trajectory is not None:
+        traj = KinematicTrajectory.from_spec(spec, system)
+        out["task"] = spec.task
+        out["trajectory"] = _trajectory_entry(spec, traj)
     try:
-        G = geometric_gamma(system)
+        G = (geometric_gamma(system) if traj is None else task_gamma(system, spec.task, q0))
     except ValueError as exc:
         out["gamma_geometric"] = out["decoupling_ratio_geometric"] = None
         out["gamma_geometric_note"] = str(exc)
+        G = None
     else:
         out["gamma_geometric"] = G.tolist()
         out["decoupling_ratio_geometric"] = decoupling_ratio(system, G, q0)
+    if traj is not None and G is not None:
+        rest = np.stack([traj.rest("start"), traj.rest("end")])
+        out["minimum_phase_scale"] = {k: v for k, v in minimum_phase_scale(
+            system, G, rest).items() if k != "grid"}
+    if traj is not None and has_gravity(system):
+        q, u = rest_state(system, np.zeros((system.n_r, system.n_e)), traj.rest("start"))
+        q_rigid = np.concatenate([q[: system.n_r], np.zeros(system.n_e)])
+        out["gravity"] = {
+            "vector": [float(g) for g in system.gravity],
+            "static_deflection_m": float(np.linalg.norm(
+                system.point_position(q) - system.point_position(q_rigid))),
+            "holding_input": u.tolist(),
+            "note": "the rest state of the collocated output (Gamma = 0) at the start"}
     return out
+
+
+def _trajectory_entry(spec, traj) -> dict:
+    """The trajectory's kind, times and the joint coordinates at its start and end."""
+    tr = spec.trajectory
+    q = traj.joints(np.array([0.0, traj.horizon]))[0]
+    entry = {"kind": tr.kind, "t0": float(traj.t0), "tf": float(traj.tf),
+             "horizon": float(traj.horizon), "q_r_start": q[0].tolist(),
+             "q_r_end": q[1].tolist(),
+             "checked": "rigid inverse kinematics along the whole path (1 ms nodes)"}
+    if tr.kind == "waypoints":
+        entry["blend"] = tr.blend
+    return entry
 
 
 def decoupling_ratio(system, Gamma, q) -> float:
@@ -273,3 +320,67 @@ def decoupling_ratio(system, Gamma, q) -> float:
     d = np.linalg.det(decoupling_matrix(system, Gamma, q)[0])
     d0 = np.linalg.det(decoupling_matrix(system, np.zeros_like(Gamma), q)[0])
     return float(d / d0)
+
+
+def _bodies_at(tree, q, samples: int = 2) -> list[dict]:
+    """Every body's axis from x = 0 to its far end at the configuration q (f,): ``name``,
+    ``x``, ``y`` (m) at ``samples`` stations (2: the rigid axis; more: a deformed one)."""
+    out = []
+    for b, body in enumerate(tree.bodies):
+        pts = np.array([tree.point_position(q, MarkedPoint(b, float(x)))
+                        for x in np.linspace(0.0, body.length, samples)])
+        out.append({"name": body.name, "x": pts[:, 0].tolist(), "y": pts[:, 1].tolist()})
+    return out
+
+
+def drawing(system, trajectory, points: int = 200, rest=None) -> dict:
+    """What a picture of a motion shows, as data: the desired end-effector path
+    (``path``: ``x``, ``y`` at ``points`` times from t0 to tf), the rigid machine at the
+    start and the end of the motion (``start``, ``end``: each body's axis from its joint
+    to its far end) and, given ``rest`` (a configuration q (f,)), the machine there with
+    its deformation (``rest``: e.g. the static equilibrium under gravity). Used by
+    ``relocate describe --plot`` (plot_drawing) and by the dashboard."""
+    tree = getattr(system, "tree", system)
+    t = np.linspace(trajectory.t0, trajectory.tf, points)
+    r = trajectory.end_effector(t)
+    q = trajectory.configuration(np.array([0.0, trajectory.horizon]))
+    out = {"path": {"x": r[:, 0].tolist(), "y": r[:, 1].tolist()},
+           "start": _bodies_at(tree, q[0]), "end": _bodies_at(tree, q[1])}
+    if rest is not None:
+        out["rest"] = _bodies_at(tree, np.asarray(rest, float), 21)
+    return out
+
+
+def plot_drawing(d: dict, path, title: str = ""):
+    """The desired path and the machine at its start and end (drawing) in one figure,
+    equal scales (matplotlib's object API, no pyplot state); returns the Path."""
+    from pathlib import Path
+
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 5.6), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(d["path"]["x"], d["path"]["y"], "-", lw=2.0, color="C0",
+            label="desired end-effector path")
+    styles = (("start", "-", "C1", "machine at the start"),
+              ("end", "--", "C2", "machine at the end"),
+              ("rest", ":", "C3", "at rest under gravity, deflected (start)"))
+    for key, ls, color, label in styles:
+        for i, body in enumerate(d.get(key) or []):
+            ax.plot(body["x"], body["y"], ls, lw=2.5 if key != "rest" else 1.5,
+                    color=color, marker="o" if key != "rest" else None, ms=4,
+                    markevery=[0], label=label if i == 0 else None)
+    ax.plot(d["path"]["x"][:1], d["path"]["y"][:1], "s", color="C0", ms=6)
+    ax.plot(d["path"]["x"][-1:], d["path"]["y"][-1:], "D", color="C0", ms=6)
+    ax.plot([0.0], [0.0], "k+", ms=10)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8, loc="best")
+    if title:
+        ax.set_title(title, fontsize=9)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    return path

@@ -27,6 +27,7 @@ __all__ = [
     "servo_batch_margins",
     "servo_zero_dynamics",
     "verdict_of",
+    "minimum_phase_scale",
     "MARGINAL_TOL",
 ]
 
@@ -131,3 +132,37 @@ def servo_zero_dynamics(inv, weights=None, outputs=None) -> ZeroDynamics:
         outputs = [inv.trajectory.rest("start"), inv.trajectory.rest("end")]
     outputs = np.atleast_2d(np.asarray(outputs, float))
     return _summary(servo_batch_margins(inv, np.atleast_2d(w), outputs)[1][0], outputs)
+
+
+def minimum_phase_scale(system, Gamma, outputs, *, grid: int = 41,
+                        tol: float = 1e-6) -> dict:
+    """Where along the family y = q_r + s Gamma q_e, s in [0, 1], the zero dynamics
+    (Eq. (19), at the rest outputs ``outputs``) turn non-minimum phase: the largest real
+    part of their eigenvalues on a grid of ``grid`` scales in one batch, then bisection of
+    its sign change to ``tol``. For the geometric Gamma of a flexible link this is the
+    classic boundary of output redefinition (s = 0 the collocated output, s = 1 the
+    linearized tip).
+
+    Returns
+    -------
+    dict ``scale``: the smallest s with largest Re >= 0 (None if every s <= 1 is minimum
+    phase), ``bracket`` [s_below, s_above] of width <= tol, ``margins`` the largest real
+    parts (1/s) at the bracket's ends, ``grid`` the scales and their margins.
+    """
+    G = check_gamma(system, Gamma)
+    s = np.linspace(0.0, 1.0, grid)
+    margin = batch_margins(system, s[:, None, None] * G[None], outputs)[0]
+    out = {"grid": {"scale": s.tolist(), "margin": margin.tolist()}}
+    bad = np.flatnonzero(margin >= 0)
+    if bad.size == 0:
+        return {**out, "scale": None, "bracket": None, "margins": None}
+    k = int(bad[0])
+    if k == 0:
+        return {**out, "scale": 0.0, "bracket": [0.0, 0.0],
+                "margins": [float(margin[0])] * 2}
+    lo, hi, m_lo, m_hi = float(s[k - 1]), float(s[k]), float(margin[k - 1]), float(margin[k])
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        m = float(batch_margins(system, mid * G, outputs)[0][0])
+        lo, m_lo, hi, m_hi = (mid, m, hi, m_hi) if m < 0 else (lo, m_lo, mid, m)
+    return {**out, "scale": hi, "bracket": [lo, hi], "margins": [m_lo, m_hi]}

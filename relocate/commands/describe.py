@@ -4,6 +4,7 @@ the test trajectory (joints locked and free) and the geometric Gamma of a manipu
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from ..describe import describe
 from ..systems import resolve
@@ -34,6 +35,10 @@ def register(subparsers) -> None:
                    "arm: eigenmodes of the whole arm (default: the spec's)")
     p.add_argument("--elements", type=positive_int, default=None,
                    help="finite elements per elastic part (default: the spec's)")
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
+                   help="draw the desired end-effector path and the machine at the start "
+                   "and the end of its motion (and, under gravity, deflected at rest) into "
+                   "this image file")
     p.set_defaults(func=run)
 
 
@@ -54,11 +59,32 @@ def run(args) -> int:
     spec = resolve(args.system, modes=args.modes, reduction=args.reduction,
                    elements=args.elements)
     result = describe(spec)
+    if args.plot is not None:
+        _plot(spec, args.plot)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
         print(format_description(result))
     return 0
+
+
+def _plot(spec, path) -> None:
+    """``--plot``: the path and the machine (relocate.describe.drawing)."""
+    import numpy as np
+
+    from ..describe import drawing, plot_drawing
+    from ..inversion.equilibrium import has_gravity, rest_state
+    from ..kinematics import KinematicTrajectory
+
+    if spec.trajectory is None:
+        raise ValueError("--plot draws the trajectory: the spec has none")
+    system = spec.build()
+    traj = KinematicTrajectory.from_spec(spec, system)
+    rest = None
+    if has_gravity(system):
+        rest = rest_state(system, np.zeros((system.n_r, system.n_e)), traj.rest("start"))[0]
+    plot_drawing(drawing(system, traj, rest=rest), path,
+                 f"{spec.name}: task {spec.task}, trajectory {spec.trajectory.kind}")
 
 
 def _vec(values, fmt="{:.4g}") -> str:
@@ -106,12 +132,31 @@ def format_description(d: dict) -> str:
         "  joints free:   " + _vec(d["frequencies_free_hz"], "{:.3f}"),
         "",
     ]
+    if "trajectory" in d:
+        tr = d["trajectory"]
+        lines += [f"Task {d['task']}, trajectory {tr['kind']} from t0 = {tr['t0']:g} s to "
+                  f"tf = {tr['tf']:g} s (horizon {tr['horizon']:g} s); {tr['checked']}:",
+                  "  q_r at the start [" + _vec(tr["q_r_start"], "{:.5f}") + "], at the end ["
+                  + _vec(tr["q_r_end"], "{:.5f}") + "]", ""]
+    if "gravity" in d:
+        g = d["gravity"]
+        lines += [f"Gravity ({_vec(g['vector'])}) m/s^2: at rest at the start (Gamma = 0) the "
+                  f"end-effector deflects {1e3 * g['static_deflection_m']:.4g} mm, held by "
+                  "u = [" + _vec(g["holding_input"]) + "]", ""]
     if d["gamma_geometric"] is None:
         lines.append(f"Geometric Gamma: not defined ({d.get('gamma_geometric_note', '')})")
     else:
-        lines.append("Geometric Gamma (Eqs. (13)-(16)):")
+        lines.append("Geometric Gamma (Eqs. (13)-(16)):" if d.get("task", "end_effector")
+                     != "pose" else "Geometric Gamma of the pose (at the start):")
         for row in d["gamma_geometric"]:
             lines.append("  [" + " ".join(f"{v:9.3f}" for v in row) + " ]")
         lines.append(f"  det(H M^-1 B) at the start, over the collocated output's: "
                      f"{d['decoupling_ratio_geometric']:.3e} (0: no relative degree 2)")
+        mp = d.get("minimum_phase_scale")
+        if mp is not None:
+            lines.append("  s x geometric is minimum phase at the start and end for every s "
+                         "<= 1" if mp["scale"] is None else
+                         f"  s x geometric turns non-minimum phase at s = {mp['scale']:.4f} "
+                         f"(largest Re {mp['margins'][0]:.3g} to {mp['margins'][1]:.3g} 1/s "
+                         "across it)")
     return "\n".join(lines)
