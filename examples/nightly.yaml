@@ -18,3 +18,52 @@ jobs:
       system: serial-1.27
       options: {particles: 12, iterations: 4, seed: 3}
     tolerance: 0.10
+  # your own machines (docs/machines.md): each example's swarm of 30 x 10 and its
+  # verification in the independent engine
+  - name: single-link-gamma
+    system_file: single_link.yaml
+    request: {kind: optimize, options: {particles: 30, iterations: 10, seed: 1}}
+  - name: vertical-two-link-gamma
+    system_file: vertical_two_link.yaml
+    request: {kind: optimize, options: {particles: 30, iterations: 10, seed: 1}}
+  - name: three-link-pose-gamma
+    system_file: three_link_pose.yaml
+    request: {kind: optimize, options: {particles: 30, iterations: 10, seed: 1}}
+  - name: pick-and-place-gamma
+    system_file: pick_and_place.yaml
+    request: {kind: optimize, options: {particles: 30, iterations: 10, seed: 1}}
+  - name: two-link-arc-gamma
+    system_file: two_link_arc.yaml
+    request: {kind: optimize, options: {particles: 30, iterations: 10, seed: 1}}
+  - name: two-link-samples-gamma
+    system_file: two_link_samples.yaml
+    request: {kind: optimize, options: {particles: 30, iterations: 10, seed: 1}}
+  - name: vertical-two-link-rigid-verify
+    system_file: vertical_two_link.yaml
+    request: {kind: invert, output: rigid, method: classical}
+    verify: true
+  # the swarms' outputs of docs/machines.md (30 x 10, seed 1) replayed in the engine
+  - name: single-link-swarm-verify
+    system_file: single_link.yaml
+    request: {kind: invert, method: classical, output: {gamma: [[9.759948956173673, 9.37701403168217]]}}
+    verify: true
+  - name: vertical-two-link-swarm-verify
+    system_file: vertical_two_link.yaml
+    request: {kind: invert, method: classical, output: {gamma: [[3.8699971374997353, 2.89686734037765, 0.8942261794430121, 0.0, 0.0, 0.0], [3.2466738635598817, 46.76497366915195, 24.885181363849497, 12.77959574244861, 8.55302125679943, 10.18050701692083]]}}
+    verify: true
+  - name: three-link-pose-swarm-verify
+    system_file: three_link_pose.yaml
+    request: {kind: invert, method: classical, output: {gamma: [[26.565650088125402, 39.464119745926865, 0.0, 0.0], [16.715763342378853, 91.14690915420495, 56.45655443127129, 76.26384428321167], [0.0, 0.0, 26.662612162966763, 201.2172936748294]]}}
+    verify: true
+  - name: pick-and-place-swarm-verify
+    system_file: pick_and_place.yaml
+    request: {kind: invert, method: classical, output: {gamma: [[26.824273252393926, 35.57340390907528, 0.0, 0.0], [15.809476211812571, 112.27710652502182, 47.80974507142736, 68.87844979516245]]}}
+    verify: true
+  - name: two-link-arc-swarm-verify
+    system_file: two_link_arc.yaml
+    request: {kind: invert, method: classical, output: {gamma: [[26.128779609405065, 38.12424835379681, 0.0, 0.0], [16.729873509011163, 121.74168379209222, 49.01117356138687, 60.44881837339075]]}}
+    verify: true
+  - name: two-link-samples-swarm-verify
+    system_file: two_link_samples.yaml
+    request: {kind: invert, method: classical, output: {gamma: [[25.846582464864312, 42.56129677036125, 0.0, 0.0], [16.039791463647845, 124.78426948959324, 48.63971823444716, 61.99094374263659]]}}
+    verify: true

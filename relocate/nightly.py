@@ -93,11 +93,26 @@ class NightlyConfig(BaseModel):
         return jobs
 
 
+def _inline_system_files(data, folder: Path):
+    """A job's ``system_file: FILE`` (a spec file, relative to the config's folder) read
+    into its request's ``system`` as an inline spec: the request stays data, as the
+    service takes it."""
+    from .systems import load_spec
+
+    for job in (data or {}).get("jobs") or []:
+        if isinstance(job, dict) and "system_file" in job:
+            spec = load_spec(folder / str(job.pop("system_file")))
+            job.setdefault("request", {})["system"] = spec.model_dump(mode="json")
+    return data
+
+
 def load_config(path: str | Path) -> NightlyConfig:
-    """Read and validate a nightly config (YAML or JSON); ValueError names the problem."""
+    """Read and validate a nightly config (YAML or JSON); ValueError names the problem. A
+    job may name its machine by ``system_file`` (a spec file relative to the config),
+    which is read into the request as an inline spec."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = _inline_system_files(yaml.safe_load(path.read_text()), path.parent)
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: not valid YAML: {exc}") from exc
     try:

@@ -42,7 +42,7 @@ from .plant import Plant, make_plant
 from .systems import PRESETS
 
 __all__ = ["Cancelled", "PRESET_NAMES", "validate_request", "run_task", "build_problem",
-           "plant_of", "robust_objective"]
+           "plant_of", "robust_objective", "drawing_of"]
 
 PRESET_NAMES = tuple(PRESETS)
 
@@ -222,7 +222,18 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
         result["robust"] = _robust_fields(objective, res.best_parameters)
     result["artifacts"] = _optimize_artifacts(plant, objective, res, eigenvalues, workdir)
     result["fidelity"] = plant.fidelity_note()
+    result["drawing"] = drawing_of(plant)
     return result
+
+
+def drawing_of(plant: Plant) -> dict:
+    """The desired path and the machine at its start and end (relocate.describe.drawing)
+    as JSON data, which the dashboard draws."""
+    from .describe import drawing
+
+    # a machine with loops keeps the rigid inverse kinematics beside its servo trajectory
+    trajectory = getattr(plant, "rigid_trajectory", plant.trajectory)
+    return report.to_jsonable(drawing(plant.system, trajectory, points=120))
 
 
 def _robust_fields(objective, p) -> dict:
@@ -277,6 +288,7 @@ def _run_invert(request, workdir) -> dict:
     # artifacts by their names in the job's folder, never the server's paths
     out["artifacts"] = [Path(a).relative_to(workdir).as_posix() for a in out["artifacts"]]
     out["fidelity"] = plant.fidelity_note()
+    out["drawing"] = drawing_of(plant)
     out.setdefault("seconds", time.perf_counter() - t)
     out["version"] = __version__
     return out

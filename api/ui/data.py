@@ -161,7 +161,8 @@ def job_view(store: JobStore, job_id: str) -> dict[str, Any]:
     ``GET /jobs/{id}`` with its system name and verdict), the convergence history (from
     the result, or from the checkpoint while the job runs), the eigenvalue sets of the
     zero dynamics, the design as a table against its references and bounds, and a
-    summary of the result (best f, verdict, margin, stop reason, seconds, options)."""
+    summary of the result (best f, verdict, margin, stop reason, seconds, options), and
+    the desired path with the machine at its start and end (``drawing``, or None)."""
     info = store.get(job_id)
     job = _row(store, info, False)
     result = _result(store, info)
@@ -169,12 +170,14 @@ def job_view(store: JobStore, job_id: str) -> dict[str, Any]:
     checkpoint = _read_json(folder / "checkpoint.json")
     mask = ((checkpoint or {}).get("meta") or {}).get("mask")
     view: dict[str, Any] = {"job": job, "history": [], "eigenvalues": {}, "parameters": [],
-                            "summary": None}
+                            "summary": None, "drawing": None}
     if result is not None:
         job["verdict"] = result.get("verdict")
         view["history"] = _history(result.get("history"))
         view["eigenvalues"] = _eigenvalue_sets(result)
         view["parameters"] = _parameter_rows(result, mask)
+        view["drawing"] = result.get("drawing") if isinstance(result.get("drawing"),
+                                                               dict) else None
         view["summary"] = {k: result.get(k) for k in (
             "best_cost", "verdict", "margin", "stopped", "iterations_run", "seconds",
             "options", "max_e_inverse_m", "max_e_abs_m", "status", "message", "method",

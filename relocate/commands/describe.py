@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..describe import describe
 from ..systems import resolve
-from ._args import positive_int
+from ._args import add_kinematics, positive_int
 
 __all__ = ["register", "run", "format_description"]
 
@@ -35,6 +35,7 @@ def register(subparsers) -> None:
                    "arm: eigenmodes of the whole arm (default: the spec's)")
     p.add_argument("--elements", type=positive_int, default=None,
                    help="finite elements per elastic part (default: the spec's)")
+    add_kinematics(p)
     p.add_argument("--plot", type=Path, default=None, metavar="FILE.png",
                    help="draw the desired end-effector path and the machine at the start "
                    "and the end of its motion (and, under gravity, deflected at rest) into "
@@ -48,7 +49,7 @@ def run(args) -> int:
     Parameters
     ----------
     args : argparse.Namespace with ``system``, ``json``, ``modes``, ``reduction``,
-        ``elements``
+        ``elements``, ``kinematics``, ``plot``
 
     Returns
     -------
@@ -57,7 +58,7 @@ def run(args) -> int:
     and exits with code 2.
     """
     spec = resolve(args.system, modes=args.modes, reduction=args.reduction,
-                   elements=args.elements)
+                   elements=args.elements, kinematics=getattr(args, "kinematics", None))
     result = describe(spec)
     if args.plot is not None:
         _plot(spec, args.plot)

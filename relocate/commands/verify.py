@@ -116,6 +116,10 @@ def run(args) -> int:
             failed = True
             print(f"engine, {label}: {r['status']}: {r['message']}")
             continue
+        if r.get("static_start") and key == "open_loop":
+            print(f"static start under gravity (the engine's equilibrium with the joints held "
+                  f"at the CSV's start): the end-effector deflects "
+                  f"{_mm(r['static_start']['deflection_m'])}")
         print(f"engine, {label}: max e_abs {_mm(r['max_e_abs_m'])}, e_ip "
               f"{_mm(r['max_e_ip_m'])}, e_op {_mm(r['max_e_op_m'])}"
               + (f", loop residual {r['max_loop_residual_m']:.2g} m" if spec.loops else "")

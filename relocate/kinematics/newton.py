@@ -410,8 +410,11 @@ def start_configuration(spec_or_system, point, guess=None, t: float = 0.0,
     q = np.zeros(kin.f)
     try:
         q[: kin.n_r] = kin.solve(point, guess, t=[t])
-    except WorkspaceError:
+    except WorkspaceError as direct:
         if not homotopy:
             raise
-        q[: kin.n_r] = _homotopy(kin, point, t, guess)
+        try:
+            q[: kin.n_r] = _homotopy(kin, point, t, guess)
+        except WorkspaceError:
+            raise direct from None  # it names the point asked for
     return q

@@ -256,7 +256,7 @@ def check_samples(t, P) -> None:
         if peak > 0 and v[k] > REST_TOL * peak:
             raise ValueError(
                 f"trajectory.points: the samples are not at rest at their {where}: the "
-                f"{'first' if k == 0 else 'last'} two move at {v[k]:.4g} per s, "
+                f"{'first' if k == 0 else 'last'} two move at {v[k]:.4g} (m or rad) per s, "
                 f"{100 * v[k] / peak:.3g} % of their peak speed (at most "
                 f"{100 * REST_TOL:g} %); a motion from rest to rest starts and ends with "
                 "zero velocity")

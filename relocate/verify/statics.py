@@ -13,6 +13,8 @@ gravity) and, with feedback, the PID.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .run import NEWTON_ATOL
@@ -33,13 +35,34 @@ def add_gravity(model) -> None:
                 model.mbs.AddLoad(LoadMassProportional(markerNumber=marker, loadVector=g))
 
 
+def _turned_parent_marker(model, info, angle):
+    """A rigid marker on the joint's parent frame at the joint, turned by ``angle``
+    (rad): on the ground or on a rigid parent part; None on a cable node."""
+    import exudyn as exu
+    from exudyn.itemInterface import MarkerBodyRigid
+
+    c, s = math.cos(angle), math.sin(angle)
+    rotation = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    seg = info["parent_seg"]
+    if seg is None:
+        body, local = model.ground, [float(info["at"][0]), float(info["at"][1]), 0.0]
+    elif seg.kind == "rigid":
+        xc, yc = seg.centre
+        body, local = seg.obj, [info["x_parent"] - xc, -yc, 0.0]
+    else:
+        return None
+    return model.mbs.AddMarker(MarkerBodyRigid(
+        bodyNumber=body, localHT=exu.HT(rotation=rotation, translation=local)))
+
+
 def hold_joints(model) -> None:
     """Hold every joint of an assembled engine model at its start: a revolute joint's
-    relative rotation at the start's (``ObjectJointGeneric`` on the rotation axis, its
-    child frame turned back by the start's relative angle, angle + q_r0), a car's slide
-    (relocate.verify.linear.lock_joints); then assemble again."""
-    import math
+    relative rotation at the start's (``ObjectJointGeneric`` on the rotation axis, the
+    parent's joint frame turned by the start's relative angle, angle + q_r0), a car's
+    slide (relocate.verify.linear.lock_joints); then assemble again.
 
+    Raises ValueError for a joint on a cable node away from a rigid part (no frame to
+    turn there)."""
     from exudyn.itemInterface import ObjectJointGeneric
 
     from .linear import lock_joints
@@ -48,13 +71,12 @@ def hold_joints(model) -> None:
     for i, info in enumerate(model.joint_info):
         if info["kind"] != "revolute":
             continue
-        if info["m_parent"] is None:
-            raise ValueError("cannot hold a joint inside an elastic part")
-        a = -(info["angle"] + float(model.q_r0[i]))
-        c, s = math.cos(a), math.sin(a)
-        model.mbs.AddObject(ObjectJointGeneric(
-            markerNumbers=[info["m_parent"], info["m_child"]], constrainedAxes=[0, 0, 0, 0, 0, 1],
-            rotationMarker1=[[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
+        marker = _turned_parent_marker(model, info, info["angle"] + float(model.q_r0[i]))
+        if marker is None:
+            raise ValueError("the engine holds a joint under gravity on a rigid part or "
+                             "the ground, not on a cable node")
+        model.mbs.AddObject(ObjectJointGeneric(markerNumbers=[marker, info["m_child"]],
+                                               constrainedAxes=[0, 0, 0, 0, 0, 1]))
     if cars:
         saved, model.joint_info = model.joint_info, cars
         try:

@@ -370,6 +370,51 @@ function errorChart(e, id = 'errors') {
       `${mm(e.max.e_abs)}, |e_ip| ${mm(e.max.e_ip)}, |e_op| ${mm(e.max.e_op)}.`});
 }
 
+/* The desired end-effector path and the machine at the start and the end of its motion
+ * (the result's drawing: relocate.describe.drawing), x and y on one scale. */
+function pathChart(d, id = 'path-chart') {
+  const W = 640, H = 420, M = 40;
+  const fig = h('figure', {class: 'chart', id});
+  const cap = h('figcaption', {}, 'Desired path and the machine at its start and end');
+  const parts = [{key: 'path', name: 'desired end-effector path', lines: [d.path], cls: 's0'},
+    {key: 'start', name: 'machine at the start', lines: d.start || [], cls: 's1'},
+    {key: 'end', name: 'machine at the end', lines: d.end || [], cls: 's2'}];
+  const xs = parts.flatMap(p => p.lines.flatMap(l => l.x)).concat([0]);
+  const ys = parts.flatMap(p => p.lines.flatMap(l => l.y)).concat([0]);
+  if (!d.path || !d.path.x.length) {
+    fig.append(cap, h('p', {class: 'muted'}, 'No path to draw.'));
+    return fig;
+  }
+  const x0 = Math.min(...xs), x1 = Math.max(...xs), y0 = Math.min(...ys), y1 = Math.max(...ys);
+  const k = Math.min((W - 2 * M) / Math.max(x1 - x0, 1e-9), (H - 2 * M) / Math.max(y1 - y0, 1e-9));
+  const X = v => M + (v - x0) * k + ((W - 2 * M) - (x1 - x0) * k) / 2;
+  const Y = v => H - M - (v - y0) * k - ((H - 2 * M) - (y1 - y0) * k) / 2;
+  const titleId = `${id}-title`;
+  const root = svg('svg', {viewBox: `0 0 ${W} ${H}`, role: 'img', 'aria-labelledby': titleId,
+    'data-points': d.path.x.length, preserveAspectRatio: 'xMidYMid meet'});
+  root.append(svg('title', {id: titleId}, `desired path (${d.path.x.length} points) and the ` +
+    `machine's ${(d.start || []).length} bodies at the start and the end (x, y in m, one scale)`));
+  root.append(svg('rect', {x: 1, y: 1, width: W - 2, height: H - 2, class: 'frame'}));
+  const legend = h('ul', {class: 'legend'});
+  for (const p of parts) {
+    const g = svg('g', {class: `series ${p.cls}`, 'data-series': p.key});
+    for (const l of p.lines) {
+      g.append(svg('polyline', {points: l.x.map((x, i) => `${X(x).toFixed(1)},` +
+        `${Y(l.y[i]).toFixed(1)}`).join(' '), class: `line ${p.cls}`}));
+      if (p.key !== 'path') g.append(marker('circle', X(l.x[0]), Y(l.y[0]), p.cls, l.name));
+    }
+    root.append(g);
+    legend.append(h('li', {}, h('span', {class: `key ${p.cls}`,
+      'aria-hidden': 'true'}), p.name));
+  }
+  root.append(marker('square', X(d.path.x[0]), Y(d.path.y[0]), 's0', 'start of the path'),
+    marker('diamond', X(d.path.x.at(-1)), Y(d.path.y.at(-1)), 's0', 'end of the path'));
+  const span = Math.max(x1 - x0, y1 - y0);
+  fig.append(cap, root, legend, h('p', {class: 'muted small'}, `x and y on one scale ` +
+    `(${num(span, 3)} m across); square: the path's start, diamond: its end.`));
+  return fig;
+}
+
 /* ------------------------------------------------------------------ router */
 function parseHash() {
   const raw = location.hash.replace(/^#/, '') || '/jobs';
@@ -552,9 +597,11 @@ function viewJob(id) {
   const err = h('section', {'aria-labelledby': 'h-err', id: 'sec-errors'}, h('h2', {id: 'h-err'},
     'End-effector errors'));
   const params = h('section', {'aria-labelledby': 'h-par'}, h('h2', {id: 'h-par'}, 'Design'));
+  const motion = h('section', {'aria-labelledby': 'h-path', id: 'sec-path'},
+    h('h2', {id: 'h-path'}, 'Path'));
   const req = h('section', {'aria-labelledby': 'h-req'}, h('h2', {id: 'h-req'}, 'Request'));
   const arts = h('section', {'aria-labelledby': 'h-art'}, h('h2', {id: 'h-art'}, 'Artifacts'));
-  plots.append(conv, eig, err);
+  plots.append(conv, eig, err, motion);
   main.append(line, head, actions, plots, params, req, arts);
   let history = [], job = null, finished = false;
   const ctl = new AbortController();
@@ -604,6 +651,9 @@ function viewJob(id) {
       ? eigenChart(view.eigenvalues) : h('p', {class: 'muted'},
         finished ? 'This job has no eigenvalues.' : 'Shown when the job has finished.'));
     drawParams(view);
+    motion.replaceChildren(motion.firstChild, view.drawing ? pathChart(view.drawing)
+      : h('p', {class: 'muted'}, finished ? 'This job has no path drawing.'
+        : 'Shown when the job has finished.'));
     req.replaceChildren(req.firstChild, h('pre', {class: 'json', tabindex: '0'},
       JSON.stringify(job.request, null, 2)));
     line.className = 'status';
