@@ -95,6 +95,11 @@ def robust_objective(plant: Plant, objective, meta: dict, request: dict):
         raise ValueError("robust applies to the Gamma of a serial manipulator (a tree) "
                          "and to the weights of a machine with loops, not to "
                          f"{meta.get('parameters')!r} of {plant.name!r}")
+    if not plant.compiled_criterion:  # its ensemble starts at q_e = 0, errs at the point
+        raise ValueError("robust: the ensemble criterion starts every member at rest with "
+                         "the beams undeformed and measures the end-effector point: not for "
+                         f"{plant.name!r} (gravity, the pose task or a tree without the "
+                         "paper's chord angles)")
     from .relocation.robust import RobustObjective
 
     return RobustObjective(plant.spec, objective.parameterization, dict(rb["ranges"]),

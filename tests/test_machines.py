@@ -69,6 +69,22 @@ def test_the_single_link_s_tip_output_and_its_boundary(plants):
     assert plant.invert("geometric", "classical").status == "diverged"
 
 
+@pytest.mark.parametrize("system", ["serial", "serial-paper", "two_link"])
+def test_the_point_s_linearized_gamma_is_eqs_13_to_16_everywhere(system):
+    """For the end-effector point of a serial arm, J_r^-1 J_e of the point's Jacobian is
+    the paper's Gamma at every configuration along the path (measured to 1.3e-12 of its
+    largest entry on the quadratic preset, 1e-15 on the linear ones): two ways to the
+    same geometric output."""
+    from relocate.outputs import geometric_gamma
+
+    plant = make_plant(EXAMPLES / "two_link.yaml" if system == "two_link" else system)
+    G = geometric_gamma(plant.system)
+    for t in (0.0, 0.7, 1.6):
+        q = plant.trajectory.configuration(np.array([t]))[0]
+        L = linearized_gamma(plant.system, "end_effector", q)
+        assert np.abs(L - G).max() <= 1e-11 * np.abs(G).max()
+
+
 def test_the_pose_gamma_is_the_pose_to_first_order(plants):
     """y = q_r + Gamma q_e with the pose task's Gamma: the rigid pose at y equals the
     deformed pose to second order in q_e (halving q_e quarters the difference)."""
@@ -173,3 +189,12 @@ def test_a_bad_spec_gets_one_clear_error_naming_its_field(case):
         msg = str(err.value)
         for w in words:
             assert w in msg, (case, msg)
+
+
+def test_the_robust_criterion_is_refused_where_its_start_would_be_wrong():
+    """The ensemble criterion starts its members undeformed at rest and measures the
+    end-effector point: refused under gravity (and for the pose), with the reason."""
+    request = {"kind": "optimize", "robust": {"ranges": {"payload": 0.2}},
+               "system": _spec("vertical_two_link")}
+    with pytest.raises(ValueError, match="robust: the ensemble criterion starts"):
+        validate_request(request)
