@@ -30,6 +30,7 @@ LAYERS = [
     ("plant", ["relocate.plant"]),
     ("relocation", ["relocate.relocation", "relocate.sensitivity"]),
     ("cases", ["relocate.cases"]),
+    ("baselines", ["relocate.baselines"]),
     ("tasks", ["relocate.tasks"]),
     ("jobs, api, cli", ["relocate.jobs", "relocate.client", "relocate.nightly",
                         "relocate.cli", "relocate.commands", "api"]),
