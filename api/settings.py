@@ -104,7 +104,9 @@ class Settings(BaseSettings):
         joblib workers) for ``optimize`` only, the system's (modes, elements, horizon)
         for every kind. An unknown preset is left to the task's validation."""
         o = request.options
-        if request.kind == "optimize":
+        swarm = request.kind == "compare" and request.compare.relocation is None \
+            and "relocation" in request.compare.methods
+        if request.kind == "optimize" or swarm:
             if o.particles > self.max_particles:
                 raise LimitExceeded("options.particles", f"{o.particles} particles exceed "
                                     f"the limit of {self.max_particles}")

@@ -135,8 +135,31 @@ def validate_request(request: dict) -> None:
             except EngineUnavailable as exc:
                 raise ValueError(f"kind 'verify' needs the verification engine: {exc}") \
                     from None
+    elif kind == "compare":
+        _validate_compare(request)
     else:
-        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert' or 'verify'")
+        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert', 'verify' or "
+                         "'compare'")
+
+
+def _validate_compare(request) -> None:
+    """A ``compare`` request: its plant, the given relocated output's shape, and the
+    optional dependencies its methods need (CasADi for ``ocp``, Exudyn for ``engine``)."""
+    from .baselines.compare import import_collocation
+
+    c = request.get("compare") or {}
+    plant = plant_of(request)
+    if c.get("relocation"):
+        plant.output(c["relocation"])
+    try:
+        if "ocp" in (c.get("methods") or ["ocp"]):
+            import_collocation()
+        if c.get("engine"):
+            from .verify.engine import import_exudyn
+
+            import_exudyn()
+    except ImportError as exc:
+        raise ValueError(f"kind 'compare': {exc}") from None
 
 
 def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None] | None = None,
@@ -161,8 +184,11 @@ def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None
         result = _run_invert(request, workdir)
     elif kind == "verify":
         result = _run_verify(request, workdir)
+    elif kind == "compare":
+        result = _run_compare(request, workdir, progress)
     else:
-        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert' or 'verify'")
+        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert', 'verify' or "
+                         "'compare'")
     report.write_json(workdir / "result.json", result)
     return result
 
@@ -318,3 +344,35 @@ def _run_verify(request, workdir) -> dict:
     out["artifacts"] += ["verify.json", "verify.png"]
     return out
 
+
+
+def _run_compare(request, workdir, progress) -> dict:
+    """A ``compare`` job (relocate.baselines.compare): every method's feedforward CSV
+    (``<method>.csv``), ``compare.png`` (e_abs(t) of all) and the rows in the result
+    (relocate.baselines.report.comparison_summary); progress counts the methods."""
+    from .baselines.compare import METHODS, CompareOptions, run_comparison
+    from .baselines.ocp import OCPOptions
+    from .baselines.report import comparison_summary, plot_comparison
+
+    plant = plant_of(request)
+    c = request.get("compare") or {}
+    o = request.get("options") or {}
+    methods = tuple(c.get("methods") or METHODS)
+    opts = CompareOptions(
+        methods=methods, engine="exudyn" if c.get("engine") else None,
+        shaper_modes=int(c.get("shaper_modes") or 2), relocation=c.get("relocation"),
+        swarm={k: o[k] for k in ("particles", "iterations", "seed") if k in o} or None,
+        ocp=OCPOptions(dt=float(c.get("ocp_dt") or 5e-3),
+                       rate_weight=float(c.get("ocp_rate_weight") or 1e-6)))
+
+    def step(method, row):
+        if progress is not None:
+            progress({"iteration": methods.index(method) + 1, "iterations": len(methods),
+                      "best_cost": None, "feasible_fraction": None})
+
+    runs = run_comparison(plant, opts, workdir, step)
+    plot_comparison(runs, workdir / "compare.png", f"{plant.name}: e_abs of every method")
+    out = comparison_summary(plant, runs, opts)
+    out["artifacts"] = [r.row["csv"] for r in runs if r.row.get("csv")] + ["compare.png"]
+    out["fidelity"] = plant.fidelity_note()
+    return out

@@ -10,7 +10,9 @@ dashboard's read-only JSON endpoints below (``/ui/api/...``, token-protected too
 - ``GET /ui/api/jobs/{id}/view``: what the job page shows (history, eigenvalues,
   parameter table);
 - ``GET /ui/api/jobs/{id}/errors``: the end-effector errors against time;
-- ``GET /ui/api/series``: repeated runs of one request (nightly) as series of best f.
+- ``GET /ui/api/series``: repeated runs of one request (nightly) as series of best f;
+- ``GET /ui/api/jobs/{id}/methods``: a compare job's methods side by side (the view
+  ``#/methods/<id>``, ``static/methods.js``).
 
 The dashboard's routes are not part of the OpenAPI description of the service.
 """
@@ -26,14 +28,14 @@ from fastapi.responses import FileResponse, HTMLResponse
 from relocate.jobs import JobStatus
 
 from ..deps import StoreDep, TokenDep
-from . import data
+from . import data, methods
 
 __all__ = ["router", "PUBLIC_PATHS", "STATIC"]
 
 STATIC = Path(__file__).parent / "static"
 #: the static files served, by name, with their media types
 _FILES = {"app.js": "text/javascript; charset=utf-8", "app.css": "text/css; charset=utf-8",
-          "favicon.svg": "image/svg+xml"}
+          "favicon.svg": "image/svg+xml", "methods.js": "text/javascript; charset=utf-8"}
 #: paths the token middleware lets through: the page and its static files only
 PUBLIC_PATHS = frozenset({"/ui", "/ui/", *(f"/ui/static/{n}" for n in _FILES)})
 
@@ -101,6 +103,17 @@ def ui_job_errors(job_id: str, store: StoreDep) -> dict:
     reason when the job has none (not finished, failed, or no inverse model)."""
     try:
         return data.end_effector_errors(store, job_id)
+    except data.ErrorsUnavailable as exc:
+        raise HTTPException(409, str(exc)) from exc
+
+
+@api.get("/jobs/{job_id}/methods")
+def ui_job_methods(job_id: str, store: StoreDep) -> dict:
+    """A compare job's methods side by side: its rows, the standing of relocation
+    against the OCP and every method's e_abs(t); 409 with the reason for a job that is
+    not a succeeded compare job."""
+    try:
+        return methods.compare_methods(store, job_id)
     except data.ErrorsUnavailable as exc:
         raise HTTPException(409, str(exc)) from exc
 

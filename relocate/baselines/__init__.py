@@ -6,7 +6,7 @@ equations of motion, ``symbolic``, solved by IPOPT through CasADi). ``compare`` 
 them beside the relocated output; ``report`` makes the table, the figure and the JSON.
 
 CasADi is the optional extra ``compare`` (``pip install 'relocate[compare]'``); only
-``ocp`` and ``symbolic`` import it.
+``collocation`` (the OCP's solver, ``solve_ocp``) and ``symbolic`` import it.
 """
 
 from .compare import (

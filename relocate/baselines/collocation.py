@@ -1,6 +1,6 @@
 """The CasADi side of the optimal-control feedforward (relocate.baselines.ocp, whose
 docstring states the problem): the collocation residuals of one interval, the NLP over
-all intervals, IPOPT's two solves and the unpacking of the solution."""
+all intervals, IPOPT's two solves (``solve_ocp``) and the unpacking of the solution."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from .feedforward import tree_of
 from .ocp import OCPOptions, OCPSolution, _force_scales, _guess, _scales, dynamics_residual
 from .symbolic import dynamics_function, point_function
 
-__all__ = ["solve"]
+__all__ = ["solve_ocp"]
 
 
 def _constraint_function(system):
@@ -161,9 +161,29 @@ def _transcribe(plant, guess, opts: OCPOptions) -> _Transcription:
         t_mesh, tau, (sx, sz), (f, m, n_x, n_z, d, N))
 
 
-def solve(plant, guess, opts: OCPOptions) -> OCPSolution:
-    """relocate.baselines.ocp.solve_ocp: transcribe, solve twice (free end, then at rest
-    at the end, warm-started), unpack."""
+def solve_ocp(plant, guess, options: OCPOptions | None = None) -> OCPSolution:
+    """The optimal-control feedforward of ``plant`` along its test trajectory (module
+    docstring).
+
+    Parameters
+    ----------
+    plant : relocate.plant.Plant (a tree, or a machine with loops)
+    guess : an inverse model of the same plant (relocate.plant.Inverse, e.g. the rigid
+        computed torque): the warm start of IPOPT, its start state the problem's
+    options : OCPOptions
+
+    Returns
+    -------
+    OCPSolution (``status`` ``failed`` with IPOPT's return status when IPOPT does not
+    report convergence in either solve).
+
+    Notes
+    -----
+    IPOPT runs twice on the same NLP: from the guess with the end left free (the rigid
+    computed torque leaves the arms vibrating at T, far from the end conditions), then
+    from that solution (primal and dual, IPOPT's warm start) with the end at rest.
+    """
+    opts = options or OCPOptions()
     t0 = time.perf_counter()
     tr = _transcribe(plant, guess, opts)
     build = time.perf_counter() - t0

@@ -36,11 +36,12 @@ from ..plant.base import INVERSE_DT
 from ..plant.loops import FEEDFORWARD_DT
 from ..report import write_csv
 from .feedforward import feedforward_inverse
-from .ocp import OCPOptions, import_collocation, solve_ocp
+from .ocp import OCPOptions, OCPUnavailable
 from .shaping import design_modes, make_shaper, shaped_plant
 
 __all__ = ["METHODS", "ROW_KEYS", "CompareOptions", "MethodRun", "check_methods",
-           "run_method", "run_comparison", "refine_ocp", "engine_check"]
+           "run_method", "run_comparison", "refine_ocp", "engine_check",
+           "import_collocation"]
 
 #: the methods in table order
 METHODS = ("rigid", "zv", "zvd", "ei", "relocation", "exact", "ocp")
@@ -184,7 +185,19 @@ def _exact(plant, ctx, opts):
     return plant, inv, sim, _row("exact", label, plant, inv, sim, time.perf_counter() - t)
 
 
+def import_collocation():
+    """The OCP's solver module (relocate.baselines.collocation, CasADi), or
+    OCPUnavailable saying how to install CasADi."""
+    try:
+        from . import collocation
+    except ImportError as exc:
+        raise OCPUnavailable("the optimal-control feedforward needs CasADi (with IPOPT): "
+                             f"pip install 'relocate[compare]' ({exc})") from None
+    return collocation
+
+
 def _ocp(plant, ctx, opts):
+    solve_ocp = import_collocation().solve_ocp
     guess = ctx.get("rigid") or plant.invert("rigid", "classical")
     sol = solve_ocp(plant, guess, opts.ocp)
     extra = {"ocp": {**opts.ocp.to_dict(), **sol.sizes, "iterations": sol.iterations,

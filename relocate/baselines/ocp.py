@@ -34,7 +34,7 @@ import numpy as np
 
 from .feedforward import tree_of
 
-__all__ = ["OCPOptions", "OCPSolution", "OCPUnavailable", "solve_ocp", "lagrange_basis",
+__all__ = ["OCPOptions", "OCPSolution", "OCPUnavailable", "lagrange_basis",
            "dynamics_residual", "OCP_DEGREE"]
 
 #: degree of the Radau IIA collocation
@@ -42,18 +42,8 @@ OCP_DEGREE = 3
 
 
 class OCPUnavailable(ImportError):
-    """CasADi (the optional extra ``compare``) is not installed."""
-
-
-def import_collocation():
-    """The CasADi transcription (relocate.baselines.collocation), or OCPUnavailable
-    saying how to install it."""
-    try:
-        from . import collocation
-    except ImportError as exc:
-        raise OCPUnavailable("the optimal-control feedforward needs CasADi (with IPOPT): "
-                             "pip install 'relocate[compare]'" + f" ({exc})") from None
-    return collocation
+    """CasADi (the optional extra ``compare``) is not installed: the solver,
+    relocate.baselines.collocation.solve_ocp, cannot be imported."""
 
 
 @dataclass(frozen=True)
@@ -171,31 +161,6 @@ def _force_scales(system, xg, zg, f):
     terms = [np.einsum("bij,bj->bi", M, zg[:, :f]), k, g, u @ tree.input_matrix().T]
     s = np.max([np.abs(a).max(axis=0) for a in terms], axis=0)
     return np.maximum(s, 1e-6 * max(s.max(), 1e-12))
-
-
-def solve_ocp(plant, guess, options: OCPOptions | None = None) -> OCPSolution:
-    """The optimal-control feedforward of ``plant`` along its test trajectory (module
-    docstring).
-
-    Parameters
-    ----------
-    plant : relocate.plant.Plant (a tree, or a machine with loops)
-    guess : an inverse model of the same plant (relocate.plant.Inverse, e.g. the rigid
-        computed torque): the warm start of IPOPT, its start state the problem's
-    options : OCPOptions
-
-    Returns
-    -------
-    OCPSolution (``status`` ``failed`` with IPOPT's return status when IPOPT does not
-    report convergence in either solve).
-
-    Notes
-    -----
-    IPOPT runs twice on the same NLP: from the guess with the end left free (the rigid
-    computed torque leaves the arms vibrating at T, far from the end conditions), then
-    from that solution (primal and dual, IPOPT's warm start) with the end at rest.
-    """
-    return import_collocation().solve(plant, guess, options or OCPOptions())
 
 
 def dynamics_residual(system, sol: OCPSolution) -> float:

@@ -30,7 +30,7 @@ def format_table(rows: list[dict]) -> str:
         peak = "-" if r.get("peak_input") is None else ", ".join(f"{v:.3g}" for v in
                                                                  r["peak_input"])
         act = r.get("actuation_s")
-        act = "-" if act is None else f"{-act[0]:.3g} / {act[1]:.3g}"
+        act = "-" if act is None else f"{max(0.0, -act[0]):.3g} / {max(0.0, act[1]):.3g}"
         lines.append((r["method"], _mm(r.get("max_e_abs_m")), _mm(r.get("engine_open_loop_m")),
                       _mm(r.get("engine_pid_m")), peak, f"{r.get('time_added_s', 0.0):.3g}",
                       act, f"{r['compute_seconds']:.1f}", r["status"]))

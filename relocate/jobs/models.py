@@ -28,6 +28,7 @@ __all__ = [
     "SwarmOptions",
     "VerifyOptions",
     "RobustOptions",
+    "CompareJobOptions",
     "JobRequest",
     "JobProgress",
     "JobInfo",
@@ -157,6 +158,36 @@ class SwarmOptions(_Strict):
     workers: int = Field(1, ge=1, description="joblib workers evaluating the swarm")
 
 
+#: the methods of a ``compare`` job (relocate.baselines.compare.METHODS)
+CompareMethod = Literal["rigid", "zv", "zvd", "ei", "relocation", "exact", "ocp"]
+
+
+class CompareJobOptions(_Strict):
+    """A ``compare`` job (relocate.baselines.compare): the feedforward methods side by
+    side on the system's test trajectory, verified by the project's simulation with the
+    PID and (``engine``) replayed in the independent engine."""
+
+    methods: list[CompareMethod] = Field(
+        ["rigid", "zv", "zvd", "ei", "relocation", "exact", "ocp"], min_length=1,
+        max_length=7, description="the methods, in order")
+    engine: bool = Field(False, description="also replay each feedforward in the engine "
+                         "(Exudyn), open loop and with the PID")
+    shaper_modes: Literal[1, 2] = Field(2, description="modes the shapers are tuned to")
+    relocation: GammaOutput | WeightsOutput | None = Field(
+            None, description="the relocated output; default: the swarm's (case S3 or P2) "
+            "with this request's swarm options")
+    ocp_dt: float = Field(5e-3, ge=1e-3, le=0.05, description="the OCP's collocation "
+                          "interval (s)")
+    ocp_rate_weight: float = Field(1e-6, gt=0, le=1, description="the OCP's weight on "
+                                   "the input rate")
+
+    @model_validator(mode="after")
+    def _unique(self):
+        if len(set(self.methods)) != len(self.methods):
+            raise ValueError("methods: each method once")
+        return self
+
+
 def _system_tag(value: Any) -> str:
     return "PresetName" if isinstance(value, str) else "ManipulatorSpec"
 
@@ -202,13 +233,15 @@ class JobRequest(_Strict):
     swarm; ``kind="invert"`` runs one inverse model for a given output and reports the
     end-effector error; ``kind="verify"`` is an ``invert`` job with the verification
     simulation whose feedforward is then replayed in the independent, geometrically exact
-    engine (``verify`` options), open loop and with the PID. Everything but the system
+    engine (``verify`` options), open loop and with the PID; ``kind="compare"`` runs the
+    feedforward methods users pick instead of relocation beside it (``compare``
+    options; the relocation swarm takes ``options``). Everything but the system
     has a default; the smallest request is ``{"system": "serial", "options":
     {"particles": 12, "iterations": 4}}``.
     """
 
-    kind: Literal["optimize", "invert", "verify"] = Field("optimize",
-                                                          description="what to compute")
+    kind: Literal["optimize", "invert", "verify", "compare"] = Field(
+        "optimize", description="what to compute")
     system: SystemChoice = Field(
         "serial", description="a preset name (GET /systems) or an inline manipulator spec")
     modes: int | None = Field(None, ge=1, le=12,
@@ -235,6 +268,8 @@ class JobRequest(_Strict):
     options: SwarmOptions = Field(default_factory=SwarmOptions)
     verify: VerifyOptions = Field(default_factory=VerifyOptions,
                                   description="for kind 'verify': the engine's replay")
+    compare: CompareJobOptions = Field(default_factory=CompareJobOptions,
+                                       description="for kind 'compare': the methods")
     robust: RobustOptions | None = Field(
         None, description="for kind 'optimize' of a serial manipulator's Gamma: the "
         "robust criterion over an ensemble of varied machines (default: the nominal one)")

@@ -1,7 +1,7 @@
 /* relocate dashboard: plain JavaScript, no library, nothing fetched but this server.
  *
  * Views (chosen by the URL's hash): #/jobs (list), #/job/<id>, #/compare?ids=a,b,
- * #/submit. Every call carries "Authorization: Bearer <token>" when a token is stored
+ * #/submit, and #/methods/<id> (a compare job's methods, methods.js). Every call carries "Authorization: Bearer <token>" when a token is stored
  * (sessionStorage, or localStorage when "remember" was ticked); a 401 shows the token
  * form. Charts are SVG drawn here (chart()).
  */
@@ -397,6 +397,7 @@ function route() {
     else main.append(h('p', {class: 'error', role: 'alert'}, `"${parts[1]}" is not a job id.`));
   }
   else if (parts[0] === 'compare') viewCompare(params);
+  else if (parts[0] === 'methods' && JOB_ID.test(parts[1] || '')) viewMethods(parts[1]);
   else if (parts[0] === 'submit') viewSubmit();
   else viewJobs(params);
 }
@@ -590,6 +591,9 @@ function viewJob(id) {
       actions.append(btn);
     }
     actions.append(h('a', {href: `#/compare?ids=${id}`, class: 'button'}, 'Compare with…'));
+    if (job.kind === 'compare' && job.status === 'succeeded')
+      actions.append(h('a', {href: `#/methods/${id}`, class: 'button', id: 'methods-link'},
+        'Methods side by side'));
   }
   function drawConvergence() {
     conv.replaceChildren(conv.firstChild, job.kind === 'optimize' ? convergenceChart(history)
