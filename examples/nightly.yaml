@@ -18,3 +18,11 @@ jobs:
       system: serial-1.27
       options: {particles: 12, iterations: 4, seed: 3}
     tolerance: 0.10
+  # the feedforward methods side by side (relocate compare serial --engine exudyn, the
+  # table of docs/compare.md): the job failing is a regression (its rows are not compared)
+  - name: serial-compare
+    request:
+      kind: compare
+      system: serial
+      options: {particles: 100, iterations: 50, seed: 1}
+      compare: {engine: true}

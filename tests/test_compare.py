@@ -78,9 +78,10 @@ def test_a_compare_job_writes_every_methods_feedforward_and_the_figure(compare_j
     rows = {r["method"]: r for r in result["rows"]}
     for r in rows.values():
         assert set(ROW_KEYS) <= set(r) and r["status"] == "ok"
-    # S1 (the README's 124.6 mm); ZV shortens it and adds its duration
+    # S1 (the README's 124.6 mm); ZV cuts it (docs/compare.md: 26.55 mm, the same to the
+    # printed digits in every run) and adds its duration
     assert rows["rigid"]["max_e_abs_m"] == pytest.approx(0.1246, abs=5e-5)
-    assert rows["zv"]["max_e_abs_m"] < 0.3 * rows["rigid"]["max_e_abs_m"]
+    assert rows["zv"]["max_e_abs_m"] == pytest.approx(0.02655, abs=5e-6)
     assert rows["zv"]["time_added_s"] == pytest.approx(rows["zv"]["shaper"]["times_s"][-1])
     assert rows["zv"]["time_added_s"] > 0.3
     # the CSV has the columns of relocate invert --csv and the engine's reader takes it

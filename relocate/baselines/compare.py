@@ -20,7 +20,7 @@ Methods (``METHODS``):
     the optimal-control feedforward (relocate.baselines.ocp).
 
 Every method gives a feedforward CSV with the columns of ``relocate invert --csv``, a
-table row (``ROW_KEYS``) and its e_abs(t) for the figure (relocation.baselines.report).
+table row (``ROW_KEYS``) and its e_abs(t) for the figure (relocate.baselines.report).
 """
 
 from __future__ import annotations
@@ -294,7 +294,7 @@ def refine_ocp(plant, dts, options: CompareOptions | None = None, out_dir=None,
     """The OCP on each collocation interval of ``dts`` (s), each verified like a method
     (the project's simulation with the PID, the engine with ``options.engine``): the
     convergence of the transcription under grid refinement. Each run's method is named
-    ``ocp dt=<dt>``, its CSV ``ocp_dt<dt>.csv``."""
+    ``ocp dt=<dt>``, its CSV ``dt<dt>/ocp.csv`` in ``out_dir``."""
     opts = options or CompareOptions()
     ctx = {"rigid": plant.invert("rigid", "classical")}
     runs = []

@@ -21,9 +21,14 @@ input rate udot piecewise constant per interval (so u is continuous and piecewis
 linear), the accelerations qdd (and the reactions lambda) algebraic at the collocation
 points, the dynamics in implicit form, the loop constraints c(q) = 0 at every collocation
 point (index 3; Radau IIA is stiffly accurate, so c = 0 holds at every mesh point too).
-The cost is the collocation quadrature. IPOPT (exact Hessian by CasADi's AD, MUMPS)
-solves it from the rigid computed torque's inverse model. A solve that IPOPT does not
-report as converged gives status ``failed`` with IPOPT's return status.
+The cost is the collocation quadrature, a sum of squares of residuals. IPOPT (MUMPS)
+solves it with the Gauss-Newton Hessian of that sum (2 J^T J, J by CasADi's AD; its
+first-order optimality conditions are the exact ones; ``hessian="exact"`` for the
+exact Hessian of the Lagrangian), twice: from the rigid computed torque's inverse model
+with the end left free (that model's arms still vibrate at T), then, warm-started from
+that optimum (primal and dual), with the end at rest. A solve that IPOPT does not
+report as converged (``Solve_Succeeded`` or ``Solved_To_Acceptable_Level``) gives status
+``failed`` with IPOPT's return status (relocate.baselines.collocation.solve_ocp).
 """
 
 from __future__ import annotations
@@ -53,8 +58,10 @@ class OCPOptions:
     ``dt`` interval length (s; the horizon is split into round(T / dt) equal intervals);
     ``degree`` Radau collocation degree; ``error_scale`` e_s (m); ``rate_weight`` rho;
     ``tol`` IPOPT's tolerance (its scaled NLP error) and ``max_iter`` its iteration
-    limit; ``constr_viol_tol`` IPOPT's absolute tolerance on the constraints (in the
-    scaled variables of the transcription).
+    limit per solve; ``constr_viol_tol`` IPOPT's absolute tolerance on the constraints
+    (scaled: the collocation residuals by each state's magnitude along the warm start,
+    the dynamics by each row's largest force); ``hessian`` ``gauss-newton`` or
+    ``exact``.
     """
 
     dt: float = 5e-3
