@@ -10,7 +10,10 @@ from matplotlib.figure import Figure
 from .. import __version__
 from ..report import to_jsonable
 
-__all__ = ["format_table", "plot_comparison", "comparison_summary", "standing"]
+__all__ = ["format_table", "plot_comparison", "comparison_summary", "standing", "FLOOR_MM"]
+
+#: the figure's floor (mm): errors below a nanometre (at rest) are drawn at it
+FLOOR_MM = 1e-6
 
 
 def _mm(x, digits: int = 4) -> str:
@@ -60,7 +63,7 @@ def format_table(rows: list[dict]) -> str:
 
 def plot_comparison(runs, path, title: str | None = None):
     """e_abs(t) of every method in the project's simulation with the PID (solid) and, if
-    it ran, in the engine open loop (dashed), on a log scale (mm)."""
+    it ran, in the engine open loop (dashed), on a log scale (mm, from FLOOR_MM)."""
     fig = Figure(figsize=(8.0, 4.8), layout="constrained")
     ax = fig.add_subplot()
     colors = ["k", "C0", "C1", "C2", "C3", "C4", "C5", "C6"]
@@ -68,11 +71,11 @@ def plot_comparison(runs, path, title: str | None = None):
         c = colors[i % len(colors)]
         sim = run.simulation
         if sim is not None and sim.ok:
-            ax.semilogy(sim.t, np.maximum(1e3 * sim.e_abs, 1e-9), color=c, lw=1.1,
+            ax.semilogy(sim.t, np.maximum(1e3 * sim.e_abs, FLOOR_MM), color=c, lw=1.1,
                         label=f"{run.method}, simulation + PID")
         ser = (run.engine or {}).get("open_loop")
         if ser is not None:
-            ax.semilogy(ser["t"], np.maximum(1e3 * np.asarray(ser["e_abs"]), 1e-9),
+            ax.semilogy(ser["t"], np.maximum(1e3 * np.asarray(ser["e_abs"]), FLOOR_MM),
                         color=c, lw=0.9, ls="--", label=f"{run.method}, engine open loop")
     ax.set_xlabel("time t [s]")
     ax.set_ylabel(r"$e_{abs}$ [mm]")

@@ -3,6 +3,8 @@
  * in one log-scale chart. Uses the helpers of app.js (h, api, chart, heading, ...). */
 'use strict';
 
+const FLOOR_MM = 1e-6;   // errors below a nanometre (at rest, before the motion) drawn at it
+
 function viewMethods(id) {
   heading(`Methods of job ${short(id)}`);
   const line = statusLine();
@@ -19,11 +21,12 @@ function viewMethods(id) {
     table.replaceChildren(table.firstChild, methodsTable(v.rows), standingText(v.standing));
     const series = v.rows.filter(r => v.series[r.method]).map((r, i) => ({
       name: r.method, color: i, points: v.series[r.method].t.map((t, j) =>
-        [t, v.series[r.method].e_abs[j] * 1000])}));
+        [t, Math.max(v.series[r.method].e_abs[j] * 1000, FLOOR_MM)])}));
     plot.replaceChildren(plot.firstChild, chart({id: 'methods-errors', logY: true,
       title: 'e_abs against time (the project\'s simulation with the PID)', xLabel: 't (s)',
       yLabel: 'e_abs (mm, log scale)', series,
-      note: 'The shaped methods move later and longer (their time added).'}));
+      note: 'The shaped methods move later and longer (their time added); errors below ' +
+        '1e-6 mm are drawn at 1e-6 mm.'}));
   }).catch(e => { if (live) showError(line, e); });
 }
 function methodsTable(rows) {
