@@ -45,7 +45,8 @@ __all__ = ["METHODS", "ROW_KEYS", "CompareOptions", "MethodRun", "check_methods"
 
 #: the methods in table order
 METHODS = ("rigid", "zv", "zvd", "ei", "relocation", "exact", "ocp")
-#: the keys of every row
+#: the keys of every row (``compute_seconds``: the feedforward's own work, without the
+#: verification; a relocation row adds ``swarm_seconds`` and ``inversion_seconds``)
 ROW_KEYS = ("method", "label", "status", "message", "max_e_abs_m", "max_e_inverse_m",
             "engine_open_loop_m", "engine_pid_m", "peak_input", "time_added_s",
             "actuation_s", "compute_seconds")
@@ -118,6 +119,7 @@ def _row(method, label, plant, inv, sim, seconds, extra=None, time_added=0.0) ->
         if act.size:
             row["actuation_s"] = [float(t[act[0]] - tr.t0), float(t[act[-1]] - tr.tf)]
     if sim is not None:
+        row["verification_seconds"] = sim.info.get("verification_seconds")
         if sim.ok:
             row["max_e_abs_m"] = float(sim.max_e_abs)
         else:
@@ -126,16 +128,24 @@ def _row(method, label, plant, inv, sim, seconds, extra=None, time_added=0.0) ->
 
 
 def _simulate(plant, inv):
-    return plant.simulate(inv) if inv.ok else None
+    """The verification simulation with the PID (None for a failed inverse model), its
+    wall time in ``verification_seconds``."""
+    if not inv.ok:
+        return None
+    t = time.perf_counter()
+    sim = plant.simulate(inv)
+    sim.info["verification_seconds"] = time.perf_counter() - t
+    return sim
 
 
 def _rigid(plant, ctx, opts):
     t = time.perf_counter()
     inv = plant.invert("rigid", "classical")
     ctx["rigid"] = inv
+    seconds = time.perf_counter() - t
     sim = _simulate(plant, inv)
     return plant, inv, sim, _row("rigid", "rigid computed torque (collocated output, "
-                                 "classical)", plant, inv, sim, time.perf_counter() - t)
+                                 "classical)", plant, inv, sim, seconds)
 
 
 def _shaped(name):
@@ -146,12 +156,13 @@ def _shaped(name):
         shaper = make_shaper(name, ctx["modes"]["design"])
         shaped = shaped_plant(plant, shaper)
         inv = shaped.invert("rigid", "classical")
+        seconds = time.perf_counter() - t
         sim = _simulate(shaped, inv)
         extra = {"shaper": {"amplitudes": list(shaper.amplitudes),
                             "times_s": list(shaper.times), "modes": ctx["modes"]}}
         return shaped, inv, sim, _row(name, f"{shaper.name}-shaped reference, rigid "
-                                      "computed torque", shaped, inv, sim,
-                                      time.perf_counter() - t, extra, shaper.duration)
+                                      "computed torque", shaped, inv, sim, seconds, extra,
+                                      shaper.duration)
     return run
 
 
@@ -167,22 +178,23 @@ def _relocation(plant, ctx, opts):
         run = solve_case(case, plant, simulate=False, swarm=opts.swarm)
         inv, swarm = run.inverse, run.summary["optimization"]
         label = f"relocated output ({case}: the swarm's), classical"
+    seconds = time.perf_counter() - t
     sim = _simulate(plant, inv)
     extra = {"output": inv.output, "inversion_seconds": float(inv.seconds),
              "swarm_seconds": None if swarm is None else float(swarm["seconds"]),
              "swarm": None if swarm is None else swarm["swarm"]}
-    return plant, inv, sim, _row("relocation", label, plant, inv, sim,
-                                 time.perf_counter() - t, extra)
+    return plant, inv, sim, _row("relocation", label, plant, inv, sim, seconds, extra)
 
 
 def _exact(plant, ctx, opts):
     t = time.perf_counter()
     loops = plant.kind == "loops"
     inv = plant.invert("exact" if loops else "geometric", "stable")
+    seconds = time.perf_counter() - t
     sim = _simulate(plant, inv)
     label = ("exact output (w = 1), stable" if loops else
              "geometric Gamma (the linearized end-effector), stable")
-    return plant, inv, sim, _row("exact", label, plant, inv, sim, time.perf_counter() - t)
+    return plant, inv, sim, _row("exact", label, plant, inv, sim, seconds)
 
 
 def import_collocation():
