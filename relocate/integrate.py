@@ -15,10 +15,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from scipy.integrate._ivp.rk import RK45
 
-__all__ = ["BatchResult", "integrate_batch"]
+__all__ = ["BatchResult", "integrate_batch", "run_members", "problem_class", "problem_scratch",
+           "problem_rhs", "problem_error"]
 
 _A, _B, _C, _E, _P = RK45.A, RK45.B, RK45.C, RK45.E, RK45.P
 _ORDER = 4  # error estimator order (for the step-size exponent)
@@ -150,3 +152,216 @@ def _observe(observer, ta, ha, xa, Ka, t0, dt, n_grid, members):
     coef = np.einsum("sp,srd->rdp", _P, Ka[:, rows])
     xs = xa[rows] + ha[rows, None] * np.einsum("rdp,rp->rd", coef, powers)
     observer(k, xs, members[rows])
+
+
+# ----------------------------------------------------------------------------------------
+# The compiled loop: the same method, one member after another in machine code.
+#
+# Both criteria's engines (relocate.inversion.classical_compiled for the Gamma criterion,
+# relocate.inversion.servo_compiled for the weights of Eq. (57)) run ``dp_members``. What
+# differs is the problem: its right-hand side, its error e(t) on the output grid and its
+# scratch. A problem is a namedtuple of its own class, and its module registers the three
+# (``problem_scratch``, ``problem_rhs``, ``problem_error``) with numba.extending.overload,
+# keyed on that class: numba compiles the one loop once per problem class, with the
+# problem's right-hand side inlined into it (a function passed as a value would be
+# neither inlined nor cached).
+
+_DP = tuple(np.ascontiguousarray(a, dtype=float) for a in (_A, _B, _C, _E, _P))
+
+
+def problem_class(cls):
+    """The numba typing test of an overload for the problem namedtuple class ``cls``."""
+    return lambda prob: (isinstance(prob, numba.core.types.BaseNamedTuple)
+                         and prob.instance_class is cls)
+
+
+def problem_scratch(prob, f):  # pragma: no cover - compiled only
+    """The problem's scratch for f coordinates (allocated once for all members)."""
+    raise NotImplementedError("compiled only")
+
+
+def problem_rhs(prob, scr, t, x, cand, out):  # pragma: no cover - compiled only
+    """out = x'(t) of member ``cand`` at the state x."""
+    raise NotImplementedError("compiled only")
+
+
+def problem_error(prob, scr, t, kk, x, cand, emax):  # pragma: no cover - compiled only
+    """max(emax, e(t)) at grid point kk (t = t0 + kk dt) and state x; NaN propagates."""
+    raise NotImplementedError("compiled only")
+
+
+@numba.njit(cache=True, inline="always")
+def dp_combine(x, ha, coef, Kst, n, out):  # pragma: no cover - compiled
+    """out = x + ha * sum_{j < n} coef[j] Kst[j]: a Runge-Kutta stage or the step."""
+    for i in range(x.shape[0]):
+        a = 0.0
+        for j in range(n):
+            a += coef[j] * Kst[j, i]
+        out[i] = x[i] + ha * a
+
+
+@numba.njit(cache=True, inline="always")
+def dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max):  # pragma: no cover - compiled
+    """Dormand-Prince 5(4)'s error norm (RMS, scipy's scale atol + rtol max(|x|, |xn|))
+    and step-size control, as integrate_batch: (accept the step, the next step size).
+    A non-finite trial step is rejected and the step shrinks by 5."""
+    d = x.shape[0]
+    acc = 0.0
+    finite = True
+    for i in range(d):
+        e = 0.0
+        for j in range(Kst.shape[0]):
+            e += E_[j] * Kst[j, i]
+        sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
+        acc += (ha * e / sc) ** 2
+        if not np.isfinite(xn[i]):
+            finite = False
+    en = np.sqrt(acc / d)
+    bad = not (np.isfinite(en) and finite)
+    accept = en <= 1.0 and not bad
+    if bad:
+        fac = 0.2
+    elif en == 0.0:
+        fac = 10.0
+    else:
+        fac = min(max(0.9 * max(en, 1e-300) ** (-1.0 / 5.0), 0.2), 10.0)
+    if not accept:
+        fac = min(fac, 1.0)
+    return accept, min(ha * fac, h_max)
+
+
+@numba.njit(cache=True, inline="always")
+def _dp_observe(prob, scr, cand, ta, ha, xa, Kst, P_, t0, dt, n_grid, xs, emax,
+                xrec):  # pragma: no cover - compiled
+    """max e(t) over the grid points in (ta, ta + ha], from the dense output; the states
+    there into ``xrec`` (n_grid + 1, d) unless it has no rows."""
+    d = xa.shape[0]
+    k_lo = int(np.floor((ta - t0) / dt + 1e-9)) + 1
+    k_hi = min(int(np.floor((ta + ha - t0) / dt + 1e-9)), n_grid)
+    for kk in range(k_lo, k_hi + 1):
+        theta = (t0 + kk * dt - ta) / ha
+        for i in range(d):
+            a = 0.0
+            pw = 1.0
+            for p in range(P_.shape[1]):
+                pw *= theta
+                c = 0.0
+                for s in range(Kst.shape[0]):
+                    c += Kst[s, i] * P_[s, p]
+                a += c * pw
+            xs[i] = xa[i] + ha * a
+        if xrec.shape[0] > 0:
+            xrec[kk, :] = xs
+        emax = problem_error(prob, scr, t0 + dt * kk, kk, xs, cand, emax)
+        if emax != emax:
+            break
+    return emax
+
+
+@numba.njit(cache=True, nogil=True)  # a threading backend can run two at once
+def dp_members(prob, cands, f, n_e, t0, t1, dt, n_grid, rtol, atol, h0, h_max, max_steps,
+               bound, cutoff, check_start, A_, B_, C_, E_, P_, out_i, out_f,
+               xrec):  # pragma: no cover - compiled
+    """Dormand-Prince 5(4) per member cands[p] of ``prob`` from rest (x = 0) at t0 to t1,
+    the step control, budget and stop rules of integrate_batch: out_i[p] = (status,
+    accepted steps, right-hand-side calls), out_f[p] = (t_stop, max e on the grid points
+    reached); status 0 finished, 1 |x[:n_e]| beyond ``bound``, 2 ``max_steps`` attempts
+    used, 3 step size collapsed, 4 (with ``check_start``) a non-finite x' at rest, 5 the
+    running max e passed cutoff[p] (stopped there: its f is at least that). With rows in
+    xrec (P, n_grid + 1, 2 n_e): the states on the grid (NaN where not reached).
+
+    This kernel is longer than the 110 lines the project allows a function: it is the
+    integrator's loop (stages, error norm, step-size control, dense output, stop rules)
+    with every buffer allocated once for all members; split, the pieces would pass a
+    dozen buffers each on the hottest path of both criteria."""
+    P = cands.shape[0]
+    d = 2 * n_e
+    ns = C_.shape[0]
+    scr = problem_scratch(prob, f)
+    Kst = np.zeros((ns + 1, d))
+    x = np.zeros(d)
+    xn = np.zeros(d)
+    xs = np.zeros(d)
+    fa = np.zeros(d)
+    h_min = 1e-10 * max(abs(t1 - t0), 1e-300)
+    for p in range(P):
+        cand = cands[p]
+        x[:] = 0.0
+        t = t0
+        h = h0
+        status = -1
+        t_stop = np.nan
+        nsteps = 0
+        attempts = 0
+        problem_rhs(prob, scr, t, x, cand, fa)
+        nfev = 1
+        emax = problem_error(prob, scr, t0, 0, x, cand, 0.0)
+        if xrec.shape[1] > 0:
+            xrec[p, 0, :] = x
+        if check_start:
+            for i in range(d):
+                if not np.isfinite(fa[i]):
+                    status = 4
+        while status < 0:
+            ha = min(h, t1 - t)
+            Kst[0, :] = fa
+            # the stages 1..ns-1, then the step's end xn (ns, first-same-as-last): one
+            # call site of the inlined right-hand side, not two (half its compile time)
+            for s in range(1, ns + 1):
+                if s < ns:
+                    dp_combine(x, ha, A_[s], Kst, s, xs)
+                    ts, xv = t + C_[s] * ha, xs
+                else:
+                    dp_combine(x, ha, B_, Kst, ns, xn)
+                    ts, xv = t + ha, xn
+                problem_rhs(prob, scr, ts, xv, cand, Kst[s])
+            nfev += ns
+            accept, h = dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max)
+            attempts += 1
+            if accept:
+                emax = _dp_observe(prob, scr, cand, t, ha, x, Kst, P_, t0, dt, n_grid, xs,
+                                   emax, xrec[p])
+                t = t + ha
+                x[:] = xn
+                fa[:] = Kst[ns]
+                nsteps += 1
+                if t >= t1 - 1e-12 * max(1.0, abs(t1)):
+                    status = 0
+                    break
+                if emax >= cutoff[p]:
+                    status, t_stop = 5, t
+                    break
+            elif h < h_min:
+                status, t_stop = 3, t
+                break
+            if attempts >= max_steps:
+                status, t_stop = 2, t
+            if accept:
+                big = 0.0
+                for i in range(n_e):
+                    big = max(big, abs(x[i]))
+                if big > bound:
+                    status, t_stop = 1, t
+        out_i[p, 0], out_i[p, 1], out_i[p, 2] = status, nsteps, nfev
+        out_f[p, 0], out_f[p, 1] = t_stop, emax
+
+
+def run_members(prob, cands, *, f: int, n_e: int, t0: float, t1: float, grid_dt: float,
+                rtol: float, atol: float, max_steps: int, bound: float, h0: float = 1e-4,
+                h_max: float = 0.02, check_start: bool = False, record: bool = False,
+                cutoff=None):
+    """``dp_members`` for the members ``cands`` (P, ...) of ``prob``: ``(status, t_stop,
+    nsteps, emax, nfev)`` (each (P,) but the total right-hand-side calls ``nfev``) and,
+    with ``record``, the grid states (P, n_grid + 1, 2 n_e) as a sixth entry. ``cutoff``
+    (P,): stop a member once its running max e reaches it (status 5; default: never)."""
+    n_grid = int(round((t1 - t0) / grid_dt))
+    P = cands.shape[0]
+    out_i = np.zeros((P, 3), dtype=np.int64)  # status, nsteps, nfev
+    out_f = np.zeros((P, 2))  # t_stop, emax
+    xrec = np.full((P, n_grid + 1, 2 * n_e) if record else (P, 0, 2 * n_e), np.nan)
+    cut = np.full(P, np.inf) if cutoff is None else np.ascontiguousarray(cutoff, dtype=float)
+    dp_members(prob, cands, int(f), int(n_e), float(t0), float(t1), float(grid_dt), n_grid,
+               float(rtol), float(atol), float(h0), float(h_max), int(max_steps),
+               float(bound), cut, bool(check_start), *_DP, out_i, out_f, xrec)
+    out = (out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum()))
+    return (*out, xrec) if record else out

@@ -27,58 +27,52 @@ on the quadratic model.
 from __future__ import annotations
 
 import warnings
+from collections import namedtuple
 
 import numba
 import numpy as np
 from numba.extending import overload
-from scipy.integrate._ivp.rk import RK45
 
-from ..model._kernels import _point_position, dynamics_state, dynamics_workspace
-from ..model._quadratic_kernels import quadratic_point_state, quadratic_state, quadratic_workspace
+from ..integrate import problem_class, problem_error, problem_rhs, problem_scratch, run_members
+from ..model._kernels import dynamics_state, dynamics_workspace
+from ..model._quadratic_kernels import quadratic_state, quadratic_workspace
+from ..model.closure import solve
+from ..model.frames import point_positions, point_state
 
 __all__ = ["integrate_internal"]
 
 # numba's pedantic SSA check ("variable ... is not in scope. This warning came from an
-# internal pedantic check") fires, on compiling only, for the dynamics kernel inlined
-# through the overload _dynamics below; the machine code is what the tests compare with
-# the batched reference (linear: the same f bits as before the overload). Only these
-# variables' warnings are silenced.
-warnings.filterwarnings("ignore", message=r".*variable '_dynamics_impl__locals__",
+# internal pedantic check") fires, on compiling only, for the dynamics kernel and the
+# right-hand side inlined through the overloads _dynamics and problem_rhs below; the
+# machine code is what the tests compare with the batched reference (and
+# tests/test_kernels.py's swarms). Only these variables' warnings are silenced.
+warnings.filterwarnings("ignore", message=r".*variable '_(dynamics|rhs)_impl__locals__",
                         category=numba.errors.NumbaIRAssumptionWarning)
 
-_A = np.ascontiguousarray(RK45.A, dtype=float)
-_B = np.ascontiguousarray(RK45.B, dtype=float)
-_C = np.ascontiguousarray(RK45.C, dtype=float)
-_E = np.ascontiguousarray(RK45.E, dtype=float)
-_P = np.ascontiguousarray(RK45.P, dtype=float)
 
 
 def integrate_internal(system, trajectory, Gammas, *, grid_dt: float, rtol: float,
                        atol: float, max_steps: int, bound: float, h0: float = 1e-4,
-                       h_max: float = 0.02):
+                       h_max: float = 0.02, cutoff=None):
     """Step 2 for candidates Gammas (P, m, f_e) from rest at the trajectory's t0 to its
     horizon.
 
     Returns ``(status, t_stop, nsteps, emax, nfev)``, each (P,) but ``nfev`` (total
     right-hand-side calls): ``status`` as relocate.integrate.BatchResult (0 finished,
-    1 |q_e| beyond ``bound``, 2 ``max_steps`` attempts used, 3 step size collapsed),
-    ``emax`` max e(t) over the grid points reached (m).
+    1 |q_e| beyond ``bound``, 2 ``max_steps`` attempts used, 3 step size collapsed,
+    5 stopped where max e reached ``cutoff`` (P,), if given), ``emax`` max e(t) over the
+    grid points reached (m).
     """
-    model = model_data(system)
     t0p, tfp, hnode, coef = trajectory.pieces()
     t0, t1 = trajectory.t0, trajectory.horizon
     n_grid = int(round((t1 - t0) / grid_dt))
     tg = t0 + grid_dt * np.arange(n_grid + 1)
-    yg = np.ascontiguousarray(trajectory(tg)[0])
-    rdg = np.ascontiguousarray(trajectory.end_effector(tg))
+    prob = GammaProblem(coef, t0p, tfp, hnode, np.ascontiguousarray(trajectory(tg)[0]),
+                        np.ascontiguousarray(trajectory.end_effector(tg)), model_data(system))
     G = np.ascontiguousarray(Gammas, dtype=float)
-    P = G.shape[0]
-    out_i = np.zeros((P, 3), dtype=np.int64)  # status, nsteps, nfev
-    out_f = np.zeros((P, 2))  # t_stop, emax
-    _members(G, coef, t0p, tfp, hnode, yg, rdg, model, float(t0),
-             float(t1), float(grid_dt), n_grid, float(rtol), float(atol), float(h0),
-             float(h_max), int(max_steps), float(bound), _A, _B, _C, _E, _P, out_i, out_f)
-    return out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum())
+    return run_members(prob, G, f=G.shape[1] + G.shape[2], n_e=G.shape[2], t0=t0, t1=t1,
+                       grid_dt=grid_dt, rtol=rtol, atol=atol, max_steps=max_steps,
+                       bound=bound, h0=h0, h_max=h_max, cutoff=cutoff)
 
 
 def model_data(system):
@@ -128,7 +122,7 @@ def _workspace_impl(model, f):  # pragma: no cover - compiled
     if _is_quadratic(model):
         return lambda model, f: quadratic_workspace(model[0][0].shape[0], f)
     return lambda model, f: dynamics_workspace(model[0][0].shape[0], f,
-                                               model[0][11].shape[2])
+                                               model[0][12].shape[2])
 
 
 @overload(_dynamics, inline="always")
@@ -139,18 +133,18 @@ def _dynamics_impl(model, q, qd, ws, row0, M, k, g):  # pragma: no cover - compi
         return quadratic
 
     def linear(model, q, qd, ws, row0, M, k, g):
-        (parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1, Mt, Mee,
-         G0, Gs, K, D, grav) = model[0]
-        dynamics_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0,
-                       C1, I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, row0, M, k, g)
+        (parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, mass, c0, C1, I0, I1, Mt,
+         Mee, G0, Gs, K, D, grav) = model[0]
+        dynamics_state(q, qd, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, mass,
+                       c0, C1, I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, row0, M, k, g)
     return linear
 
 
 @overload(_point_model)
 def _point_model_impl(model, ws):  # pragma: no cover - compiled
     if _is_quadratic(model):
-        return lambda model, ws: (model[0][:10], model[1], ws)
-    return lambda model, ws: (model[0][:9], model[1])
+        return lambda model, ws: (model[0][:10], model[1], ws[:14])  # frames' part
+    return lambda model, ws: (model[0][:10], model[1])
 
 
 @overload(_position)
@@ -159,56 +153,16 @@ def _position_impl(pm, qg, rpos):  # pragma: no cover - compiled
         def quadratic(pm, qg, rpos):
             parent, prismatic, angle, axis, at, S, Psi, Q, e0, n = pm[0]
             body, p0, Sp, Qp = pm[1]
-            quadratic_point_state(qg[0], parent, prismatic, angle, axis, at, S, Psi, Q, e0,
-                                  n, body, p0[0], p0[1], Sp, Qp, pm[2], rpos[0])
+            point_state(qg[0], parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body,
+                        p0[0], p0[1], Sp, Qp, pm[2], rpos[0])
         return quadratic
 
     def linear(pm, qg, rpos):
-        parent, prismatic, angle, axis, at, S, Psi, e0, n = pm[0]
+        parent, prismatic, angle, axis, at, S, Psi, Q, e0, n = pm[0]
         body, p0, Sp = pm[1]
-        _point_position(qg, parent, prismatic, angle, axis, at, S, Psi, e0, n, body, p0, Sp,
+        point_positions(qg, parent, prismatic, angle, axis, at, S, Psi, e0, n, body, p0, Sp,
                         rpos)
     return linear
-
-
-@numba.njit(cache=True, inline="always")
-def dp_combine(x, ha, coef, Kst, n, out):  # pragma: no cover - compiled
-    """out = x + ha * sum_{j < n} coef[j] Kst[j]: a Runge-Kutta stage or the step."""
-    for i in range(x.shape[0]):
-        a = 0.0
-        for j in range(n):
-            a += coef[j] * Kst[j, i]
-        out[i] = x[i] + ha * a
-
-
-@numba.njit(cache=True, inline="always")
-def dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max):  # pragma: no cover - compiled
-    """Dormand-Prince 5(4)'s error norm (RMS, scipy's scale atol + rtol max(|x|, |xn|))
-    and step-size control, as integrate_batch: (accept the step, the next step size).
-    A non-finite trial step is rejected and the step shrinks by 5."""
-    d = x.shape[0]
-    acc = 0.0
-    finite = True
-    for i in range(d):
-        e = 0.0
-        for j in range(Kst.shape[0]):
-            e += E_[j] * Kst[j, i]
-        sc = atol + rtol * max(abs(x[i]), abs(xn[i]))
-        acc += (ha * e / sc) ** 2
-        if not np.isfinite(xn[i]):
-            finite = False
-    en = np.sqrt(acc / d)
-    bad = not (np.isfinite(en) and finite)
-    accept = en <= 1.0 and not bad
-    if bad:
-        fac = 0.2
-    elif en == 0.0:
-        fac = 10.0
-    else:
-        fac = min(max(0.9 * max(en, 1e-300) ** (-1.0 / 5.0), 0.2), 10.0)
-    if not accept:
-        fac = min(fac, 1.0)
-    return accept, min(ha * fac, h_max)
 
 
 @numba.njit(cache=True, inline="always")
@@ -234,33 +188,8 @@ def _output(t, coef, t0p, tfp, hnode, y, yd, ydd):  # pragma: no cover - compile
         ydd[j] = rate * a
 
 
-@numba.njit(cache=True, inline="always")
-def _solve(N, r, sol):  # pragma: no cover - compiled
-    """sol = N^-1 r by Gaussian elimination with partial pivoting (N, r overwritten);
-    NaN where a pivot vanishes (a singular decoupling matrix, Eq. (4))."""
-    n = r.shape[0]
-    for c in range(n):
-        p = c
-        for i in range(c + 1, n):
-            if abs(N[i, c]) > abs(N[p, c]):
-                p = i
-        if not N[p, c] != 0.0:
-            sol[:] = np.nan
-            return
-        if p != c:
-            for j in range(n):
-                N[c, j], N[p, j] = N[p, j], N[c, j]
-            r[c], r[p] = r[p], r[c]
-        for i in range(c + 1, n):
-            m = N[i, c] / N[c, c]
-            for j in range(c, n):
-                N[i, j] -= m * N[c, j]
-            r[i] -= m * r[c]
-    for i in range(n - 1, -1, -1):
-        a = r[i]
-        for j in range(i + 1, n):
-            a -= N[i, j] * sol[j]
-        sol[i] = a / N[i, i]
+#: the elimination of the elastic rows (relocate.model.closure.solve)
+_solve = solve
 
 
 @numba.njit(cache=True, inline="always")
@@ -298,29 +227,6 @@ def _rhs(t, x, Gp, coef, t0p, tfp, hnode, model, ws, buf, out):  # pragma: no co
 
 
 @numba.njit(cache=True)
-def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, pm, qg, xs, rpos,
-             emax):  # pragma: no cover - compiled
-    """max e(t) over the grid points in (ta, ta + ha], from the dense output."""
-    d = xa.shape[0]
-    k_lo = int(np.floor((ta - t0) / dt + 1e-9)) + 1
-    k_hi = min(int(np.floor((ta + ha - t0) / dt + 1e-9)), n_grid)
-    for kk in range(k_lo, k_hi + 1):
-        theta = (t0 + kk * dt - ta) / ha
-        for i in range(d):
-            a = 0.0
-            pw = 1.0
-            for p in range(P_.shape[1]):
-                pw *= theta
-                c = 0.0
-                for s in range(Kst.shape[0]):
-                    c += Kst[s, i] * P_[s, p]
-                a += c * pw
-            xs[i] = xa[i] + ha * a
-        emax = _error(kk, xs, Gp, yg, rdg, pm, qg, rpos, emax)
-    return emax
-
-
-@numba.njit(cache=True)
 def _error(kk, xs, Gp, yg, rdg, pm, qg, rpos, emax):  # pragma: no cover - compiled
     """max(emax, e) with e = |r_d - r_ef(q)| at grid point kk (NaN propagates)."""
     n_r, n_e = Gp.shape
@@ -336,81 +242,44 @@ def _error(kk, xs, Gp, yg, rdg, pm, qg, rpos, emax):  # pragma: no cover - compi
     return e if (e > emax or e != e) else emax
 
 
-@numba.njit(cache=True, nogil=True)  # joblib's threading backend can run two at once
-def _members(G, coef, t0p, tfp, hnode, yg, rdg, model, t0, t1, dt, n_grid, rtol, atol, h0,
-             h_max, max_steps, bound, A_, B_, C_, E_, P_, out_i,
-             out_f):  # pragma: no cover - compiled
-    """Dormand-Prince 5(4) per candidate, the step control of integrate_batch.
+GammaProblem = namedtuple("GammaProblem", "coef t0p tfp hnode yg rdg model")
+GammaProblem.__doc__ = """The Gamma criterion's problem for relocate.integrate.dp_members: the
+desired output's quintic pieces, the desired output and end-effector positions on the
+grid, the compiled model (model_data); a member is one Gamma (m, f_e)."""
 
-    This kernel is longer than the 110 lines the project allows a function: it is the
-    integrator's loop (stages, error norm, step-size control, dense output, stop rules)
-    with every buffer allocated once for all candidates; split, the pieces would pass
-    a dozen buffers each on the hottest path of the criterion."""
-    P, n_r, n_e = G.shape
-    f = n_r + n_e
-    d = 2 * n_e
-    ns = C_.shape[0]
-    ws = _workspace(model, f)
-    pm = _point_model(model, ws)
-    buf = (np.zeros(f), np.zeros(f), np.zeros(n_r), np.zeros(n_r), np.zeros(n_r),
-           np.zeros((f, f)), np.zeros(f), np.zeros(f), np.zeros((n_e, n_e)), np.zeros(n_e),
-           np.zeros(n_e))
-    Kst = np.zeros((ns + 1, d))
-    x = np.zeros(d)
-    xn = np.zeros(d)
-    xs = np.zeros(d)
-    fa = np.zeros(d)
-    qg = np.zeros((1, f))
-    rpos = np.zeros((1, 2))
-    h_min = 1e-10 * max(abs(t1 - t0), 1e-300)
-    for p in range(P):
-        Gp = G[p]
-        x[:] = 0.0
-        t = t0
-        h = h0
-        status = -1
-        t_stop = np.nan
-        nsteps = 0
-        attempts = 0
-        emax = _error(0, x, Gp, yg, rdg, pm, qg, rpos, 0.0)
-        _rhs(t, x, Gp, coef, t0p, tfp, hnode, model, ws, buf, fa)
-        nfev = 1
-        while status < 0:
-            ha = min(h, t1 - t)
-            Kst[0, :] = fa
-            # the stages 1..ns-1, then the step's end xn (ns, first-same-as-last): one
-            # call site of the inlined right-hand side, not two (half its compile time)
-            for s in range(1, ns + 1):
-                if s < ns:
-                    dp_combine(x, ha, A_[s], Kst, s, xs)
-                    ts, xv = t + C_[s] * ha, xs
-                else:
-                    dp_combine(x, ha, B_, Kst, ns, xn)
-                    ts, xv = t + ha, xn
-                _rhs(ts, xv, Gp, coef, t0p, tfp, hnode, model, ws, buf, Kst[s])
-            nfev += ns
-            accept, h = dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max)
-            attempts += 1
-            if accept:
-                emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, Gp, yg, rdg, pm, qg, xs,
-                                rpos, emax)
-                t = t + ha
-                x[:] = xn
-                fa[:] = Kst[ns]
-                nsteps += 1
-                if t >= t1 - 1e-12 * max(1.0, abs(t1)):
-                    status = 0
-                    break
-            elif h < h_min:
-                status, t_stop = 3, t
-                break
-            if attempts >= max_steps:
-                status, t_stop = 2, t
-            if accept:
-                big = 0.0
-                for i in range(n_e):
-                    big = max(big, abs(x[i]))
-                if big > bound:
-                    status, t_stop = 1, t
-        out_i[p, 0], out_i[p, 1], out_i[p, 2] = status, nsteps, nfev
-        out_f[p, 0], out_f[p, 1] = t_stop, emax
+_gamma = problem_class(GammaProblem)
+
+
+@overload(problem_scratch)
+def _scratch_impl(prob, f):  # pragma: no cover - compiled
+    if not _gamma(prob):
+        return None
+
+    def impl(prob, f):
+        n_r = prob.yg.shape[1]
+        n_e = f - n_r
+        ws = _workspace(prob.model, f)
+        buf = (np.zeros(f), np.zeros(f), np.zeros(n_r), np.zeros(n_r), np.zeros(n_r),
+               np.zeros((f, f)), np.zeros(f), np.zeros(f), np.zeros((n_e, n_e)),
+               np.zeros(n_e), np.zeros(n_e))
+        return ws, _point_model(prob.model, ws), buf, np.zeros((1, f)), np.zeros((1, 2))
+    return impl
+
+
+@overload(problem_rhs, inline="always")
+def _rhs_impl(prob, scr, t, x, cand, out):  # pragma: no cover - compiled
+    if not _gamma(prob):
+        return None
+
+    def impl(prob, scr, t, x, cand, out):
+        _rhs(t, x, cand, prob.coef, prob.t0p, prob.tfp, prob.hnode, prob.model, scr[0],
+             scr[2], out)
+    return impl
+
+
+@overload(problem_error)
+def _error_impl(prob, scr, t, kk, x, cand, emax):  # pragma: no cover - compiled
+    if not _gamma(prob):
+        return None
+    return lambda prob, scr, t, kk, x, cand, emax: _error(kk, x, cand, prob.yg, prob.rdg,
+                                                          scr[1], scr[3], scr[4], emax)

@@ -19,24 +19,17 @@ each model's variant of the same kernels.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numba
 import numpy as np
+from numba.extending import overload
 
+from ..integrate import problem_class, problem_error, problem_rhs, problem_scratch, run_members
+from ..model.frames import frames_workspace
 from ..trajectory import _C9_TABLE
-from .classical_compiled import (
-    _A,
-    _B,
-    _C,
-    _E,
-    _P,
-    _point_model,
-    _position,
-    _workspace,
-    dp_combine,
-    dp_control,
-    model_data,
-)
-from .servo_kernels import _path, frames_workspace, servo_rhs, solve_driven
+from .classical_compiled import _point_model, _position, _workspace, model_data
+from .servo_kernels import _path, servo_rhs, solve_driven
 
 __all__ = ["integrate_weights", "internal_rhs", "driven_coordinates", "compiled_supported"]
 
@@ -68,7 +61,7 @@ def _geometry(inv, nmax, quadratic: bool):
     pbody = np.array([out.body, lp.a.body, lp.b.body], dtype=np.int64)
     pp0 = np.array([[out.x, 0.0], [lp.a.x, lp.a.y], [lp.b.x, lp.b.y]], float)
     pS = np.zeros((3, 2, nmax))
-    pQ = np.zeros((3, 2, nmax, nmax))
+    pQ = np.zeros((3, 2, nmax, nmax) if quadratic else (3, 2, 0, 0))
     for i, mp in ((1, lp.a), (2, lp.b)):
         S = tree.bodies[mp.body].shape_at(mp.x, mp.y)[0]
         pS[i, :, :S.shape[1]] = S
@@ -84,29 +77,26 @@ def _geometry(inv, nmax, quadratic: bool):
 
 def _arguments(inv, weights):
     """The compiled kernels' arguments ``(cw, geo, path, model, Bin)``: per candidate the
-    output data of Eq. (57), the coefficients c (P, n), on the quadratic model (P, 1 + n,
-    n) with the axial term Q_w under c; the geometry; the path; the model tuple (frame
-    arrays, second-order data, end-effector model: the model of
+    output data of Eq. (57), the coefficients c (P, 1, n), on the quadratic model (P,
+    1 + n, n) with the axial term Q_w under c; the geometry; the path; the model tuple
+    (frame arrays, the points' second-order terms, end-effector model: the model of
     relocate.inversion.classical_compiled.model_data, whose arrays are also the dynamics
     kernel's); the input matrix."""
     tree, out, traj = inv.tree, inv.output, inv.trajectory
     quadratic = hasattr(tree, "quadratic_kernel_data")
     data = (tree.quadratic_kernel_data if quadratic else tree.kernel_data)()[0]
-    frames = (data.parent, data.prismatic, data.angle, data.axis, data.at, data.S,
-              data.Psi, data.e0, data.n)
+    frames = data.arrays()[:10]  # parent .. n, the second-order terms Q among them
     pbody, pp0, pS, pQ, gl = _geometry(inv, data.S.shape[2], quadratic)
     W = np.atleast_2d(np.asarray(weights, float))
-    cw = np.atleast_2d(out.coefficients(W))
+    cw = np.atleast_2d(out.coefficients(W))[:, None, :]
     if quadratic:
-        cw = np.concatenate([cw[:, None, :], out.second_order(W)], axis=1)
-    # the linear model's second-order data are empty tuples: its kernels compile without
-    sq = (data.Q, pQ) if quadratic else ((), ())
+        cw = np.concatenate([cw, out.second_order(W)], axis=1)
     geo = (pbody, pp0, pS, int(out.e_slice.start), float(out.x), gl, float(inv.tol),
            1e-10, int(inv.max_iter), float(inv.cond_max))
     pth = traj.path
     path = (np.asarray(pth.start, float), np.subtract(pth.end, pth.start).astype(float),
             np.array([pth.t0, pth.tf - pth.t0], float), _C9_TABLE)
-    return (np.ascontiguousarray(cw, dtype=float), geo, path, (frames, sq, model_data(tree)),
+    return (np.ascontiguousarray(cw, dtype=float), geo, path, (frames, pQ, model_data(tree)),
             np.ascontiguousarray(inv._B, dtype=float))
 
 
@@ -164,31 +154,25 @@ def _one_rhs(t, x, c, geo, path, model, Bin, out):  # pragma: no cover - compile
 
 def integrate_weights(inv, weights, *, grid_dt: float, rtol: float, atol: float,
                       max_steps: int, bound: float, h0: float = 1e-4, h_max: float = 0.02,
-                      record: bool = False):
+                      record: bool = False, cutoff=None):
     """Step 2 for weight vectors (P, n_w) of the output of ``inv`` (its weights ignored)
     from rest at the trajectory's t0 to its horizon.
 
     Returns ``(status, t_stop, nsteps, emax, nfev)``, each (P,) but ``nfev`` (total
     right-hand-side calls): ``status`` as relocate.integrate.BatchResult (0 finished,
     1 |q_e| beyond ``bound``, 2 ``max_steps`` attempts used, 3 step size collapsed) and
-    4 where the right-hand side cannot be evaluated at rest at t0 (singular);
+    4 where the right-hand side cannot be evaluated at rest at t0 (singular), 5 stopped
+    where max e reached ``cutoff`` (P,) if given;
     ``emax`` max e(t) over the grid points reached (m). With ``record``, a sixth entry:
     the internal states x = [q_e, qd_e] on the grid t0 + k grid_dt, k = 0 .. n_grid,
     (P, n_grid + 1, 2 n_e), from the dense output (NaN beyond where a candidate stopped).
     """
     cw, geo, path, model, Bin = _arguments(inv, weights)
-    t0, t1 = inv.trajectory.t0, inv.trajectory.horizon
-    n_grid = int(round((t1 - t0) / grid_dt))
-    P = cw.shape[0]
-    out_i = np.zeros((P, 3), dtype=np.int64)
-    out_f = np.zeros((P, 2))
-    d = 2 * inv.tree.n_e
-    xrec = np.full((P, n_grid + 1, d) if record else (P, 0, d), np.nan)
-    _members(cw, geo, path, model, Bin, float(t0), float(t1),
-             float(grid_dt), n_grid, float(rtol), float(atol), float(h0), float(h_max),
-             int(max_steps), float(bound), _A, _B, _C, _E, _P, out_i, out_f, xrec)
-    out = (out_i[:, 0], out_f[:, 0], out_i[:, 1], out_f[:, 1], int(out_i[:, 2].sum()))
-    return (*out, xrec) if record else out
+    return run_members(WeightsProblem(geo, path, model, Bin), cw, f=Bin.shape[0],
+                       n_e=inv.tree.n_e, t0=inv.trajectory.t0, t1=inv.trajectory.horizon,
+                       grid_dt=grid_dt, rtol=rtol, atol=atol, max_steps=max_steps,
+                       bound=bound, h0=h0, h_max=h_max, check_start=True, record=record,
+                       cutoff=cutoff)
 
 
 @numba.njit(cache=True)
@@ -209,109 +193,40 @@ def _error(t, xs, cw, geo, path, model, sb, db, pm, qg, rpos,
     return e if (e > emax or e != e) else emax
 
 
-@numba.njit(cache=True)
-def _observe(ta, ha, xa, Kst, P_, t0, dt, n_grid, cw, geo, path, model, sb, db, pm, qg,
-             xs, rpos, emax, xrec):  # pragma: no cover - compiled
-    """max e(t) over the grid points in (ta, ta + ha], from the dense output; the states
-    there into ``xrec`` (n_grid + 1, d) unless it has no rows."""
-    d = xa.shape[0]
-    k_lo = int(np.floor((ta - t0) / dt + 1e-9)) + 1
-    k_hi = min(int(np.floor((ta + ha - t0) / dt + 1e-9)), n_grid)
-    for kk in range(k_lo, k_hi + 1):
-        theta = (t0 + kk * dt - ta) / ha
-        for i in range(d):
-            a = 0.0
-            pw = 1.0
-            for p in range(P_.shape[1]):
-                pw *= theta
-                c = 0.0
-                for s in range(Kst.shape[0]):
-                    c += Kst[s, i] * P_[s, p]
-                a += c * pw
-            xs[i] = xa[i] + ha * a
-        if xrec.shape[0] > 0:
-            xrec[kk, :] = xs
-        emax = _error(t0 + dt * kk, xs, cw, geo, path, model, sb, db, pm, qg, rpos, emax)
-        if emax != emax:
-            break
-    return emax
+WeightsProblem = namedtuple("WeightsProblem", "geo path model Bin")
+WeightsProblem.__doc__ = """The weights criterion's problem for relocate.integrate.dp_members
+(the arguments of _arguments but the candidates); a member is one candidate's output
+data cw (1 + n_q, n)."""
+
+_weights = problem_class(WeightsProblem)
 
 
-@numba.njit(cache=True, nogil=True)  # a threading backend can run two at once
-def _members(cw, geo, path, model, Bin, t0, t1, dt, n_grid, rtol, atol, h0, h_max,
-             max_steps, bound, A_, B_, C_, E_, P_, out_i, out_f,
-             xrec):  # pragma: no cover - compiled
-    """Dormand-Prince 5(4) per candidate, the step control of integrate_batch.
+@overload(problem_scratch)
+def _scratch_impl(prob, f):  # pragma: no cover - compiled
+    if not _weights(prob):
+        return None
 
-    This kernel is longer than the 110 lines the project allows a function: it is the
-    integrator's loop (stages, error norm, step-size control, dense output, stop rules)
-    with every buffer allocated once for all candidates, as in
-    relocate.inversion.classical_compiled._members; split, the pieces would pass a dozen
-    buffers each on the hottest path of the criterion."""
-    P = cw.shape[0]
-    f = Bin.shape[0]
-    n_r = model[0][0].shape[0]  # one joint coordinate per body, first in q
-    n_e = f - n_r
-    d = 2 * n_e
-    ns = C_.shape[0]
-    ws, sb, db = _buffers(model, f)
-    pm = _point_model(model[2], ws)
-    Kst = np.zeros((ns + 1, d))
-    x = np.zeros(d)
-    xn = np.zeros(d)
-    xs = np.zeros(d)
-    fa = np.zeros(d)
-    qg = np.zeros((1, f))
-    rpos = np.zeros((1, 2))
-    h_min = 1e-10 * max(abs(t1 - t0), 1e-300)
-    for p in range(P):
-        c = cw[p]
-        x[:] = 0.0
-        t = t0
-        h = h0
-        status = -1
-        t_stop = np.nan
-        nsteps = 0
-        attempts = 0
-        nfev = 1
-        servo_rhs(t, x, c, geo, path, model, Bin, ws, sb, db, fa)
-        emax = _error(t0, x, c, geo, path, model, sb, db, pm, qg, rpos, 0.0)
-        if xrec.shape[1] > 0:
-            xrec[p, 0, :] = x
-        for i in range(d):
-            if not np.isfinite(fa[i]):
-                status = 4
-        while status < 0:
-            ha = min(h, t1 - t)
-            Kst[0, :] = fa
-            for s in range(1, ns):
-                dp_combine(x, ha, A_[s], Kst, s, xs)
-                servo_rhs(t + C_[s] * ha, xs, c, geo, path, model, Bin, ws, sb, db, Kst[s])
-            dp_combine(x, ha, B_, Kst, ns, xn)
-            servo_rhs(t + ha, xn, c, geo, path, model, Bin, ws, sb, db, Kst[ns])
-            nfev += ns
-            accept, h = dp_control(x, xn, Kst, E_, ha, rtol, atol, h_max)
-            attempts += 1
-            if accept:
-                emax = _observe(t, ha, x, Kst, P_, t0, dt, n_grid, c, geo, path, model, sb,
-                                db, pm, qg, xs, rpos, emax, xrec[p])
-                t = t + ha
-                x[:] = xn
-                fa[:] = Kst[ns]
-                nsteps += 1
-                if t >= t1 - 1e-12 * max(1.0, abs(t1)):
-                    status = 0
-                    break
-            elif h < h_min:
-                status, t_stop = 3, t
-                break
-            if attempts >= max_steps:
-                status, t_stop = 2, t
-            if accept:
-                big = 0.0
-                for i in range(n_e):
-                    big = max(big, abs(x[i]))
-                if big > bound:
-                    status, t_stop = 1, t
-        out_i[p, 0], out_i[p, 1], out_i[p, 2] = status, nsteps, nfev
-        out_f[p, 0], out_f[p, 1] = t_stop, emax
+    def impl(prob, f):
+        ws, sb, db = _buffers(prob.model, f)
+        return ws, sb, db, _point_model(prob.model[2], ws), np.zeros((1, f)), np.zeros((1, 2))
+    return impl
+
+
+@overload(problem_rhs)
+def _rhs_impl(prob, scr, t, x, cand, out):  # pragma: no cover - compiled
+    if not _weights(prob):
+        return None
+
+    def impl(prob, scr, t, x, cand, out):
+        servo_rhs(t, x, cand, prob.geo, prob.path, prob.model, prob.Bin, scr[0], scr[1],
+                  scr[2], out)
+    return impl
+
+
+@overload(problem_error)
+def _error_impl(prob, scr, t, kk, x, cand, emax):  # pragma: no cover - compiled
+    if not _weights(prob):
+        return None
+    return lambda prob, scr, t, kk, x, cand, emax: _error(
+        t, x, cand, prob.geo, prob.path, prob.model, scr[1], scr[2], scr[3], scr[4], scr[5],
+        emax)

@@ -16,7 +16,11 @@ full column rank and J_l^T M J_r is regular, i.e. where the projections exist. H
 solved by Gaussian elimination with partial pivoting (NaN on a vanishing pivot, where
 numpy's solve raises LinAlgError in the reference); the values agree to rounding.
 
-Either deformation kinematics: the variant helpers of relocate.inversion.servo_variants.
+Either deformation kinematics: the frames, the output and the loop points are
+relocate.model.frames' recursion and material points, with the second-order terms as
+optional inputs (the model tuple's Q and pQ, empty on the linear model), the dynamics
+the model's kernel (classical_compiled._dynamics). The closed-form start (_guess) takes
+the output's axial term and the loop points' (_shorten).
 """
 
 from __future__ import annotations
@@ -24,116 +28,39 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .classical_compiled import _solve
-from .servo_variants import _column, _curvature, _dynamics, _set_output, _shorten
+from ..model.frames import frames, material_point
+from .classical_compiled import _dynamics, _solve
 
-__all__ = ["frames_workspace", "servo_rhs", "solve_driven", "driven_condition"]
-
-
-@numba.njit(cache=True)
-def frames_workspace(nb, f):  # pragma: no cover - compiled
-    """Scratch arrays of ``_frames`` and of the kinematics for nb bodies, f coordinates."""
-    return (np.zeros((nb, 2)), np.zeros(nb), np.zeros((nb, 2, f)), np.zeros((nb, f)),
-            np.zeros((nb, 2)), np.zeros(nb), np.zeros((nb, 2, 2)), np.zeros((2, f)),
-            np.zeros(f), np.zeros(2))
+__all__ = ["servo_rhs", "solve_driven", "driven_condition"]
 
 
 @numba.njit(cache=True, inline="always")
-def _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Qa, e0, n,
-            fw):  # pragma: no cover - compiled
-    """Body frames R, theta, JR, Jtheta, local accelerations aR, angular rates w and
-    rotations A (the recursion of FlexibleMultibodySystem._frames and of
-    relocate.model._kernels.dynamics_state; the angles are linear in q, so their local
-    accelerations vanish), the attachment points with their second-order terms Qa on the
-    quadratic model (module docstring)."""
-    R, th, JR, Jth, aR, w, A, JP, Jb, pa = fw
-    f = qb.shape[0]
-    for i in range(parent.shape[0]):
-        p = parent[i]
-        pa[0], pa[1] = at[i, 0], at[i, 1]
-        if p < 0:
-            Ap00, Ap01, Ap10, Ap11 = 1.0, 0.0, 0.0, 1.0
-            Rp0 = Rp1 = wp = aRp0 = aRp1 = 0.0
-            for c in range(f):
-                JP[0, c] = 0.0
-                JP[1, c] = 0.0
-                Jb[c] = 0.0
-            beta = 0.0
-            np_ = 0
-            ep = 0
-        else:
-            Ap00, Ap01, Ap10, Ap11 = A[p, 0, 0], A[p, 0, 1], A[p, 1, 0], A[p, 1, 1]
-            Rp0, Rp1, wp = R[p, 0], R[p, 1], w[p]
-            aRp0, aRp1 = aR[p, 0], aR[p, 1]
-            for c in range(f):
-                JP[0, c] = JR[p, 0, c]
-                JP[1, c] = JR[p, 1, c]
-                Jb[c] = Jth[p, c]
-            np_ = n[p]
-            ep = e0[p]
-            beta = th[p]
-            for m in range(np_):
-                pa[0] += S[i, 0, m] * qb[ep + m]
-                pa[1] += S[i, 1, m] * qb[ep + m]
-                Jb[ep + m] += Psi[i, m]
-                beta += Psi[i, m] * qb[ep + m]
-            pa[0], pa[1] = _shorten(Qa, i, qb, ep, np_, pa[0], pa[1])
-        Apa0 = Ap00 * pa[0] + Ap01 * pa[1]
-        Apa1 = Ap10 * pa[0] + Ap11 * pa[1]
-        P0, P1 = Rp0 + Apa0, Rp1 + Apa1
-        if p >= 0:
-            for c in range(f):
-                JP[0, c] += -Apa1 * Jth[p, c]
-                JP[1, c] += Apa0 * Jth[p, c]
-        aP0 = aRp0 - wp * wp * Apa0
-        aP1 = aRp1 - wp * wp * Apa1
-        if p >= 0 and np_ > 0:
-            v0 = 0.0
-            v1 = 0.0
-            for m in range(np_):
-                s0, s1 = _column(Qa, S, i, m, qb, ep, np_)
-                AS0 = Ap00 * s0 + Ap01 * s1
-                AS1 = Ap10 * s0 + Ap11 * s1
-                JP[0, ep + m] += AS0
-                JP[1, ep + m] += AS1
-                v0 += AS0 * qdb[ep + m]
-                v1 += AS1 * qdb[ep + m]
-            aP0 += 2.0 * wp * (-v1)
-            aP1 += 2.0 * wp * v0
-            aP0, aP1 = _curvature(Qa, i, qdb, ep, np_, Ap00, Ap01, Ap10, Ap11, aP0, aP1)
-        wb = 0.0
-        for c in range(f):
-            wb += Jb[c] * qdb[c]
-        s = qb[i]
-        sd = qdb[i]
-        if prismatic[i]:
-            thi = beta + angle[i]
-            d0, d1 = np.cos(beta + axis[i]), np.sin(beta + axis[i])
-            R[i, 0], R[i, 1] = P0 + d0 * s, P1 + d1 * s
-            for c in range(f):
-                JR[i, 0, c] = JP[0, c] - d1 * s * Jb[c]
-                JR[i, 1, c] = JP[1, c] + d0 * s * Jb[c]
-                Jth[i, c] = Jb[c]
-            JR[i, 0, i] += d0
-            JR[i, 1, i] += d1
-            aR[i, 0] = aP0 - wb * wb * s * d0 - 2.0 * wb * sd * d1
-            aR[i, 1] = aP1 - wb * wb * s * d1 + 2.0 * wb * sd * d0
-        else:
-            thi = beta + angle[i] + s
-            R[i, 0], R[i, 1] = P0, P1
-            for c in range(f):
-                JR[i, 0, c] = JP[0, c]
-                JR[i, 1, c] = JP[1, c]
-                Jth[i, c] = Jb[c]
-            Jth[i, i] += 1.0
-            aR[i, 0], aR[i, 1] = aP0, aP1
-        th[i] = thi
-        ct, st = np.cos(thi), np.sin(thi)
-        A[i, 0, 0], A[i, 0, 1], A[i, 1, 0], A[i, 1, 1] = ct, -st, st, ct
-        wi = 0.0
-        for c in range(f):
-            wi += Jth[i, c] * qdb[c]
-        w[i] = wi
+def _shorten(Q, i, qb, e, nn, p0, p1):  # pragma: no cover - compiled
+    """(p0, p1) - 1/2 [q_e^T Q[i, c] q_e] over the coordinates e..e+nn (nothing where Q's
+    last axes are empty: the linear model)."""
+    if Q.shape[3] == 0:
+        return p0, p1
+    h0 = h1 = 0.0  # 1/2 q^T Q_c q
+    for a in range(nn):
+        qa = qb[e + a]
+        for b in range(nn):
+            qq = 0.5 * qa * qb[e + b]
+            h0 += Q[i, 0, a, b] * qq
+            h1 += Q[i, 1, a, b] * qq
+    return p0 - h0, p1 - h1
+
+
+@numba.njit(cache=True, inline="always")
+def _set_output(Qp, cw, pS):  # pragma: no cover - compiled
+    """The candidate's output (Eq. (57)) into point 0 of the point data: its shape row
+    c = cw[0] and, on the quadratic model, its axial term Q_w = cw[1:]."""
+    n = cw.shape[1]
+    for m in range(n):
+        pS[0, 1, m] = cw[0, m]
+    if Qp.shape[3] > 0:
+        for m in range(n):
+            for b in range(n):
+                Qp[0, 0, m, b] = cw[1 + m, b]
 
 
 @numba.njit(cache=True, inline="always")
@@ -142,39 +69,18 @@ def _point(sgn, j, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, r, H, a,
     """Add sgn times position, Jacobian and local acceleration of the material point j,
     pp0[j] + pS[j] q_e - 1/2 [q_e^T pQ[j] q_e] of body pbody[j] (the second-order term on
     the quadratic model only; FlexibleMultibodySystem._point_on), to rows row, row + 1."""
-    R, th, JR, Jth, aR, w, A = fw[:7]
+    R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr = fw
     f = qb.shape[0]
     body = pbody[j]
-    e = e0[body]
-    pa0, pa1 = pp0[j, 0], pp0[j, 1]
-    for m in range(n[body]):
-        pa0 += pS[j, 0, m] * qb[e + m]
-        pa1 += pS[j, 1, m] * qb[e + m]
-    pa0, pa1 = _shorten(pQ, j, qb, e, n[body], pa0, pa1)
-    A00, A01, A10, A11 = A[body, 0, 0], A[body, 0, 1], A[body, 1, 0], A[body, 1, 1]
-    Apa0 = A00 * pa0 + A01 * pa1
-    Apa1 = A10 * pa0 + A11 * pa1
-    r[row] += sgn * (R[body, 0] + Apa0)
-    r[row + 1] += sgn * (R[body, 1] + Apa1)
+    material_point(qb, qdb, pp0[j, 0], pp0[j, 1], pS[j], pQ[j], e0[body], n[body], A[body],
+                   R[body], JR[body], Jth[body], aR[body], w[body], Jk, out)
+    r[row] += sgn * out[0]
+    r[row + 1] += sgn * out[1]
     for c in range(f):
-        H[row, c] += sgn * (JR[body, 0, c] - Apa1 * Jth[body, c])
-        H[row + 1, c] += sgn * (JR[body, 1, c] + Apa0 * Jth[body, c])
-    wb = w[body]
-    v0 = 0.0
-    v1 = 0.0
-    for m in range(n[body]):
-        s0, s1 = _column(pQ, pS, j, m, qb, e, n[body])
-        AS0 = A00 * s0 + A01 * s1
-        AS1 = A10 * s0 + A11 * s1
-        H[row, e + m] += sgn * AS0
-        H[row + 1, e + m] += sgn * AS1
-        v0 += AS0 * qdb[e + m]
-        v1 += AS1 * qdb[e + m]
-    a0 = aR[body, 0] - wb * wb * Apa0 - 2.0 * wb * v1
-    a1 = aR[body, 1] - wb * wb * Apa1 + 2.0 * wb * v0
-    a0, a1 = _curvature(pQ, j, qdb, e, n[body], A00, A01, A10, A11, a0, a1)
-    a[row] += sgn * a0
-    a[row + 1] += sgn * a1
+        H[row, c] += sgn * Jk[0, c]
+        H[row + 1, c] += sgn * Jk[1, c]
+    a[row] += sgn * out[2]
+    a[row + 1] += sgn * out[3]
 
 
 @numba.njit(cache=True, inline="always")
@@ -183,9 +89,9 @@ def _kinematics(qb, qdb, model, fw, pbody, pp0, pS, y, ydd, xi, Xi,
     """xi = [y(q) - y_d; c], Xi = [H; C] and xi'' = [a_y - ydd_d; c''] (Eq. (36)-(38)) of
     the output (point 0: the origin-frame point [x, d] of Eq. (57), on the quadratic
     model [x - 1/2 q_e^T Q_w q_e, d]) and the loop c = r_a - r_b (points 1, 2)."""
-    parent, prismatic, angle, axis, at, S, Psi, e0, n = model[0]
-    Qa, pQ = model[1]
-    _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Qa, e0, n, fw)
+    parent, prismatic, angle, axis, at, S, Psi, Q, e0, n = model[0]
+    pQ = model[1]
+    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw)
     xi[:] = 0.0
     Xi[:, :] = 0.0
     xidd[:] = 0.0
@@ -326,7 +232,7 @@ def solve_driven(x, y, yd, cw, geo, model, sb):  # pragma: no cover - compiled
     raises AssemblyError or SingularConstraintError there)."""
     (pbody, pp0, pS, e_out, x_out, gl, tol, stall, max_iter, cond_max) = geo
     fw, q, qd, z, xi, Xi, xidd, Xd, r4, s4, yddz, Wk = sb
-    pQ = model[1][1]
+    pQ = model[1]
     f = q.shape[0]
     n_i = x.shape[0] // 2
     n_r = f - n_i
@@ -334,7 +240,7 @@ def solve_driven(x, y, yd, cw, geo, model, sb):  # pragma: no cover - compiled
     q[:] = 0.0
     for j in range(n_i):
         q[n_r + j] = x[j]
-    _guess(q, y, pS, pQ, model[0][8][pbody[0]], e_out, x_out, gl, q)
+    _guess(q, y, pS, pQ, model[0][9][pbody[0]], e_out, x_out, gl, q)
     prev = np.inf
     done = False
     for _ in range(max_iter + 1):
@@ -398,7 +304,7 @@ def servo_rhs(t, x, cw, geo, path, model, Bin, ws, sb, db, out):  # pragma: no c
         out[:] = np.nan
         return
     _kinematics(q, qd, model, fw, pbody, pp0, pS, y, ydd, xi, Xi, xidd)
-    _dynamics(model[1], model[2][0], q, qd, ws, M, k, g)
+    _dynamics(model[2], q, qd, ws, 0, M, k, g)
     for i in range(f, f + nx):
         for j in range(f, f + nx):
             K[i, j] = 0.0

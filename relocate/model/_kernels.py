@@ -1,14 +1,16 @@
 """Compiled (numba) kernels of the tree dynamics M(q), k(q, qd), g(q, qd) of Eq. (1).
 
 The same recursion as the array code of ``FlexibleMultibodySystem._dynamics_numpy``
-(body frames from the ground outwards, then the floating-frame body matrices projected
-with the body Jacobians), written per batch member with scalar loops. A right-hand side
+(body frames from the ground outwards: relocate.model.frames, the recursion every
+compiled kernel shares; then the floating-frame body matrices projected with the body
+Jacobians), written per batch member with scalar loops. A right-hand side
 of the swarm's batched integrator calls the dynamics of a few dozen small systems
 (f ~ 6-13) several hundred thousand times per optimisation; in array code every call
 cost ~0.2-0.3 ms of interpreter and dispatch overhead whatever the batch size, here ~6 us
 for one state and under 1 us per state in batches (benchmarks/bench_model.py). The array
 code stays as the independent reference the tests compare this kernel with. The module
-also holds the positions-only kernel of a marked point (``tree_point_position``).
+also gives the positions of a marked point (``tree_point_position``: frames'
+positions-only pass).
 
 The tree is passed as padded arrays (``TreeData``): per body its parent, joint kind,
 attachment on the parent and the shape integrals, zero-padded to the largest number of
@@ -21,6 +23,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+
+from .frames import frames, frames_workspace, material_point, point_positions  # noqa: F401
 
 __all__ = ["TreeData", "tree_data", "tree_dynamics", "tree_point_position"]
 
@@ -36,6 +40,7 @@ class TreeData:
     at: np.ndarray  # (nb, 2)  attachment point on the parent (or the ground)
     S: np.ndarray  # (nb, 2, nmax) shape matrix of the attachment point on the parent
     Psi: np.ndarray  # (nb, nmax)    rotation row of the attachment point on the parent
+    Q: np.ndarray  # (nb, 2, 0, 0)  no second-order terms (relocate.model.frames)
     e0: np.ndarray  # (nb,) int first elastic coordinate of the body
     n: np.ndarray  # (nb,) int number of shape functions of the body
     mass: np.ndarray  # (nb,)
@@ -53,7 +58,7 @@ class TreeData:
 
     def arrays(self):
         return (self.parent, self.prismatic, self.angle, self.axis, self.at, self.S, self.Psi,
-                self.e0, self.n, self.mass, self.c0, self.C1, self.I0, self.I1, self.Mt,
+                self.Q, self.e0, self.n, self.mass, self.c0, self.C1, self.I0, self.I1, self.Mt,
                 self.Mee, self.G0, self.Gs, self.K, self.D, self.gravity)
 
 
@@ -85,7 +90,8 @@ def tree_data(system) -> TreeData:
         angle=np.array([j.angle for j in system.joints], float),
         axis=np.array([j.axis for j in system.joints], float),
         at=np.array([j.at for j in system.joints], float),
-        S=S, Psi=Psi, e0=e0, n=n, mass=mass, c0=c0, C1=C1, I0=I0, I1=I1, Mt=Mt, Mee=Mee,
+        S=S, Psi=Psi, Q=np.zeros((nb, 2, 0, 0)), e0=e0, n=n, mass=mass, c0=c0, C1=C1, I0=I0,
+        I1=I1, Mt=Mt, Mee=Mee,
         G0=G0, Gs=Gs, K=np.ascontiguousarray(system.stiffness, float),
         D=np.ascontiguousarray(system.damping, float),
         gravity=np.ascontiguousarray(system.gravity, float))
@@ -108,27 +114,25 @@ def dynamics_workspace(nb, f, nmax):  # pragma: no cover - compiled
     """The scratch arrays of ``dynamics_state`` for nb bodies, f coordinates and at most
     nmax shape functions per body (allocated once per batch, not per state)."""
     nJ = 3 + nmax
-    return (np.zeros((nb, 2)), np.zeros(nb), np.zeros((nb, 2, f)), np.zeros((nb, f)),
-            np.zeros((nb, 2)), np.zeros(nb), np.zeros((nb, 2, 2)), np.zeros((2, f)),
-            np.zeros(f), np.zeros((nJ, nJ)), np.zeros((nJ, f)), np.zeros((nJ, f)),
-            np.zeros(nJ), np.zeros(2))
+    return frames_workspace(nb, f) + (np.zeros((nJ, nJ)), np.zeros((nJ, f)),
+                                      np.zeros((nJ, f)), np.zeros(nJ))
 
 
 @numba.njit(cache=True)
-def _dynamics(q, qd, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1, I0, I1,
-              Mt, Mee, G0, Gs, K, D, grav, M, k, g):  # pragma: no cover - compiled
+def _dynamics(q, qd, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, mass, c0, C1, I0,
+              I1, Mt, Mee, G0, Gs, K, D, grav, M, k, g):  # pragma: no cover - compiled
     """M, k and g of Eq. (1) for a batch of states, written into M, k, g (the compiled
     counterpart of FlexibleMultibodySystem._dynamics_numpy)."""
     ws = dynamics_workspace(parent.shape[0], q.shape[1], C1.shape[2])
     for b in range(q.shape[0]):
-        dynamics_state(q[b], qd[b], parent, prismatic, angle, axis, at, S, Psi, e0, n, mass,
-                       c0, C1, I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, 0, M[b], k[b],
-                       g[b])
+        dynamics_state(q[b], qd[b], parent, prismatic, angle, axis, at, S, Psi, Q, e0, n,
+                       mass, c0, C1, I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, 0, M[b],
+                       k[b], g[b])
 
 
 @numba.njit(cache=True, inline="always")
-def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n, mass, c0, C1,
-                   I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, row0, M, k,
+def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, mass, c0,
+                   C1, I0, I1, Mt, Mee, G0, Gs, K, D, grav, ws, row0, M, k,
                    g):  # pragma: no cover - compiled
     """M (f, f), k (f,) and g (f,) of Eq. (1) at one state, written into M, k, g, with the
     scratch arrays ``ws`` of ``dynamics_workspace`` (the per-state core of ``_dynamics``,
@@ -136,15 +140,11 @@ def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n, m
     Only the rows row0.. of M and k are computed (the others stay zero): 0 for all, n_r
     for the elastic rows that the internal dynamics Eq. (9) need.
 
-    This kernel is longer than the 110 lines the project allows a function: one pass over
-    the bodies computes each frame and accumulates M, k and g from it, sharing every
-    intermediate (positions, Jacobians, local accelerations of the frames and of each
-    body's mass distribution); split into compiled helpers, each would recompute them or
-    take a dozen arrays per body, on the swarm's hot path."""
-    # Every frame angle is linear in q (joint angles plus slopes Psi q_e of the parents),
-    # so the local angular accelerations vanish and only the frames' origins carry local
-    # accelerations aR, as in the array code.
-    R, th, JR, Jth, aR, w, A, JP, Jb, Mb, Jbody, MJ, fb, pa = ws
+    The frames come from relocate.model.frames (no second-order terms: Q empty); one pass
+    over the bodies then accumulates M, k and g from them, sharing every intermediate of
+    a body's mass distribution."""
+    R, th, w, JR, Jth, aR, A = ws[:7]
+    Mb, Jbody, MJ, fb = ws[14:]
     f = qb.shape[0]
     nb = parent.shape[0]
     M[:, :] = 0.0
@@ -155,95 +155,7 @@ def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, e0, n, m
         for j in range(f):
             acc -= K[i, j] * qb[j] + D[i, j] * qdb[j]
         g[i] = acc
-    # ---------------------------------------------------------------- frames
-    for i in range(nb):
-        p = parent[i]
-        if p < 0:
-            Ap00, Ap01, Ap10, Ap11 = 1.0, 0.0, 0.0, 1.0
-            Rp0 = Rp1 = thp = wp = aRp0 = aRp1 = 0.0
-            for c in range(f):
-                JP[0, c] = 0.0
-                JP[1, c] = 0.0
-                Jb[c] = 0.0
-            pa[0], pa[1] = at[i, 0], at[i, 1]
-            beta = 0.0
-            np_ = 0
-            ep = 0
-        else:
-            Ap00, Ap01, Ap10, Ap11 = A[p, 0, 0], A[p, 0, 1], A[p, 1, 0], A[p, 1, 1]
-            Rp0, Rp1, thp, wp = R[p, 0], R[p, 1], th[p], w[p]
-            aRp0, aRp1 = aR[p, 0], aR[p, 1]
-            for c in range(f):
-                JP[0, c] = JR[p, 0, c]
-                JP[1, c] = JR[p, 1, c]
-                Jb[c] = Jth[p, c]
-            np_ = n[p]
-            ep = e0[p]
-            pa[0], pa[1] = at[i, 0], at[i, 1]
-            beta = thp
-            for m in range(np_):
-                pa[0] += S[i, 0, m] * qb[ep + m]
-                pa[1] += S[i, 1, m] * qb[ep + m]
-                Jb[ep + m] += Psi[i, m]
-                beta += Psi[i, m] * qb[ep + m]
-        # attachment point P on the parent
-        Apa0 = Ap00 * pa[0] + Ap01 * pa[1]
-        Apa1 = Ap10 * pa[0] + Ap11 * pa[1]
-        AEpa0, AEpa1 = -Apa1, Apa0
-        P0, P1 = Rp0 + Apa0, Rp1 + Apa1
-        if p >= 0:
-            for c in range(f):
-                JP[0, c] += AEpa0 * Jth[p, c]
-                JP[1, c] += AEpa1 * Jth[p, c]
-        aP0 = aRp0 - wp * wp * Apa0
-        aP1 = aRp1 - wp * wp * Apa1
-        if p >= 0 and np_ > 0:
-            v0 = 0.0
-            v1 = 0.0
-            for m in range(np_):
-                AS0 = Ap00 * S[i, 0, m] + Ap01 * S[i, 1, m]
-                AS1 = Ap10 * S[i, 0, m] + Ap11 * S[i, 1, m]
-                JP[0, ep + m] += AS0
-                JP[1, ep + m] += AS1
-                v0 += AS0 * qdb[ep + m]
-                v1 += AS1 * qdb[ep + m]
-            # + 2 w E (A S qed)
-            aP0 += 2.0 * wp * (-v1)
-            aP1 += 2.0 * wp * v0
-        wb = 0.0
-        for c in range(f):
-            wb += Jb[c] * qdb[c]
-        s = qb[i]
-        sd = qdb[i]
-        if prismatic[i]:
-            thi = beta + angle[i]
-            d0, d1 = np.cos(beta + axis[i]), np.sin(beta + axis[i])
-            Ed0, Ed1 = -d1, d0
-            R[i, 0], R[i, 1] = P0 + d0 * s, P1 + d1 * s
-            for c in range(f):
-                JR[i, 0, c] = JP[0, c] + Ed0 * s * Jb[c]
-                JR[i, 1, c] = JP[1, c] + Ed1 * s * Jb[c]
-                Jth[i, c] = Jb[c]
-            JR[i, 0, i] += d0
-            JR[i, 1, i] += d1
-            aR[i, 0] = aP0 - wb * wb * s * d0 + 2.0 * wb * sd * Ed0
-            aR[i, 1] = aP1 - wb * wb * s * d1 + 2.0 * wb * sd * Ed1
-        else:
-            thi = beta + angle[i] + s
-            R[i, 0], R[i, 1] = P0, P1
-            for c in range(f):
-                JR[i, 0, c] = JP[0, c]
-                JR[i, 1, c] = JP[1, c]
-                Jth[i, c] = Jb[c]
-            Jth[i, i] += 1.0
-            aR[i, 0], aR[i, 1] = aP0, aP1
-        th[i] = thi
-        ct, st = np.cos(thi), np.sin(thi)
-        A[i, 0, 0], A[i, 0, 1], A[i, 1, 0], A[i, 1, 1] = ct, -st, st, ct
-        wi = 0.0
-        for c in range(f):
-            wi += Jth[i, c] * qdb[c]
-        w[i] = wi
+    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws[:14])
     # -------------------------------------------------------- body matrices
     for i in range(nb):
         ni = n[i]
@@ -346,50 +258,10 @@ def tree_point_position(data: TreeData, q, body: int, p0, S):
     the positions-only part of the frame recursion."""
     q = np.ascontiguousarray(q, dtype=float)
     out = np.empty((q.shape[0], 2))
-    _point_position(q, data.parent, data.prismatic, data.angle, data.axis, data.at, data.S,
+    point_positions(q, data.parent, data.prismatic, data.angle, data.axis, data.at, data.S,
                     data.Psi, data.e0, data.n, int(body), np.asarray(p0, float),
                     np.ascontiguousarray(S, dtype=float), out)
     return out
 
 
-@numba.njit(cache=True)
-def _point_position(q, parent, prismatic, angle, axis, at, S, Psi, e0, n, body, p0, Sp,
-                    out):  # pragma: no cover - compiled
-    nB = q.shape[0]
-    nb = parent.shape[0]
-    R = np.zeros((nb, 2))
-    th = np.zeros(nb)
-    for b in range(nB):
-        qb = q[b]
-        for i in range(body + 1):
-            p = parent[i]
-            pa0, pa1 = at[i, 0], at[i, 1]
-            if p < 0:
-                beta, Rp0, Rp1 = 0.0, 0.0, 0.0
-            else:
-                beta, Rp0, Rp1 = th[p], R[p, 0], R[p, 1]
-                ep = e0[p]
-                for m in range(n[p]):
-                    pa0 += S[i, 0, m] * qb[ep + m]
-                    pa1 += S[i, 1, m] * qb[ep + m]
-                    beta += Psi[i, m] * qb[ep + m]
-            # the attachment point in the parent frame, rotated by the parent's angle
-            thp = th[p] if p >= 0 else 0.0
-            ct, st = np.cos(thp), np.sin(thp)
-            P0 = Rp0 + ct * pa0 - st * pa1
-            P1 = Rp1 + st * pa0 + ct * pa1
-            if prismatic[i]:
-                th[i] = beta + angle[i]
-                R[i, 0] = P0 + np.cos(beta + axis[i]) * qb[i]
-                R[i, 1] = P1 + np.sin(beta + axis[i]) * qb[i]
-            else:
-                th[i] = beta + angle[i] + qb[i]
-                R[i, 0], R[i, 1] = P0, P1
-        x0, x1 = p0[0], p0[1]
-        e = e0[body]
-        for m in range(n[body]):
-            x0 += Sp[0, m] * qb[e + m]
-            x1 += Sp[1, m] * qb[e + m]
-        ct, st = np.cos(th[body]), np.sin(th[body])
-        out[b, 0] = R[body, 0] + ct * x0 - st * x1
-        out[b, 1] = R[body, 1] + st * x0 + ct * x1
+_point_position = point_positions  # the name relocate.baselines.symbolic calls

@@ -7,7 +7,10 @@ outwards (every attachment point with its second-order term), then per body the 
 matrix Mb and the velocity-product and gravity forces in the body's own coordinates
 u = [V, w, qd_e] (V = A^T Rdot the frame velocity in the body frame, w its angular
 velocity), projected once with the body Jacobian u = Jb qd, as the linear kernel
-(relocate.model._kernels.dynamics_state) does with its shape integrals.
+(relocate.model._kernels.dynamics_state) does with its shape integrals. The frames are
+relocate.model.frames' recursion with the attachments' second-order terms. The module
+also packs the model into the kernels' arrays (QuadraticData, quadratic_data) and their
+body tensors (_pair_tensors): one concept, the quadratic model's compiled dynamics.
 
 Shape integrals of the quadratic field. With z = [1, q_e] (and zd = [0, qd_e]) a mass
 point's position in the body frame is the quadratic form p_k = C_k(z, z) with
@@ -33,13 +36,117 @@ have no local angular acceleration.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numba
 import numpy as np
 
-from ._quadratic_data import QuadraticData, quadratic_data
+from .frames import frames, frames_workspace, material_point, point_state  # noqa: F401 (symbolic)
 
 __all__ = ["QuadraticData", "quadratic_data", "quadratic_dynamics", "quadratic_point_position",
            "quadratic_point_padded"]
+
+
+@dataclass(frozen=True)
+class QuadraticData:
+    """A QuadraticSystem as padded arrays (nmax: the most shape functions of a body,
+    N = nmax + 1: the quadratic forms' index range over z = [1, q_e])."""
+
+    parent: np.ndarray  # (nb,) int
+    prismatic: np.ndarray  # (nb,) bool
+    angle: np.ndarray  # (nb,)
+    axis: np.ndarray  # (nb,)
+    at: np.ndarray  # (nb, 2)
+    S: np.ndarray  # (nb, 2, nmax) attachment shape on the parent
+    Psi: np.ndarray  # (nb, nmax) attachment slope on the parent
+    Q: np.ndarray  # (nb, 2, nmax, nmax) attachment second-order term on the parent
+    e0: np.ndarray  # (nb,) int
+    n: np.ndarray  # (nb,) int
+    K: np.ndarray  # (f, f)
+    D: np.ndarray  # (f, f)
+    gravity: np.ndarray  # (2,)
+    mass: np.ndarray  # (nb,) total mass of the mass points
+    Cs: np.ndarray  # (nb, 2, N, N) sum m C_k
+    G: np.ndarray  # (nb, 3, P, P) Wd, Wc, Me over index pairs (_pair_tensors)
+    Jr: np.ndarray  # (nb, N, N) rotary inertias: sum J [1, Psi_r]^T [1, Psi_r]
+    pairs: np.ndarray  # (P, 2) int the index pairs a <= b < N, by max(a, b)
+
+    def arrays(self):
+        return (self.parent, self.prismatic, self.angle, self.axis, self.at, self.S, self.Psi,
+                self.Q, self.e0, self.n, self.K, self.D, self.gravity, self.mass, self.Cs,
+                self.G, self.Jr, self.pairs)
+
+
+def _pairs(N):
+    """The index pairs (a, b), a <= b < N, ordered by b: those of a body with N_i <= N
+    indices are the first N_i (N_i + 1) / 2."""
+    return np.array([(a, b) for b in range(N) for a in range(b + 1)], dtype=np.int64)
+
+
+def _pair_tensors(Wd, Wc, pairs):
+    """The fourth-order tensors over index pairs, G[t, r, p] (p = (a, b), r = (c, d)) with
+    Sum_{a, b, c, d} T[a, b, c, d] x_a y_b z_c u_d = Sum_{p, r} G[t, r, p] xy_p zu_r for
+    the symmetric products xy_p = (x_a y_b + x_b y_a) / 2, zu_r likewise, of
+    T = Wd (t = 0), Wc (1) and Me (2) with Me[b, d, a, c] = 4 Wd[a, b, c, d]
+    (sum m P_a . P_c = Me(z, z, a, c))."""
+
+    def reduce(T):  # (N, N, N, N) -> (P, P): symmetrise over each pair, weight 1 or 2
+        T = 0.25 * (T + T.transpose(1, 0, 2, 3) + T.transpose(0, 1, 3, 2)
+                    + T.transpose(1, 0, 3, 2))
+        a, b = pairs[:, 0], pairs[:, 1]
+        w = np.where(a == b, 1.0, 2.0)
+        return T[a, b][:, a, b] * w[:, None] * w[None, :]
+
+    Me = 4.0 * Wd.transpose(1, 3, 0, 2)
+    # stored (3, r, p): the kernel sums over p along contiguous rows
+    return np.stack([reduce(Wd).T, reduce(Wc).T, reduce(Me).T])
+
+
+def quadratic_data(system) -> QuadraticData:
+    """Pack a QuadraticSystem (its joints, attachments, mass points) into arrays: the
+    frames' attachments and, per body, the shape integrals of its mass points (module
+    docstring) and of the rotary inertias of its rigid parts."""
+    nb = len(system.bodies)
+    nmax = max([1] + [b.n_modes for b in system.bodies])
+    N = nmax + 1
+    S, Psi = np.zeros((nb, 2, nmax)), np.zeros((nb, nmax))
+    Q = np.zeros((nb, 2, nmax, nmax))
+    for i, ((_, Sa, Pa), Qa) in enumerate(zip(system._attach, system._attach_Q, strict=True)):
+        if Sa is not None and Sa.shape[1]:
+            k = Sa.shape[1]
+            S[i, :, :k], Psi[i, :k], Q[i, :, :k, :k] = Sa, Pa, Qa
+    pairs = _pairs(N)
+    P = len(pairs)
+    mass, Cs = np.zeros(nb), np.zeros((nb, 2, N, N))
+    G, Jr = np.zeros((nb, 3, P, P)), np.zeros((nb, N, N))
+    for b, (m, p0, Sm, Qm, J, Pr) in enumerate(system._mass):
+        k = system.bodies[b].n_modes
+        C = np.zeros((len(m), 2, N, N))  # zero-padded: the pairs beyond the body's are 0
+        C[:, :, 0, 0] = p0
+        C[:, :, 0, 1:k + 1] = C[:, :, 1:k + 1, 0] = 0.5 * Sm
+        C[:, :, 1:k + 1, 1:k + 1] = -0.25 * (Qm + Qm.transpose(0, 1, 3, 2))
+        mass[b] = np.sum(m)
+        Cs[b] = np.einsum("k,kiab->iab", m, C)
+        Wd = np.einsum("k,kiab,kicd->abcd", m, C, C)
+        Wc = (np.einsum("k,kab,kcd->abcd", m, C[:, 0], C[:, 1])
+              - np.einsum("k,kab,kcd->abcd", m, C[:, 1], C[:, 0]))
+        G[b] = _pair_tensors(Wd, Wc, pairs)
+        jr = np.zeros((len(J), N))
+        jr[:, 0] = 1.0
+        jr[:, 1:k + 1] = np.reshape(Pr, (len(J), k))
+        Jr[b] = np.einsum("j,ja,jb->ab", np.asarray(J, float), jr, jr)
+    return QuadraticData(
+        parent=np.array([j.parent for j in system.joints], dtype=np.int64),
+        prismatic=np.array([j.kind == "prismatic" for j in system.joints]),
+        angle=np.array([j.angle for j in system.joints], float),
+        axis=np.array([j.axis for j in system.joints], float),
+        at=np.array([j.at for j in system.joints], float), S=S, Psi=Psi, Q=Q,
+        e0=np.array([sl.start for sl in system.e_slices], dtype=np.int64),
+        n=np.array([b.n_modes for b in system.bodies], dtype=np.int64),
+        K=np.ascontiguousarray(system.stiffness, float),
+        D=np.ascontiguousarray(system.damping, float),
+        gravity=np.ascontiguousarray(system.gravity, float), mass=mass, Cs=Cs, G=G, Jr=Jr,
+        pairs=pairs)
 
 
 def quadratic_dynamics(data: QuadraticData, q, qd, row0: int = 0):
@@ -53,98 +160,6 @@ def quadratic_dynamics(data: QuadraticData, q, qd, row0: int = 0):
     return M, k, g
 
 
-@numba.njit(cache=True, inline="always")
-def _material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout,
-                    out):  # pragma: no cover - compiled
-    """Position (out[0:2]), Jacobian (Jout, 2 x f) and local acceleration (out[2:4]) of
-    the point p0 + S q_e - 1/2 [q_e^T Q_c q_e] of a body with frame (A, R, JR, Jth, aR, w)
-    and elastic coordinates e..e+ni."""
-    f = qb.shape[0]
-    p0_, p1_ = p00, p01
-    v0 = v1 = 0.0  # A P qd_e
-    d0 = d1 = 0.0  # pdd = -[qd^T Q_c qd]
-    for c in range(f):
-        Jout[0, c] = JR[0, c]
-        Jout[1, c] = JR[1, c]
-    for a in range(ni):
-        qa, qda = qb[e + a], qdb[e + a]
-        P0, P1 = S[0, a], S[1, a]
-        for b in range(ni):
-            P0 -= Q[0, a, b] * qb[e + b]
-            P1 -= Q[1, a, b] * qb[e + b]
-            d0 -= Q[0, a, b] * qda * qdb[e + b]
-            d1 -= Q[1, a, b] * qda * qdb[e + b]
-        # p = p0 + S q - 1/2 q^T Q q = p0 + 1/2 (S + P) q with P = S - Q q
-        p0_ += 0.5 * (S[0, a] + P0) * qa
-        p1_ += 0.5 * (S[1, a] + P1) * qa
-        AP0 = A[0, 0] * P0 + A[0, 1] * P1
-        AP1 = A[1, 0] * P0 + A[1, 1] * P1
-        Jout[0, e + a] += AP0
-        Jout[1, e + a] += AP1
-        v0 += AP0 * qda
-        v1 += AP1 * qda
-    Ap0 = A[0, 0] * p0_ + A[0, 1] * p1_
-    Ap1 = A[1, 0] * p0_ + A[1, 1] * p1_
-    for c in range(f):
-        Jout[0, c] -= Ap1 * Jth[c]
-        Jout[1, c] += Ap0 * Jth[c]
-    out[0], out[1] = R[0] + Ap0, R[1] + Ap1
-    out[2] = aR[0] - w * w * Ap0 - 2.0 * w * v1 + A[0, 0] * d0 + A[0, 1] * d1
-    out[3] = aR[1] - w * w * Ap1 + 2.0 * w * v0 + A[1, 0] * d0 + A[1, 1] * d1
-
-
-@numba.njit(cache=True, inline="always")
-def _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w, JR,
-            Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr):  # pragma: no cover - compiled
-    """Every body frame of one state, from the ground outwards: R, th, w, JR, Jth, aR, A
-    (the attachment points with their second-order terms; scratch Jk, out, jr)."""
-    nb, f = parent.shape[0], qb.shape[0]
-    for i in range(nb):  # frames
-        p = parent[i]
-        if p < 0:
-            _material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], 0, 0, I2, z2, z2f,
-                            zf, z2, 0.0, Jk, out)
-            for c in range(f):
-                jr[c] = 0.0
-            beta = 0.0
-        else:
-            _material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], e0[p], n[p], A[p],
-                            R[p], JR[p], Jth[p], aR[p], w[p], Jk, out)
-            beta = th[p]
-            for c in range(f):
-                jr[c] = Jth[p, c]
-            for a in range(n[p]):
-                jr[e0[p] + a] += Psi[i, a]
-                beta += Psi[i, a] * qb[e0[p] + a]
-        wb = 0.0
-        for c in range(f):
-            wb += jr[c] * qdb[c]
-        s, sd = qb[i], qdb[i]
-        for c in range(f):
-            JR[i, 0, c], JR[i, 1, c], Jth[i, c] = Jk[0, c], Jk[1, c], jr[c]
-        if prismatic[i]:
-            th[i] = beta + angle[i]
-            d0, d1 = np.cos(beta + axis[i]), np.sin(beta + axis[i])
-            R[i, 0], R[i, 1] = out[0] + d0 * s, out[1] + d1 * s
-            for c in range(f):
-                JR[i, 0, c] -= d1 * s * jr[c]
-                JR[i, 1, c] += d0 * s * jr[c]
-            JR[i, 0, i] += d0
-            JR[i, 1, i] += d1
-            aR[i, 0] = out[2] - wb * wb * s * d0 - 2.0 * wb * sd * d1
-            aR[i, 1] = out[3] - wb * wb * s * d1 + 2.0 * wb * sd * d0
-        else:
-            th[i] = beta + angle[i] + s
-            R[i, 0], R[i, 1], aR[i, 0], aR[i, 1] = out[0], out[1], out[2], out[3]
-            Jth[i, i] += 1.0
-        ct, st = np.cos(th[i]), np.sin(th[i])
-        A[i, 0, 0], A[i, 0, 1], A[i, 1, 0], A[i, 1, 1] = ct, -st, st, ct
-        wi = 0.0
-        for c in range(f):
-            wi += Jth[i, c] * qdb[c]
-        w[i] = wi
-
-
 @numba.njit(cache=True)
 def quadratic_workspace(nb, f):  # pragma: no cover - compiled
     """The scratch arrays of ``quadratic_state`` and ``quadratic_point_state`` for nb
@@ -155,11 +170,9 @@ def quadratic_workspace(nb, f):  # pragma: no cover - compiled
     products and the six u, v of ``_body_matrices``, P the index pairs of N = f + 1)."""
     nJ = 3 + f
     P = (f + 1) * (f + 2) // 2
-    return (np.zeros((nb, 2)), np.zeros(nb), np.zeros(nb), np.zeros((nb, 2, f)),
-            np.zeros((nb, f)), np.zeros((nb, 2)), np.zeros((nb, 2, 2)), np.eye(2),
-            np.zeros(2), np.zeros(f), np.zeros((2, f)), np.zeros((2, f)), np.zeros(4),
-            np.zeros(f), np.zeros((nJ, nJ)), np.zeros((3, f)), np.zeros((nJ, f)),
-            np.zeros((2, nJ)), np.zeros((11, P)))
+    return frames_workspace(nb, f) + (np.zeros((nJ, nJ)), np.zeros((3, f)),
+                                      np.zeros((nJ, f)), np.zeros((2, nJ)),
+                                      np.zeros((11, P)))
 
 
 @numba.njit(cache=True)
@@ -284,7 +297,8 @@ def quadratic_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, 
     Mb's V columns times the frame's acceleration A^T aR and the gravity force
     Mb[:, V] A^T gravity, then M += Jb^T Mb Jb, k += Jb^T fb, g += Jb^T gb with
     Jb = [A^T JR; Jth; the unit rows of q_e]."""
-    (R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr, Mb, Jb, MJ, fb, uv) = ws
+    R, th, w, JR, Jth, aR, A = ws[:7]
+    Mb, Jb, MJ, fb, uv = ws[14:]
     f = qb.shape[0]
     M[:, :] = 0.0
     k[:] = 0.0
@@ -292,8 +306,7 @@ def quadratic_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, 
     for i in range(f):
         for j in range(f):
             g[i] -= K[i, j] * qb[j] + D[i, j] * qdb[j]
-    _frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w, JR,
-            Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr)
+    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws[:14])
     gravity = grav[0] != 0.0 or grav[1] != 0.0
     for i in range(parent.shape[0]):
         ni, e = n[i], e0[i]
@@ -359,21 +372,11 @@ def quadratic_point_padded(data: QuadraticData, S, Q):
 @numba.njit(cache=True)
 def _points(q, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body, x, y, Sp, Qp,
             res):  # pragma: no cover - compiled
-    ws = quadratic_workspace(parent.shape[0], q.shape[1])
+    ws = frames_workspace(parent.shape[0], q.shape[1])
     for bb in range(q.shape[0]):
-        quadratic_point_state(q[bb], parent, prismatic, angle, axis, at, S, Psi, Q, e0, n,
-                              body, x, y, Sp, Qp, ws, res[bb])
+        point_state(q[bb], parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body, x, y,
+                    Sp, Qp, ws, res[bb])
 
 
-@numba.njit(cache=True)
-def quadratic_point_state(qb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body, x,
-                          y, Sp, Qp, ws, res):  # pragma: no cover - compiled
-    """res[0:2] = the position of the material point (x, y) + Sp q_e - 1/2 [q_e^T Qp q_e]
-    of ``body`` at the state qb (the per-state core of ``_points``; scratch ``ws`` of
-    ``quadratic_workspace``)."""
-    R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr = ws[:14]
-    _frames(qb, zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, R, th, w, JR, Jth,
-            aR, A, I2, z2, zf, z2f, Jk, out, jr)
-    _material_point(qb, zf, x, y, Sp, Qp, e0[body], n[body], A[body], R[body], JR[body],
-                    Jth[body], aR[body], w[body], Jk, out)
-    res[0], res[1] = out[0], out[1]
+#: res[0:2] = the position of a material point of one state (relocate.model.frames)
+quadratic_point_state = point_state

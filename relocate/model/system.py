@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._kernels import tree_data, tree_dynamics, tree_point_position
-from ._second_order import second_order_terms
 from .body import E2, Body
+from .frames import second_order_terms
 
 __all__ = ["Joint", "MarkedPoint", "FlexibleMultibodySystem", "PointKinematics", "rot"]
 
