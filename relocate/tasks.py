@@ -203,6 +203,7 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
         OptimizationCancelled,
         ParallelConfig,
         SwarmOptions,
+        default_parallel,
         particle_swarm,
     )
 
@@ -211,9 +212,13 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
                                                     request.get("bounds"))
     objective = robust_objective(plant, objective, meta, request)
     o = dict(request.get("options") or {})
-    par = ParallelConfig(workers=int(o.pop("workers", 1) or 1),
-                         backend=o.pop("backend", "loky") or "loky",
-                         scheduler=o.pop("scheduler", None))
+    workers, backend = o.pop("workers", None), o.pop("backend", None)
+    # an explicit worker count wins; else both cores on threads where the compiled engine
+    # applies (relocate.relocation.workers.default_parallel)
+    par = (default_parallel(objective) if workers is None and backend in (None, "threading")
+           else ParallelConfig(workers=int(workers or 1), backend=backend or "loky",
+                               scheduler=o.pop("scheduler", None)))
+    o.pop("scheduler", None)
     opts = SwarmOptions(**{k: v for k, v in o.items() if v is not None})
 
     def cb(info):

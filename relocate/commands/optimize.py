@@ -40,9 +40,11 @@ def register(sub):
     p.add_argument("--modes", type=int, default=None, help="shape functions per elastic part")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None)
     add_kinematics(p)
-    p.add_argument("--workers", type=int, default=1, help="joblib workers (default 1)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="joblib workers (default: 2 threads where the compiled engine "
+                   "applies, else 1)")
     p.add_argument("--backend", choices=("loky", "threading", "sequential", "dask"),
-                   default="loky")
+                   default=None, help="joblib backend of --workers (default loky)")
     p.add_argument("--scheduler", default=None, help="dask.distributed scheduler address")
     p.add_argument("--robust", default=None, metavar="NAME=W[,NAME=W...]",
                    help="the robust criterion: score by the error of the nominal "

@@ -155,7 +155,9 @@ class SwarmOptions(_Strict):
                                        "the improvement must stall for tol to stop")
     velocity_clamp: float | None = Field(None, gt=0, le=10, description="largest velocity "
                                          "component, as a fraction of the bound width")
-    workers: int = Field(1, ge=1, description="joblib workers evaluating the swarm")
+    workers: int | None = Field(None, ge=1, description="joblib workers evaluating the "
+                                "swarm (default: 2 threads where the compiled engine "
+                                "applies, else 1)")
 
 
 #: the methods of a ``compare`` job (relocate.baselines.compare.METHODS)

@@ -38,6 +38,8 @@ __all__ = [
     "DEFAULT_COST",
     "GRID_DT",
     "REASONS",
+    "step2_cutoff",
+    "step2_reasons",
     "Criterion",
     "GammaParameterization",
     "SerialObjective",
@@ -61,7 +63,28 @@ ATOL = 1.0e-9
 #: extremely stiff internal dynamics (near a singular decoupling matrix) reach it.
 MAX_STEPS = 5000
 
-REASONS = ("ok", "unstable_zero_dynamics", "diverged", "singular_decoupling", "step_limit")
+#: ``bounded``: stopped by bounded evaluation (a swarm's cutoff, its particle's personal
+#: best): the running max e reached it, so f is at least that and cannot be a new best;
+#: its cost is that running max, a lower bound of f, not f.
+REASONS = ("ok", "unstable_zero_dynamics", "diverged", "singular_decoupling", "step_limit",
+           "bounded")
+
+
+def step2_cutoff(cutoff, default: float):
+    """The engines' per-candidate stop values of bounded evaluation: the caller's cutoff
+    (a personal best) where it is at most ``default`` (a candidate stopped there would,
+    if it failed later, cost ``default``, not less), else none (inf)."""
+    if cutoff is None:
+        return None
+    c = np.asarray(cutoff, float)
+    return np.where(c <= default, c, np.inf)
+
+
+def step2_reasons(singular, status):
+    """The reasons of the engines' statuses (relocate.integrate.dp_members)."""
+    return np.where(singular, "singular_decoupling", np.where(
+        status == 0, "ok", np.where(status == 2, "step_limit",
+                                    np.where(status == 5, "bounded", "diverged"))))
 
 
 @dataclass
@@ -159,7 +182,7 @@ class GammaParameterization:
 def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: float = ATOL,
                     grid_dt: float = GRID_DT, max_steps: int = MAX_STEPS,
                     default: float = DEFAULT_COST, bound: float = DIVERGENCE_BOUND,
-                    engine: str = "compiled") -> Criterion:
+                    engine: str = "compiled", cutoff=None) -> Criterion:
     """The two-step criterion for a batch of candidate Gammas (P, m, f_e): step 1
     Eq. (19), step 2 e(t) and f(p) = max e(t) of Eq. (20), (21).
 
@@ -174,6 +197,10 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
     outputs and a KinematicTrajectory) or
     ``batched`` (the reference: integrate_batch over inverse_model's array code). Both
     run the same Dormand-Prince 5(4) with the same step control.
+
+    ``cutoff`` (P,), bounded evaluation (compiled engine only): a candidate whose running
+    max e reaches its cutoff (at most ``default``) stops there as ``bounded``, with that
+    running max as its cost (REASONS).
     """
     if engine not in ("compiled", "batched"):
         raise ValueError(f"engine must be 'compiled' or 'batched', not {engine!r}")
@@ -227,9 +254,11 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
                 and _compiled_applies(system, trajectory)):
             st = np.full(feas.size, -1)
             tb = np.full(feas.size, np.nan)
+            cut = step2_cutoff(cutoff, default)
             st[run], tb[run], _, emax[run], nfev = integrate_internal(
                 system, trajectory, Gf[run], grid_dt=grid_dt, rtol=rtol, atol=atol,
-                max_steps=max_steps, bound=bound)
+                max_steps=max_steps, bound=bound,
+                cutoff=None if cut is None else cut[feas][run])
         elif run.size:
             sub = _Subset(run)
             res = integrate_batch(
@@ -244,11 +273,10 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
         else:
             st = np.full(feas.size, -1)
             tb = np.full(feas.size, np.nan)
-        r = np.where(sing, "singular_decoupling",
-                     np.where(st == 0, "ok", np.where(st == 2, "step_limit", "diverged")))
+        r = step2_reasons(sing, st)
         reason[feas] = r
-        good = feas[r == "ok"]
-        cost[good] = emax[r == "ok"]
+        good = np.isin(r, ("ok", "bounded"))
+        cost[feas[good]] = emax[good]
         t_blowup[feas] = np.where(np.isin(st, (1, 3)), tb, np.nan)
     return Criterion(cost, reason.astype(str), margin, ev, t_blowup, nfev)
 
@@ -334,11 +362,23 @@ class SerialObjective:
             _WORKER_CACHE[key] = cached
         self.__dict__.update(cached.__dict__)
 
-    def evaluate(self, p) -> Criterion:
-        """The criterion with reasons for design vectors p (P, d)."""
-        return evaluate_gammas(self.system, self.trajectory, self.parameterization.gammas(p),
-                               **self.settings)
+    #: particle_swarm may pass each particle's personal best as ``cutoff`` (exact: a
+    #: candidate stopped there cannot become that particle's best)
+    bounded_evaluation = True
 
-    def __call__(self, p) -> Criterion:
+    @property
+    def compiled_engine(self) -> bool:
+        """Whether step 2 runs in the compiled (GIL-free) engine: particle_swarm then
+        defaults to two threads (relocate.relocation.workers.default_parallel)."""
+        return (np.ndim(self.settings["atol"]) == 0
+                and _compiled_applies(self.system, self.trajectory))
+
+    def evaluate(self, p, cutoff=None) -> Criterion:
+        """The criterion with reasons for design vectors p (P, d); ``cutoff`` (P,) as
+        evaluate_gammas."""
+        return evaluate_gammas(self.system, self.trajectory, self.parameterization.gammas(p),
+                               cutoff=cutoff, **self.settings)
+
+    def __call__(self, p, cutoff=None) -> Criterion:
         """The criterion of design vectors p (P, d) (the evaluator of particle_swarm)."""
-        return self.evaluate(p)
+        return self.evaluate(p, cutoff)

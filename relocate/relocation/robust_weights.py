@@ -56,6 +56,10 @@ class RobustWeightsObjective(WeightsObjective):
     """
 
     parameters_kind = "weights"
+    #: its cost is the members' simulated errors, not the engine's f: no cutoff applies,
+    #: and the simulations are array code (particle_swarm's defaults as before)
+    bounded_evaluation = False
+    compiled_engine = False
 
     def __init__(self, spec, lower=-1.0, upper=1.0, ranges: dict | None = None, *,
                  ensemble: int | None = None, seed: int = 0, aggregate: str = "worst",

@@ -18,9 +18,10 @@ that:
 - a cancel flag is checked between iterations; a callback reports every iteration.
 
 Candidate evaluations go through joblib: the swarm is split into one chunk per worker and
-each chunk is evaluated by the batched criterion (relocate.relocation.criterion). The backend is
-configuration: ``loky`` (local processes, default), ``threading``, ``sequential``, or
-``dask`` (a dask.distributed scheduler address).
+each chunk is evaluated by the batched criterion (relocate.relocation.criterion). The backend
+is configuration: ``loky`` (processes), ``threading``, ``sequential``, or ``dask`` (a
+scheduler address). Without one, ``default_parallel``: two threads where the evaluator
+runs a compiled engine (its loop releases the GIL), else one worker.
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ from pyswarms.backend.swarms import Swarm
 from pyswarms.backend.topology import Star
 
 from .. import __version__
+from .workers import ParallelConfig, default_parallel
+from .workers import evaluate as _evaluate
 
 __all__ = [
     "SwarmOptions",
@@ -51,6 +54,7 @@ __all__ = [
     "SwarmState",
     "CheckpointMismatch",
     "fingerprint",
+    "default_parallel",
     "load_checkpoint",
     "particle_swarm",
 ]
@@ -84,17 +88,6 @@ class SwarmOptions:
             raise ValueError("particles and iterations must be >= 1")
         if self.velocity_clamp <= 0:
             raise ValueError("velocity_clamp must be > 0")
-
-
-@dataclass(frozen=True)
-class ParallelConfig:
-    """Where candidate evaluations run: ``workers`` chunks evaluated through joblib with
-    ``backend`` (``loky``, ``threading``, ``sequential``, ``dask``); ``scheduler`` the
-    dask.distributed scheduler address (``tcp://127.0.0.1:8786``) for ``dask``."""
-
-    workers: int = 1
-    backend: str = "loky"
-    scheduler: str | None = None
 
 
 @dataclass
@@ -231,45 +224,6 @@ def load_checkpoint(path: str | Path, meta: dict | None = None,
     return SwarmState.from_json(data["state"])
 
 
-def _evaluate(evaluator, positions: np.ndarray, parallel: ParallelConfig):
-    """Criterion of every particle, through joblib in ``parallel.workers`` chunks."""
-    if parallel.workers <= 1 or parallel.backend == "sequential" or len(positions) < 2:
-        return evaluator(positions)
-    import joblib
-
-    chunks = np.array_split(positions, min(parallel.workers, len(positions)))
-    kw = {}
-    if parallel.backend == "dask":
-        from dask.distributed import Client  # noqa: F401  (registers joblib's dask backend)
-
-        client = _dask_client(parallel.scheduler)
-        kw = {"scheduler_host": client.scheduler.address}
-    with joblib.parallel_config(backend=parallel.backend, n_jobs=len(chunks), **kw):
-        parts = joblib.Parallel()(joblib.delayed(evaluator)(c) for c in chunks)
-    return _concat(parts)
-
-
-_DASK_CLIENTS: dict = {}
-
-
-def _dask_client(address):
-    from dask.distributed import Client
-
-    if not address:
-        raise ValueError("the dask backend needs a scheduler address")
-    c = _DASK_CLIENTS.get(address)
-    if c is None or c.status != "running":
-        c = _DASK_CLIENTS[address] = Client(address, set_as_default=False)
-    return c
-
-
-def _concat(parts):
-    first = parts[0]
-    if isinstance(first, np.ndarray):
-        return np.concatenate(parts)
-    return type(first).concatenate(parts)
-
-
 def _save_checkpoint(path: Path, state: dict):
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(state))
@@ -287,7 +241,7 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
                    callback: Callable[[IterationInfo], None] | None = None,
                    checkpoint: str | Path | None = None,
                    cancel: Callable[[], bool] | None = None,
-                   meta: dict | None = None) -> OptimizationResult:
+                   meta: dict | None = None, bounded: bool = True) -> OptimizationResult:
     """Minimise a batched criterion by particle swarm.
 
     Parameters
@@ -296,7 +250,7 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
         ``reason`` arrays) or a plain cost array (P,); it must be deterministic
     lower, upper : bounds (d,)
     options : SwarmOptions
-    parallel : ParallelConfig (default: one worker, in process)
+    parallel : ParallelConfig (default: default_parallel(evaluator))
     callback : called with an IterationInfo after every iteration
     checkpoint : JSON file; written after every iteration; if it exists at the start, the
         run resumes from it and evaluates only the remaining iterations (its fingerprint
@@ -307,13 +261,16 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
     meta : JSON-able description of the problem (relocate.tasks puts the request in it)
         whose fingerprint is stored in and checked against the checkpoint, so a
         checkpoint cannot resume a different problem
+    bounded : where the evaluator has ``bounded_evaluation``, each candidate's cutoff is
+        its particle's personal best: it may stop once it cannot beat it (``bounded`` in
+        the history's reasons); the bests are the same bits (compute_pbest takes ``<``)
 
     Returns
     -------
     OptimizationResult
     """
     opt = options or SwarmOptions()
-    par = parallel or ParallelConfig()
+    par = parallel or default_parallel(evaluator)
     lb, ub = np.asarray(lower, float), np.asarray(upper, float)
     d = lb.size
     if ub.shape != lb.shape or np.any(ub < lb):
@@ -345,7 +302,9 @@ def particle_swarm(evaluator: Callable, lower, upper, options: SwarmOptions | No
                  + opt.c2 * r2 * (swarm.best_pos - swarm.position))
             swarm.velocity = np.clip(v, -vmax, vmax)
             swarm.position = bh(swarm.position + swarm.velocity, (lb, ub))
-        res = _evaluate(evaluator, swarm.position, par)
+        cut = (np.array(swarm.pbest_cost, float)
+               if bounded and getattr(evaluator, "bounded_evaluation", False) else None)
+        res = _evaluate(evaluator, swarm.position, par, cut)
         evaluations += len(swarm.position)
         cost = np.asarray(getattr(res, "cost", res), float)
         reasons = getattr(res, "reason", np.full(len(cost), "ok"))

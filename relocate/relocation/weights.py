@@ -57,7 +57,7 @@ from ..inversion.servo_compiled import compiled_supported, integrate_weights
 from ..inversion.servo_setup import closed_form_start, parallel_servo
 from ..model.constraints import EVALUATION_ERRORS
 from ..zero_dynamics import servo_batch_margins
-from .criterion import DEFAULT_COST, GRID_DT, Criterion
+from .criterion import DEFAULT_COST, GRID_DT, Criterion, step2_cutoff, step2_reasons
 
 __all__ = [
     "WeightsObjective",
@@ -141,7 +141,7 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
                      rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
                      max_steps: int = MAX_STEPS, default: float = DEFAULT_COST,
                      bound: float = SERVO_DIVERGENCE_BOUND,
-                     engine: str = "compiled") -> Criterion:
+                     engine: str = "compiled", cutoff=None) -> Criterion:
     """The two-step criterion for a batch of weight vectors (P, n_w) of Eq. (57).
 
     Parameters
@@ -159,6 +159,8 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
     engine : ``compiled`` (relocate.inversion.servo_compiled: each candidate in machine
         code, default) or ``batched`` (all candidates in one integrate_batch of array
         code, the reference); the same method and step control
+    cutoff : (P,) bounded evaluation (compiled engine), as
+        relocate.relocation.criterion.evaluate_gammas
 
     Returns
     -------
@@ -189,17 +191,18 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
     nfev = 0
     if feas.size:
         fast = engine == "compiled" and compiled_supported(base) and np.ndim(atol) == 0
+        kw = dict(rtol=rtol, atol=atol, grid_dt=grid_dt, max_steps=max_steps, bound=bound)
+        cut = step2_cutoff(cutoff, default)
+        if fast:
+            kw["cutoff"] = None if cut is None else cut[feas]
         step2 = _step2_compiled if fast else _step2_batched
-        sing, st, tb, ns, emax, nfev = step2(family, W[feas], rtol=rtol, atol=atol,
-                                             grid_dt=grid_dt, max_steps=max_steps,
-                                             bound=bound)
+        sing, st, tb, ns, emax, nfev = step2(family, W[feas], **kw)
         nsteps[feas] = ns
-        r = np.where(sing, "singular_decoupling",
-                     np.where(st == 0, "ok", np.where(st == 2, "step_limit", "diverged")))
+        r = step2_reasons(sing, st)
         # a finished candidate whose end-effector could not be evaluated on the grid
         r = np.where((r == "ok") & ~np.isfinite(emax), "diverged", r)
         reason[feas] = r
-        good = r == "ok"
+        good = np.isin(r, ("ok", "bounded"))
         cost[feas[good]] = emax[good]
         t_blowup[feas] = np.where(np.isin(st, (1, 3)), tb, np.nan)
     crit = Criterion(cost, reason.astype(str), margin, ev, t_blowup, nfev)
@@ -207,12 +210,13 @@ def evaluate_weights(system, trajectory, weights, *, frame: str = "secant",
     return crit
 
 
-def _step2_compiled(family, Wf, *, rtol, atol, grid_dt, max_steps, bound):
+def _step2_compiled(family, Wf, *, rtol, atol, grid_dt, max_steps, bound, cutoff=None):
     """Step 2 of the feasible weights Wf in the compiled engine
     (relocate.inversion.servo_compiled): ``(singular, status, t_stop, nsteps, emax,
     nfev)``, each per candidate but nfev."""
     st, tb, ns, emax, nfev = integrate_weights(family.base, Wf, grid_dt=grid_dt, rtol=rtol,
-                                               atol=atol, max_steps=max_steps, bound=bound)
+                                               atol=atol, max_steps=max_steps, bound=bound,
+                                               cutoff=cutoff)
     sing = st == 4
     return sing, np.where(sing, -1, st), tb, ns, emax, nfev
 
@@ -345,14 +349,25 @@ class WeightsObjective:
             _WORKER_CACHE[key] = cached
         self.__dict__.update(cached.__dict__)
 
-    def evaluate(self, w) -> Criterion:
-        """The criterion with reasons for weight vectors w (P, n_w)."""
-        return evaluate_weights(self.system, self.trajectory, w, frame=self.frame,
-                                **self.settings)
+    #: particle_swarm may pass each particle's personal best as ``cutoff``
+    #: (relocate.relocation.criterion.SerialObjective)
+    bounded_evaluation = True
 
-    def __call__(self, w) -> Criterion:
+    @property
+    def compiled_engine(self) -> bool:
+        """Whether step 2 runs in the compiled (GIL-free) engine (as SerialObjective's)."""
+        return (self.settings["engine"] == "compiled" and np.ndim(self.settings["atol"]) == 0
+                and compiled_supported(self.inverse))
+
+    def evaluate(self, w, cutoff=None) -> Criterion:
+        """The criterion with reasons for weight vectors w (P, n_w); ``cutoff`` (P,) as
+        evaluate_weights."""
+        return evaluate_weights(self.system, self.trajectory, w, frame=self.frame,
+                                cutoff=cutoff, **self.settings)
+
+    def __call__(self, w, cutoff=None) -> Criterion:
         """The criterion of weight vectors w (P, n_w) (the evaluator of particle_swarm)."""
-        return self.evaluate(w)
+        return self.evaluate(w, cutoff)
 
 
 def build_weights_problem(spec, request: dict, frame: str = "secant"):
