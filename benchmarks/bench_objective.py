@@ -22,19 +22,23 @@ candidates:
     the largest relative difference of f between the engine and each loop.
 
 Each side is timed for at least 2 s per round, best of 3 rounds (benchmarks/timing.py).
-``--swarm`` adds the wall and CPU time of the serial system's full 100 x 50
-optimisation (seed 1) with 1 worker and with 2 workers (loky processes and threads;
-the compiled kernel releases the GIL). ``--reduction`` and ``--modes`` choose the serial
+``--swarm`` adds the serial system's full 100 x 50 optimisation (seed 1) and
+``--weights-swarm`` the parallel machine's weights swarm (bounds [-1, 1] of case P2),
+each with 1 worker unbounded and bounded (relocate.relocation.swarm's bounded
+evaluation: the share of right-hand-side calls it saves, the same result), 2 threads
+(the default where the compiled engine applies: its loop releases the GIL) and, serial
+only, 2 loky processes; the 1-worker run's share of time outside the criterion; every
+wall time also as a multiple of that machine's ``solve_ivp`` loop (``reference_s``, the
+same run: the machines differ, the multiples less). ``--compile`` adds each kernel
+group's compile time from an empty cache (``relocate compile --json`` in a new process
+with a new NUMBA_CACHE_DIR). ``--reduction`` and ``--modes`` choose the serial
 model (default: the preset ``serial``), ``--kinematics`` the deformation kinematics of
-both machines (``quadratic``: the compiled engines on relocate.model._quadratic_kernels).
-
-``--weights-swarm`` adds the same for the parallel machine's weights swarm (100 x 50,
-seed 1, 1 worker and 2 threads); ``--no-serial`` and ``--no-parallel`` skip a machine's
-ratios.
+both machines; ``--no-serial`` and ``--no-parallel`` skip a machine's ratios (and so
+its multiples), ``--iterations`` the swarms' iterations.
 
 Usage: ``python benchmarks/bench_objective.py [--json] [--swarm] [--weights-swarm]
-[--candidates N] [--reduction arm --modes 3] [--kinematics quadratic] [--no-serial]
-[--no-parallel]``.
+[--compile] [--candidates N] [--iterations N] [--reduction arm --modes 3]
+[--kinematics quadratic] [--no-serial] [--no-parallel]``.
 """
 
 from __future__ import annotations
@@ -196,44 +200,104 @@ def parallel_ratio(n: int, rng, kinematics=None) -> dict:
                      "kinematics": spec.kinematics})
 
 
-def _timed_swarm(obj, opts, parallel=None):
+class _Counted:
+    """The evaluator ``obj`` with its right-hand-side calls and its seconds inside the
+    criterion summed (thread-safe: list appends), for the bounded fraction and the swarm's
+    time outside its engine."""
+
+    def __init__(self, obj):
+        self.obj, self.calls = obj, []
+        self.bounded_evaluation = getattr(obj, "bounded_evaluation", False)
+        self.compiled_engine = getattr(obj, "compiled_engine", False)
+
+    def __call__(self, p, cutoff=None):
+        t = time.perf_counter()
+        c = self.obj(p) if cutoff is None else self.obj(p, cutoff=cutoff)
+        self.calls.append((c.nfev, time.perf_counter() - t))
+        return c
+
+
+def _timed_swarm(obj, opts, parallel=None, bounded=True):
     lo, hi = obj.bounds
+    ev = _Counted(obj)
     t, c = time.perf_counter(), time.process_time()
-    r = particle_swarm(obj, lo, hi, opts, parallel=parallel)
-    return r, time.perf_counter() - t, time.process_time() - c
+    r = particle_swarm(ev, lo, hi, opts, parallel=parallel, bounded=bounded)
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    r.nfev = sum(n for n, _ in ev.calls)
+    r.engine_s = sum(s for _, s in ev.calls)
+    return r, wall, cpu
 
 
-def swarm_times(obj, iterations: int = 50) -> dict:
-    """The full optimisation with 1 worker, 2 loky workers and 2 threads (wall and CPU
-    time of this process; a loky run's CPU time is its workers', not counted here)."""
+def _same(r, ref) -> bool:
+    return bool(r.best_cost == ref.best_cost
+                and np.array_equal(r.best_parameters, ref.best_parameters))
+
+
+def swarm_report(obj, reference_s=None, iterations: int = 50, loky: bool = True) -> dict:
+    """The full optimisation (100 x ``iterations``, seed 1) with 1 worker unbounded and
+    bounded, 2 threads (bounded; the default, relocate.relocation.workers), and 2 loky
+    processes (``loky``): wall and CPU time of this process (a loky run's CPU time is its
+    workers', not counted), the share of the right-hand-side calls that bounded
+    evaluation saves, the 1-worker run's time outside the criterion, and each wall time
+    as a multiple of ``reference_s`` (the solve_ivp loop's seconds on the machine's
+    candidates, measured in the same run)."""
     opts = SwarmOptions(particles=100, iterations=iterations, seed=1)
     obj.evaluate(obj.bounds[0][None])  # compiled and warm
-    r1, t1, c1 = _timed_swarm(obj, opts)
-    r2, t2, _ = _timed_swarm(obj, opts, ParallelConfig(workers=2, backend="loky"))
-    r3, t3, c3 = _timed_swarm(obj, opts, ParallelConfig(workers=2, backend="threading"))
-    same = all(abs(r.best_cost - r1.best_cost) <= 1e-12 * r1.best_cost for r in (r2, r3))
-    return {"particles": 100, "iterations": iterations, "one_worker_s": t1,
-            "one_worker_cpu_s": c1, "two_loky_workers_s": t2, "two_threads_s": t3,
-            "two_threads_cpu_s": c3, "speedup_loky": t1 / t2, "speedup_threads": t1 / t3,
-            "best_f_m": r1.best_cost, "same_result": bool(same)}
-
-
-def weights_swarm_times(iterations: int = 50, kinematics=None) -> dict:
-    """The parallel machine's weights swarm (100 x ``iterations``, seed 1, the bounds
-    [-1, 1] of case P2) with 1 worker and with 2 threads (the compiled loop releases
-    the GIL); wall and CPU time of this process."""
-    obj = WeightsObjective(parallel_spec(kinematics))
-    opts = SwarmOptions(particles=100, iterations=iterations, seed=1)
-    obj.evaluate(np.zeros((1, obj.dimensions)))  # compiled and warm
-    r1, t1, c1 = _timed_swarm(obj, opts)
+    r0, t0, c0 = _timed_swarm(obj, opts, ParallelConfig(workers=1), bounded=False)
+    r1, t1, c1 = _timed_swarm(obj, opts, ParallelConfig(workers=1))
     r2, t2, c2 = _timed_swarm(obj, opts, ParallelConfig(workers=2, backend="threading"))
-    return {"particles": 100, "iterations": iterations, "one_worker_s": t1,
-            "one_worker_cpu_s": c1, "two_threads_s": t2, "two_threads_cpu_s": c2,
-            "speedup_threads": t1 / t2, "best_f_m": r1.best_cost,
-            "best_weights": [float(v) for v in r1.best_parameters],
-            "same_result": bool(r2.best_cost == r1.best_cost
-                                and np.array_equal(r2.best_parameters,
-                                                   r1.best_parameters))}
+    out = {"particles": 100, "iterations": iterations, "one_worker_unbounded_s": t0,
+           "one_worker_s": t1, "one_worker_cpu_s": c1, "two_threads_s": t2,
+           "two_threads_cpu_s": c2, "speedup_threads": t1 / t2,
+           "rhs_calls_unbounded": r0.nfev, "rhs_calls_bounded": r1.nfev,
+           "bounded_saved_fraction": 1.0 - r1.nfev / r0.nfev,
+           "bounded_speedup": t0 / t1, "outside_engine_fraction": 1.0 - r1.engine_s / t1,
+           "best_f_m": r1.best_cost, "best_parameters": [float(v) for v in r1.best_parameters]}
+    same = [_same(r, r0) for r in (r1, r2)]
+    if loky:
+        r3, t3, _ = _timed_swarm(obj, opts, ParallelConfig(workers=2, backend="loky"))
+        out |= {"two_loky_workers_s": t3, "speedup_loky": t1 / t3}
+        same.append(_same(r3, r0))
+    out["same_result"] = all(same)
+    if reference_s:
+        out["reference_loop_s"] = reference_s
+        for k in [k for k in out if k.endswith("_s") and "cpu" not in k and
+                  k != "reference_loop_s"]:
+            out[k.removesuffix("_s") + "_x_reference"] = out[k] / reference_s
+    return out
+
+
+def swarm_times(obj, reference_s=None, iterations: int = 50) -> dict:
+    """The serial machine's Gamma swarm (swarm_report)."""
+    return swarm_report(obj, reference_s, iterations)
+
+
+def weights_swarm_times(iterations: int = 50, kinematics=None, reference_s=None) -> dict:
+    """The parallel machine's weights swarm (100 x ``iterations``, seed 1, the bounds
+    [-1, 1] of case P2): swarm_report without loky."""
+    obj = WeightsObjective(parallel_spec(kinematics))
+    obj.evaluate(np.zeros((1, obj.dimensions)))  # compiled and warm
+    return swarm_report(obj, reference_s, iterations, loky=False)
+
+
+def compile_times(groups=("serial", "quadratic", "loops")) -> dict:
+    """``relocate compile --json`` in a new process with an empty numba cache
+    (NUMBA_CACHE_DIR a new folder): the seconds per kernel group (in this order: a group
+    after another reuses the kernels they share) and the process's wall time."""
+    import os
+    import subprocess
+    import tempfile
+
+    out = {}
+    for gs in ([g] for g in groups):  # each group alone from an empty cache
+        with tempfile.TemporaryDirectory() as cache:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+            t = time.perf_counter()
+            res = subprocess.run([sys.executable, "-m", "relocate.cli", "compile", "--json",
+                                  *gs], env=env, capture_output=True, text=True, check=True)
+            out[gs[0]] = {"compile_s": json.loads(res.stdout)["seconds"][gs[0]],
+                          "process_s": time.perf_counter() - t}
+    return out
 
 
 def main(argv=None) -> int:
@@ -253,6 +317,9 @@ def main(argv=None) -> int:
                     help="also time the parallel machine's weights swarm, 100 x 50, with 1 "
                          "worker and 2 threads")
     ap.add_argument("--no-serial", action="store_true", help="skip the serial machine")
+    ap.add_argument("--compile", action="store_true",
+                    help="also time each kernel group's compilation from an empty cache")
+    ap.add_argument("--iterations", type=int, default=50, help="swarm iterations")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(0)
     obj = serial_objective(args.reduction, args.modes, args.kinematics)
@@ -261,10 +328,14 @@ def main(argv=None) -> int:
         out["serial"] = serial_ratio(args.candidates, rng, obj)
     if not args.no_parallel:
         out["parallel"] = parallel_ratio(max(2, args.candidates // 4), rng, args.kinematics)
+    ref = {m: out[m]["reference_s"] for m in ("serial", "parallel") if m in out}
     if args.swarm:
-        out["swarm"] = swarm_times(obj)
+        out["swarm"] = swarm_times(obj, ref.get("serial"), args.iterations)
     if args.weights_swarm:
-        out["weights_swarm"] = weights_swarm_times(kinematics=args.kinematics)
+        out["weights_swarm"] = weights_swarm_times(args.iterations, args.kinematics,
+                                                   ref.get("parallel"))
+    if args.compile:
+        out["compile"] = compile_times()
     if args.json:
         print(json.dumps(out, indent=2))
         return 0

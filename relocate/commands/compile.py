@@ -74,6 +74,9 @@ def register(subparsers) -> None:
         "Prints the seconds of each group.")
     p.add_argument("groups", metavar="GROUP", nargs="*", default=None,
                    help=f"kernel groups to compile: {', '.join(GROUPS)} (default all)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object: the seconds per group, their total and "
+                   "numba's cache folder")
     p.set_defaults(func=run)
 
 
@@ -82,7 +85,7 @@ def run(args) -> int:
 
     Parameters
     ----------
-    args : the parsed arguments (``groups``)
+    args : the parsed arguments (``groups``, ``json``)
 
     Returns
     -------
@@ -93,6 +96,16 @@ def run(args) -> int:
     if unknown:
         raise ValueError(f"unknown kernel group(s) {', '.join(unknown)}; choose from "
                          f"{', '.join(GROUPS)}")
+    seconds = {}
     for name in groups:
-        print(f"{name}: {compile_group(name):.1f} s", flush=True)
+        seconds[name] = compile_group(name)
+        if not args.json:
+            print(f"{name}: {seconds[name]:.1f} s", flush=True)
+    if args.json:
+        import json
+
+        from numba.core.config import CACHE_DIR
+
+        print(json.dumps({"seconds": seconds, "total_s": sum(seconds.values()),
+                          "numba_cache_dir": CACHE_DIR or None}, indent=2))
     return 0
