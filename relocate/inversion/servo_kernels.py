@@ -73,7 +73,7 @@ def _point(sgn, j, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, r, H, a,
     f = qb.shape[0]
     body = pbody[j]
     material_point(qb, qdb, pp0[j, 0], pp0[j, 1], pS[j], pQ[j], e0[body], n[body], A[body],
-                   R[body], JR[body], Jth[body], aR[body], w[body], Jk, out)
+                   R[body], JR[body], Jth[body], aR[body], w[body], Jk, out, True)
     r[row] += sgn * out[0]
     r[row + 1] += sgn * out[1]
     for c in range(f):
@@ -91,7 +91,7 @@ def _kinematics(qb, qdb, model, fw, pbody, pp0, pS, y, ydd, xi, Xi,
     model [x - 1/2 q_e^T Q_w q_e, d]) and the loop c = r_a - r_b (points 1, 2)."""
     parent, prismatic, angle, axis, at, S, Psi, Q, e0, n = model[0]
     pQ = model[1]
-    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw)
+    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw, True)
     xi[:] = 0.0
     Xi[:, :] = 0.0
     xidd[:] = 0.0

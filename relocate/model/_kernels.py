@@ -155,7 +155,7 @@ def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n
         for j in range(f):
             acc -= K[i, j] * qb[j] + D[i, j] * qdb[j]
         g[i] = acc
-    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws[:14])
+    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws[:14], False)
     # -------------------------------------------------------- body matrices
     for i in range(nb):
         ni = n[i]

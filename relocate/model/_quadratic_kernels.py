@@ -306,7 +306,7 @@ def quadratic_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, 
     for i in range(f):
         for j in range(f):
             g[i] -= K[i, j] * qb[j] + D[i, j] * qdb[j]
-    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws[:14])
+    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws[:14], False)
     gravity = grav[0] != 0.0 or grav[1] != 0.0
     for i in range(parent.shape[0]):
         ni, e = n[i], e0[i]

@@ -106,11 +106,12 @@ def _close(q, dep, fr, pbody, pp0, pS, pQ, tol, stall_tol, max_iter, res,
         done = False
         r_ = np.inf
         for _ in range(max_iter + 1):
-            frames(qb, zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw)
+            frames(qb, zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw, False)
             for j in range(nc):
                 bj = pbody[j]
                 material_point(qb, zf, pp0[j, 0], pp0[j, 1], pS[j], pQ[j], e0[bj], n[bj],
-                               A[bj], R[bj], JR[bj], Jth[bj], aR[bj], w[bj], Jk, out)
+                               A[bj], R[bj], JR[bj], Jth[bj], aR[bj], w[bj], Jk, out,
+                               False)
                 row = 2 * (j // 2)
                 sgn = 1.0 if j % 2 == 0 else -1.0
                 if j % 2 == 0:

@@ -49,12 +49,15 @@ def frames_workspace(nb, f):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout,
-                   out):  # pragma: no cover - compiled
+def material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout, out,
+                   expanded):  # pragma: no cover - compiled
     """Position (out[0:2]), Jacobian (Jout, 2 x f) and local acceleration (out[2:4]) of
     the point p0 + S q_e - 1/2 [q_e^T Q_c q_e] (no second-order term where Q's last axes
     are empty) of a body with frame (A, R, JR, Jth, aR, w) and elastic coordinates
-    e..e+ni."""
+    e..e+ni. The position's second-order sum in one of two orders of the same terms:
+    p0 + 1/2 (S + P) q_e (the dynamics' and the end-effector's) or, ``expanded``,
+    (p0 + S q_e) - 1/2 sum Q_ab q_a q_b (the servo kernels'): they differ by rounding,
+    and each caller keeps the order its results were pinned with."""
     f = qb.shape[0]
     second = Q.shape[2] > 0
     p0_, p1_ = p00, p01
@@ -72,9 +75,12 @@ def material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout,
                 P1 -= Q[1, a, b] * qb[e + b]
                 d0 -= Q[0, a, b] * qda * qdb[e + b]
                 d1 -= Q[1, a, b] * qda * qdb[e + b]
-            # p = p0 + S q - 1/2 q^T Q q = p0 + 1/2 (S + P) q with P = S - Q q
-            p0_ += 0.5 * (S[0, a] + P0) * qa
-            p1_ += 0.5 * (S[1, a] + P1) * qa
+            if expanded:
+                p0_ += S[0, a] * qa
+                p1_ += S[1, a] * qa
+            else:  # p = p0 + S q - 1/2 q^T Q q = p0 + 1/2 (S + P) q with P = S - Q q
+                p0_ += 0.5 * (S[0, a] + P0) * qa
+                p1_ += 0.5 * (S[1, a] + P1) * qa
         else:
             p0_ += S[0, a] * qa
             p1_ += S[1, a] * qa
@@ -84,6 +90,15 @@ def material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout,
         Jout[1, e + a] += AP1
         v0 += AP0 * qda
         v1 += AP1 * qda
+    if second and expanded:
+        h0 = h1 = 0.0  # 1/2 q^T Q_c q
+        for a in range(ni):
+            qa = qb[e + a]
+            for b in range(ni):
+                qq = 0.5 * qa * qb[e + b]
+                h0 += Q[0, a, b] * qq
+                h1 += Q[1, a, b] * qq
+        p0_, p1_ = p0_ - h0, p1_ - h1
     Ap0 = A[0, 0] * p0_ + A[0, 1] * p1_
     Ap1 = A[1, 0] * p0_ + A[1, 1] * p1_
     for c in range(f):
@@ -99,24 +114,25 @@ def material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout,
 
 
 @numba.njit(cache=True)  # called, not inlined: one machine code for every kernel and model
-def frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n,
-           fw):  # pragma: no cover - compiled
+def frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw,
+           expanded):  # pragma: no cover - compiled
     """Every body frame of one state, from the ground outwards, into the workspace ``fw``
     of ``frames_workspace``: R, th, w, JR, Jth, aR, A (each attachment point a
-    ``material_point`` of the parent, with its second-order term Q[i] if any)."""
+    ``material_point`` of the parent, with its second-order term Q[i] if any, summed
+    ``expanded`` or not)."""
     R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr = fw
     nb, f = parent.shape[0], qb.shape[0]
     for i in range(nb):
         p = parent[i]
         if p < 0:
             material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], 0, 0, I2, z2, z2f,
-                           zf, z2, 0.0, Jk, out)
+                           zf, z2, 0.0, Jk, out, expanded)
             for c in range(f):
                 jr[c] = 0.0
             beta = 0.0
         else:
             material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], e0[p], n[p], A[p],
-                           R[p], JR[p], Jth[p], aR[p], w[p], Jk, out)
+                           R[p], JR[p], Jth[p], aR[p], w[p], Jk, out, expanded)
             beta = th[p]
             for c in range(f):
                 jr[c] = Jth[p, c]
@@ -159,9 +175,9 @@ def point_state(qb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body, 
     of ``body`` at the state qb, by ``frames`` at rest (scratch ``fw`` of
     ``frames_workspace``, or any workspace that starts with it)."""
     R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr = fw[:14]
-    frames(qb, zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw[:14])
+    frames(qb, zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw[:14], False)
     material_point(qb, zf, x, y, Sp, Qp, e0[body], n[body], A[body], R[body], JR[body],
-                   Jth[body], aR[body], w[body], Jk, out)
+                   Jth[body], aR[body], w[body], Jk, out, False)
     res[0], res[1] = out[0], out[1]
 
 
