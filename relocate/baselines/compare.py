@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ..cases import solve_case
+from ..defaults import COMPARE_METHODS
 from ..plant.base import INVERSE_DT
 from ..plant.loops import FEEDFORWARD_DT
 from ..report import write_csv
@@ -44,7 +45,7 @@ __all__ = ["METHODS", "ROW_KEYS", "CompareOptions", "MethodRun", "check_methods"
            "import_collocation"]
 
 #: the methods in table order
-METHODS = ("rigid", "zv", "zvd", "ei", "relocation", "exact", "ocp")
+METHODS = COMPARE_METHODS
 #: the keys of every row (``compute_seconds``: the feedforward's own work, without the
 #: verification; a relocation row adds ``swarm_seconds`` and ``inversion_seconds``)
 ROW_KEYS = ("method", "label", "status", "message", "max_e_abs_m", "max_e_inverse_m",

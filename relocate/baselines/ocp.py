@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..defaults import OCP_DT, OCP_RATE_WEIGHT
 from .feedforward import tree_of
 
 __all__ = ["OCPOptions", "OCPSolution", "OCPUnavailable", "lagrange_basis",
@@ -64,10 +65,10 @@ class OCPOptions:
     ``exact``.
     """
 
-    dt: float = 5e-3
+    dt: float = OCP_DT
     degree: int = OCP_DEGREE
     error_scale: float = 1e-3
-    rate_weight: float = 1e-6
+    rate_weight: float = OCP_RATE_WEIGHT
     tol: float = 1e-10
     constr_viol_tol: float = 1e-10
     max_iter: int = 300

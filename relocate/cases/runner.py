@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..defaults import TABLE_KEYS
 from ..plant import Plant, TreePlant, make_plant
 from ..plant.base import INVERSE_DT
 from ..relocation.swarm import ParallelConfig, SwarmOptions, particle_swarm
@@ -19,9 +20,6 @@ from . import CASES, cases_for, get_case
 __all__ = ["CaseRun", "solve_case", "run_case", "run_cases", "scaled_path", "format_table",
            "format_value", "TABLE_KEYS"]
 
-#: keys of every row of ``relocate cases --json`` (a machine with loops adds
-#: ``max_constraint_residual``)
-TABLE_KEYS = ("case", "verdict", "max_e_abs_m", "peak_input", "seconds")
 
 _DEFAULT_SYSTEM = {"tree": "serial", "loops": "parallel"}
 

@@ -8,10 +8,7 @@ from __future__ import annotations
 import json
 import sys
 
-from tqdm import tqdm
-
-from ..cases import TABLE_KEYS, cases_for, format_table, get_case, run_cases
-from ..report import to_jsonable
+from ..defaults import TABLE_KEYS
 from ._args import add_kinematics, positive_int
 
 __all__ = ["register", "run"]
@@ -56,7 +53,11 @@ def run(args) -> int:
     not an error), 2 for an unknown case or system. Every registered case of the
     system's machine type runs (S1-S3 on a tree, P1-P4 on a machine with a loop); an
     optimised case's swarm reports its progress on stderr."""
+    from tqdm import tqdm
+
+    from ..cases import cases_for, format_table, get_case, run_cases
     from ..plant import make_plant
+    from ..report import to_jsonable
 
     plant = make_plant(args.system, args.modes, args.reduction, args.kinematics)
     names = args.case or cases_for(plant.kind)

@@ -21,10 +21,9 @@ def register(subparsers) -> None:
     ----------
     subparsers : the ``argparse`` sub-parsers action of the ``relocate`` parser
     """
-    from ..baselines.compare import METHODS
-    from ..baselines.ocp import OCPOptions
+    from ..defaults import COMPARE_METHODS as METHODS
+    from ..defaults import OCP_DT, OCP_RATE_WEIGHT
 
-    d = OCPOptions()
     p = subparsers.add_parser(
         "compare", help="compare feedforward methods (rigid, shaping, relocation, exact, "
         "optimal control)",
@@ -58,10 +57,10 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=None, help="the swarm's seed (default 1)")
     p.add_argument("--shaper-modes", type=int, choices=(1, 2), default=2,
                    help="modes shaped (default 2: the shapers of both convolved)")
-    p.add_argument("--ocp-dt", type=float, default=d.dt,
-                   help=f"the OCP's collocation interval (s, default {d.dt:g})")
-    p.add_argument("--ocp-rate-weight", type=float, default=d.rate_weight,
-                   help=f"the OCP's weight on the input rate (default {d.rate_weight:g})")
+    p.add_argument("--ocp-dt", type=float, default=OCP_DT,
+                   help=f"the OCP's collocation interval (s, default {OCP_DT:g})")
+    p.add_argument("--ocp-rate-weight", type=float, default=OCP_RATE_WEIGHT,
+                   help=f"the OCP's weight on the input rate (default {OCP_RATE_WEIGHT:g})")
     p.add_argument("--ocp-refine", type=float, nargs="+", default=None, metavar="DT",
                    help="instead of the comparison: the OCP on each of these intervals "
                    "(s), verified like the methods (convergence under grid refinement)")

@@ -6,8 +6,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..describe import describe
-from ..systems import resolve
 from ._args import add_kinematics, positive_int
 
 __all__ = ["register", "run", "format_description"]
@@ -57,6 +55,9 @@ def run(args) -> int:
     KeyError, a missing file FileNotFoundError: relocate.cli.main prints them on stderr
     and exits with code 2.
     """
+    from ..describe import describe
+    from ..systems import resolve
+
     spec = resolve(args.system, modes=args.modes, reduction=args.reduction,
                    elements=args.elements, kinematics=getattr(args, "kinematics", None))
     result = describe(spec)

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 
-from ..fidelity import fidelity_markdown, fidelity_summary, fidelity_table
-from ..systems import resolve
 from ._args import add_kinematics, positive_int
 
 __all__ = ["register", "run"]
@@ -65,6 +63,9 @@ def run(args) -> int:
     -------
     int, the exit code (0); errors go through relocate.cli.main (exit code 2).
     """
+    from ..fidelity import fidelity_markdown, fidelity_summary, fidelity_table
+    from ..systems import resolve
+
     engine = None
     with_engine = bool(getattr(args, "engine", None))
     rows = None

@@ -9,11 +9,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..inversion.stable import STABLE_TOL
-from ..outputs import read_output_file
-from ..plant.nearest import FAMILIES, MAX_MOVE, MOVE_STEP, NEAREST_RESOLUTION, SCAN_STEP
-from ..report import write_json
-from ..simulation.tree import PID_BANDWIDTH_HZ
+from ..defaults import (
+    FAMILIES,
+    MAX_MOVE,
+    MOVE_STEP,
+    NEAREST_RESOLUTION,
+    PID_BANDWIDTH_HZ,
+    SCAN_STEP,
+    STABLE_TOL,
+)
 from ._args import add_kinematics, positive_int, with_kinematics
 
 __all__ = ["register", "run", "output_choice", "format_inversion", "format_nearest"]
@@ -105,6 +109,8 @@ def output_choice(choice: str):
     """``--output``: ``rigid``, ``exact``, ``geometric`` or a JSON file with a ``gamma``
     or a ``weights`` entry; ValueError (unreadable file, neither entry) with a one-line
     message. The plant checks the shape."""
+    from ..outputs import read_output_file
+
     if choice in ("rigid", "exact", "geometric"):
         return choice
     path = Path(choice)
@@ -181,6 +187,7 @@ def run(args) -> int:
     the workspace; relocate.cli.main prints ValueError/KeyError/FileNotFoundError raised
     here as a one-line error with exit code 2)."""
     from ..plant import make_plant
+    from ..report import write_json
 
     if args.dt <= 0 or args.tol <= 0:
         raise ValueError("--dt and --tol must be positive")

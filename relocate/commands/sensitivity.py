@@ -6,8 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..report import write_json
-from ..simulation.tree import PID_BANDWIDTH_HZ
+from ..defaults import PID_BANDWIDTH_HZ
 from ._args import add_kinematics
 
 __all__ = ["register", "run"]
@@ -50,6 +49,7 @@ def run(args) -> int:
     """Run ``relocate sensitivity``; returns the exit code (bad input raises ValueError,
     which relocate.cli prints as one line with exit code 2)."""
     from ..plant import make_plant
+    from ..report import write_json
     from ..sensitivity import check_ranges, jsonable, plot_sensitivity, sensitivity
     from ..systems.variation import parse_range
     from .invert import output_choice

@@ -60,6 +60,7 @@ import time
 import numpy as np
 from scipy.integrate import solve_bvp
 
+from ..defaults import STABLE_TOL  # shown in the CLI's help
 from .bvp import (
     AmplitudeScaled,
     BVPAbort,
@@ -86,8 +87,6 @@ __all__ = [
     "GRID_DT",
 ]
 
-#: default collocation tolerance of solve_bvp (relative residual of the scaled states)
-STABLE_TOL = 1e-6
 #: default mesh limit of solve_bvp (its own default of 1000 is far too small here)
 MAX_NODES = 100_000
 #: default spacing of the initial mesh and of the output grid (s)

@@ -46,21 +46,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..defaults import FAMILIES, MAX_MOVE, MOVE_STEP, NEAREST_RESOLUTION, SCAN_STEP
 from .base import INVERSE_DT, Inverse, Plant
 
 __all__ = ["nearest_invertible", "NearestResult", "FamilyOutcome", "Trial", "Line",
            "search_lines",
            "NEAREST_RESOLUTION", "SCAN_STEP", "MAX_MOVE", "MOVE_STEP", "FAMILIES"]
 
-#: default resolution of the bisection, in the family's parameter (s, or the move m)
-NEAREST_RESOLUTION = 1e-3
-#: default grid step of the scale s
-SCAN_STEP = 5e-3
-#: default largest relative move of a single entry, and its grid step
-MAX_MOVE = 0.05
-MOVE_STEP = 0.01
-#: the families of outputs searched
-FAMILIES = ("scale", "entry")
+# the search's defaults live in relocate.defaults, which the CLI's help reads
 
 
 @dataclass

@@ -25,6 +25,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
+from ..defaults import PID_BANDWIDTH_HZ  # shown in the CLI's help
 from ..inversion.classical import TrajectoryResultStatus
 from ..inversion.normal_form import _input_matrix
 from ..outputs import pose_of
@@ -41,8 +42,6 @@ __all__ = [
 
 #: relative tolerance of the verification integration (Radau)
 SIM_RTOL = 1e-8
-#: closed-loop bandwidth of the joint PID (Hz), see pid_gains
-PID_BANDWIDTH_HZ = 5.0
 
 
 @dataclass(frozen=True)
