@@ -62,11 +62,11 @@ def plant_of(request: dict) -> Plant:
                       request.get("kinematics"))
 
 
-def build_problem(request: dict):
+def build_problem(request: dict, plant: Plant | None = None):
     """The objective, bounds and problem description of an ``optimize`` request
-    (relocate.plant.Plant.objective). Returns ``(objective, lower, upper, meta)``. Raises
-    ValueError for a bad request."""
-    plant = plant_of(request)
+    (relocate.plant.Plant.objective) on ``plant`` (default: the request's, built here).
+    Returns ``(objective, lower, upper, meta)``. Raises ValueError for a bad request."""
+    plant = plant_of(request) if plant is None else plant
     objective, lower, upper, meta = plant.objective(request.get("parameters"),
                                                     request.get("bounds"))
     return robust_objective(plant, objective, meta, request), lower, upper, meta
@@ -109,9 +109,10 @@ def robust_objective(plant: Plant, objective, meta: dict, request: dict):
                            bandwidth_hz=float(rb.get("bandwidth_hz") or 5.0))
 
 
-def validate_request(request: dict) -> None:
+def validate_request(request: dict) -> Plant:
     """Check a request against its system before it is stored or run: everything that
-    can be known without the computation itself.
+    can be known without the computation itself. Returns the plant it built, which
+    ``run_task(request, ..., plant=plant)`` takes instead of building it again.
 
     ``optimize``: the search problem is built (system, trajectory, parameterization,
     bounds). ``invert``: the system and its trajectory are built (unsupported topology, a
@@ -121,14 +122,17 @@ def validate_request(request: dict) -> None:
     Raises ValueError with a message naming the problem.
     """
     kind = request.get("kind", "optimize")
+    if kind not in ("optimize", "invert", "verify", "compare"):
+        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert', 'verify' or "
+                         "'compare'")
+    if kind == "optimize" and request.get("approach") is not None:
+        raise ValueError("approach applies to kind 'invert' only")
+    if kind in ("invert", "verify") and request.get("robust"):
+        raise ValueError("robust applies to kind 'optimize' only")
+    plant = plant_of(request)
     if kind == "optimize":
-        if request.get("approach") is not None:
-            raise ValueError("approach applies to kind 'invert' only")
-        build_problem(request)
+        build_problem(request, plant)
     elif kind in ("invert", "verify"):
-        if request.get("robust"):
-            raise ValueError("robust applies to kind 'optimize' only")
-        plant = plant_of(request)
         plant.check_inversion(request.get("output", plant.default_output),
                               request.get("method", "classical"), request.get("approach"),
                               float(request.get("grid_dt", 1e-3)))
@@ -140,20 +144,17 @@ def validate_request(request: dict) -> None:
             except EngineUnavailable as exc:
                 raise ValueError(f"kind 'verify' needs the verification engine: {exc}") \
                     from None
-    elif kind == "compare":
-        _validate_compare(request)
     else:
-        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert', 'verify' or "
-                         "'compare'")
+        _validate_compare(request, plant)
+    return plant
 
 
-def _validate_compare(request) -> None:
+def _validate_compare(request, plant) -> None:
     """A ``compare`` request: its plant, the given relocated output's shape, and the
     optional dependencies its methods need (CasADi for ``ocp``, Exudyn for ``engine``)."""
     from .baselines.compare import import_collocation
 
     c = request.get("compare") or {}
-    plant = plant_of(request)
     if c.get("relocation"):
         plant.output(c["relocation"])
     try:
@@ -168,7 +169,8 @@ def _validate_compare(request) -> None:
 
 
 def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None] | None = None,
-             should_cancel: Callable[[], bool] | None = None) -> dict:
+             should_cancel: Callable[[], bool] | None = None,
+             plant: Plant | None = None) -> dict:
     """Run a request, writing ``result.json`` and artifacts into ``workdir``.
 
     An ``optimize`` task checkpoints its swarm to ``workdir/checkpoint.json`` after every
@@ -178,27 +180,30 @@ def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None
     and how many criterion evaluations this call made (``evaluations``). ``progress``
     gets a dict per iteration (iteration, iterations, best_cost, feasible_fraction);
     ``should_cancel`` is polled between iterations and raises Cancelled. Returns the
-    result dict; its ``artifacts`` are named relative to ``workdir``.
+    result dict; its ``artifacts`` are named relative to ``workdir``. ``plant``: the
+    request's plant when the caller has built it (validate_request returns it), else
+    built here, once per request.
     """
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     kind = request.get("kind", "optimize")
-    if kind == "optimize":
-        result = _run_optimize(request, workdir, progress, should_cancel)
-    elif kind == "invert":
-        result = _run_invert(request, workdir)
-    elif kind == "verify":
-        result = _run_verify(request, workdir)
-    elif kind == "compare":
-        result = _run_compare(request, workdir, progress)
-    else:
+    if kind not in ("optimize", "invert", "verify", "compare"):
         raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert', 'verify' or "
                          "'compare'")
+    plant = plant_of(request) if plant is None else plant
+    if kind == "optimize":
+        result = _run_optimize(request, workdir, progress, should_cancel, plant)
+    elif kind == "invert":
+        result = _run_invert(request, workdir, plant)
+    elif kind == "verify":
+        result = _run_verify(request, workdir, plant)
+    else:
+        result = _run_compare(request, workdir, progress, plant)
     report.write_json(workdir / "result.json", result)
     return result
 
 
-def _run_optimize(request, workdir, progress, should_cancel) -> dict:
+def _run_optimize(request, workdir, progress, should_cancel, plant: Plant) -> dict:
     from .relocation.swarm import (
         OptimizationCancelled,
         ParallelConfig,
@@ -206,10 +211,7 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
         particle_swarm,
     )
 
-    plant = plant_of(request)
-    objective, lower, upper, meta = plant.objective(request.get("parameters"),
-                                                    request.get("bounds"))
-    objective = robust_objective(plant, objective, meta, request)
+    objective, lower, upper, meta = build_problem(request, plant)
     o = dict(request.get("options") or {})
     par = ParallelConfig(workers=int(o.pop("workers", 1) or 1),
                          backend=o.pop("backend", "loky") or "loky",
@@ -306,9 +308,8 @@ def _write_history_csv(path: Path, history: list):
                         h["seconds"]])
 
 
-def _run_invert(request, workdir) -> dict:
+def _run_invert(request, workdir, plant: Plant) -> dict:
     t = time.perf_counter()
-    plant = plant_of(request)
     tol = request.get("tol")
     out = plant.invert_with_artifacts(
         request.get("output", plant.default_output), request.get("method", "classical"),
@@ -325,7 +326,7 @@ def _run_invert(request, workdir) -> dict:
     return out
 
 
-def _run_verify(request, workdir) -> dict:
+def _run_verify(request, workdir, plant: Plant) -> dict:
     """An ``invert`` job with the verification simulation, then its feedforward
     (inversion.csv) replayed in the independent engine (relocate.verify): the result has
     ``verify`` (the engine's summary: ``open_loop``, ``pid``, elements, step) and the
@@ -336,13 +337,13 @@ def _run_verify(request, workdir) -> dict:
     from .verify.feedforward import read_feedforward
     from .verify.report import verify_feedforward
 
-    out = _run_invert({**request, "simulate": True}, workdir)
+    out = _run_invert({**request, "simulate": True}, workdir, plant)
     out["kind"] = "verify"
     if out["status"] != "ok":
         return out
     o = {"elements": 8, "step": 1e-4, "feedback": True, "bandwidth_hz": None,
          **(request.get("verify") or {})}
-    spec = plant_of(request).spec
+    spec = plant.spec
     ff = read_feedforward(workdir / "inversion.csv", spec)
     bw = o["bandwidth_hz"]
     v = verify_feedforward(spec, ff, elements=int(o["elements"]), step=float(o["step"]),
@@ -363,7 +364,7 @@ def _run_verify(request, workdir) -> dict:
 
 
 
-def _run_compare(request, workdir, progress) -> dict:
+def _run_compare(request, workdir, progress, plant: Plant) -> dict:
     """A ``compare`` job (relocate.baselines.compare): every method's feedforward CSV
     (``<method>.csv``), ``compare.png`` (e_abs(t) of all) and the rows in the result
     (relocate.baselines.report.comparison_summary); progress counts the methods."""
@@ -371,7 +372,6 @@ def _run_compare(request, workdir, progress) -> dict:
     from .baselines.ocp import OCPOptions
     from .baselines.report import comparison_summary, plot_comparison
 
-    plant = plant_of(request)
     c = request.get("compare") or {}
     o = request.get("options") or {}
     methods = tuple(c.get("methods") or METHODS)

@@ -153,7 +153,7 @@ def run(args) -> int:
     robust = robust_options(args)
     if robust is not None:  # absent otherwise: the request (and its checkpoint) as before
         request["robust"] = robust
-    validate_request(request)
+    plant = validate_request(request)  # built once: run_task takes it
     bar = None if args.quiet else tqdm(total=args.iters, unit="it", file=sys.stderr,
                                        desc="PSO")
 
@@ -165,7 +165,7 @@ def run(args) -> int:
             bar.refresh()
 
     try:  # no should_cancel: Ctrl-C is a KeyboardInterrupt (relocate.cli, exit 130)
-        result = run_task(request, args.out, progress=progress)
+        result = run_task(request, args.out, progress=progress, plant=plant)
     finally:
         if bar is not None:
             bar.close()

@@ -252,7 +252,8 @@ class LoopPlant(Plant):
         """The weights criterion of Eq. (57) (relocate.relocation.weights) in ``bounds``
         (default [-1, 1], the paper's; ``{"relative": r}`` around w = 1)."""
         request = {"parameters": parameters or "weights", "bounds": bounds}
-        return build_weights_problem(self.spec, request, frame=self.frame)
+        return build_weights_problem(self.spec, request, frame=self.frame, system=self.system,
+                                     trajectories=(self.rigid_trajectory, self.trajectory))
 
     def best_output(self, objective, p) -> dict:
         return {"weights": np.asarray(p, float).tolist()}

@@ -57,6 +57,8 @@ class TreePlant(Plant):
         self.system = spec.build()
         self.trajectory = (KinematicTrajectory.from_spec(spec, self.system)
                            if trajectory is None else trajectory)
+        # the objective (the spec's test trajectory) reuses it only when it is the spec's
+        self._spec_trajectory = trajectory is None
         self.q_start = self.trajectory.configuration(np.array([0.0]))[0]
 
     def geometric(self) -> np.ndarray:
@@ -187,7 +189,8 @@ class TreePlant(Plant):
             param = GammaParameterization.absolute(base, mask, bounds.get("lower"),
                                                    bounds.get("upper"))
         cls = SerialObjective if self.compiled_criterion else TreeObjective
-        objective = cls(self.spec, param)
+        objective = cls(self.spec, param, system=self.system,
+                        trajectory=self.trajectory if self._spec_trajectory else None)
         meta = {"system": self.spec.model_dump(mode="json"), "parameters": parameters,
                 "base": base.tolist(), "mask": mask.tolist()}
         return objective, param.lower, param.upper, meta

@@ -166,14 +166,18 @@ class TreeObjective:
     parameterization : GammaParameterization (default: the task's geometric Gamma's
         non-zero entries, +/- 20 %)
     rtol, atol, grid_dt, max_steps, bound : step 2's settings (the criterion's defaults)
+    system, trajectory : the spec's built system and test trajectory, when the caller has
+        them (a plant); default: built from ``spec`` (a worker process unpickling it)
     """
 
     def __init__(self, spec, parameterization: GammaParameterization | None = None, *,
                  rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
-                 max_steps: int = MAX_STEPS, bound: float = DIVERGENCE_BOUND):
+                 max_steps: int = MAX_STEPS, bound: float = DIVERGENCE_BOUND,
+                 system=None, trajectory=None):
         self.spec = spec
-        self.system = spec.build()
-        self.trajectory = KinematicTrajectory.from_spec(spec, self.system)
+        self.system = spec.build() if system is None else system
+        self.trajectory = (KinematicTrajectory.from_spec(spec, self.system)
+                           if trajectory is None else trajectory)
         self.task = spec.task
         q0 = self.trajectory.configuration(np.array([0.0]))[0]
         self.geometric = task_gamma(self.system, self.task, q0)

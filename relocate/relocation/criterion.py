@@ -295,16 +295,21 @@ class SerialObjective:
         entries, +/- 20 %)
     rtol, atol, grid_dt, max_steps, bound : step-2 integrator settings and divergence
         bound (see module constants)
+    system, trajectory : the spec's built system and its test trajectory, when the caller
+        has them (a plant): not built again. Default: built from ``spec`` (as a worker
+        process does when it unpickles the objective).
     """
 
     def __init__(self, spec, parameterization: GammaParameterization | None = None, *,
                  rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
-                 max_steps: int = MAX_STEPS, bound: float = DIVERGENCE_BOUND):
+                 max_steps: int = MAX_STEPS, bound: float = DIVERGENCE_BOUND,
+                 system=None, trajectory=None):
         from ..kinematics import KinematicTrajectory
 
         self.spec = spec
-        self.system = spec.build()
-        self.trajectory = KinematicTrajectory.from_spec(spec, self.system)
+        self.system = spec.build() if system is None else system
+        self.trajectory = (KinematicTrajectory.from_spec(spec, self.system)
+                           if trajectory is None else trajectory)
         self.geometric = geometric_gamma(self.system)
         self.parameterization = parameterization or GammaParameterization.relative(
             self.geometric, gamma_mask(self.system), 0.2)

@@ -288,6 +288,9 @@ class WeightsObjective:
     frame : frame of the weights, ``secant`` (the paper's, default) or ``tangent``
     rtol, atol, grid_dt, max_steps, bound : step-2 settings (see module constants)
     engine : step-2 engine, ``compiled`` (default) or ``batched`` (evaluate_weights)
+    system, trajectories : the spec's built system and its ``(rigid, servo)`` desired
+        trajectories (relocate.kinematics.desired_trajectories) when the caller has them
+        (a plant): not built again; default: built from ``spec``
 
     Notes
     -----
@@ -300,15 +303,17 @@ class WeightsObjective:
     def __init__(self, spec, lower=-1.0, upper=1.0, *, frame: str = "secant",
                  rtol: float = RTOL, atol: float = ATOL, grid_dt: float = GRID_DT,
                  max_steps: int = MAX_STEPS, bound: float = SERVO_DIVERGENCE_BOUND,
-                 engine: str = "compiled"):
+                 engine: str = "compiled", system=None, trajectories=None):
         from ..kinematics import desired_trajectories
 
         if not spec.loops:
             raise ValueError(f"system {spec.name!r} has no kinematic loop: the weights of "
                              "Eq. (57) are defined for the parallel manipulator")
         self.spec = spec
-        self.system = spec.build()
-        self.rigid_trajectory, self.trajectory = desired_trajectories(spec, self.system)
+        self.system = spec.build() if system is None else system
+        self.rigid_trajectory, self.trajectory = (
+            desired_trajectories(spec, self.system) if trajectories is None
+            else trajectories)
         self.frame = frame
         self.inverse = parallel_servo(self.system, self.trajectory, 0.0, frame=frame)
         n = self.inverse.output.phi.size
@@ -355,21 +360,23 @@ class WeightsObjective:
         return self.evaluate(w)
 
 
-def build_weights_problem(spec, request: dict, frame: str = "secant"):
+def build_weights_problem(spec, request: dict, frame: str = "secant", *, system=None,
+                          trajectories=None):
     """``(objective, lower, upper, meta)`` of an ``optimize`` request for a system with
     kinematic loops (relocate.tasks.build_problem): ``parameters`` must be ``weights``.
 
     Bounds: ``{"lower": [...], "upper": [...]}`` (one entry per weight); ``{"relative":
     r}`` is the box [1 - r, 1 + r] around the unit weights (the exact end-effector, as
     relocate.jobs.models.RelativeBounds describes it); without ``bounds`` the paper's
-    [-1, 1] (case P2). Raises ValueError for a bad request.
+    [-1, 1] (case P2). Raises ValueError for a bad request. ``system`` and
+    ``trajectories``: the plant's, not built again (WeightsObjective).
     """
     parameters = request.get("parameters", "gamma")
     if parameters != "weights":
         raise ValueError(f"parameters {parameters!r} are not available for system "
                          f"{spec.name!r} (a kinematic loop); use 'weights' (Eq. (57))")
     bounds = request.get("bounds")
-    objective = WeightsObjective(spec, frame=frame)
+    objective = WeightsObjective(spec, frame=frame, system=system, trajectories=trajectories)
     n = objective.dimensions
     if not bounds:
         lower, upper = -1.0, 1.0

@@ -58,7 +58,8 @@ def _null_space(C, tol=1e-10):
     return vt[rank:].T
 
 
-def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None) -> dict:
+def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None,
+                        system=None) -> dict:
     """Locked- and free-joint natural frequencies (Hz) of the project's model of ``spec``
     (its own reduction) about the rest state at ``q_r0``.
 
@@ -70,6 +71,8 @@ def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None) -> d
     q_r0 : joint coordinates (n_r,), a closed configuration for a spec with loops
     n : how many of the lowest frequencies
     f_max : keep only those below f_max (Hz)
+    system : ``spec``'s built system when the caller has it and its kinematics is linear
+        (not built again); default: built here
 
     Returns
     -------
@@ -77,7 +80,8 @@ def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None) -> d
     Linear kinematics for any ``spec.kinematics``: at rest (q_e = 0) both have the same
     M and K, and the quadratic kernels' data grow as n^4 in an unreduced model.
     """
-    system = spec.with_options(kinematics="linear").build()
+    if system is None or spec.kinematics != "linear":
+        system = spec.with_options(kinematics="linear").build()
     tree = system.tree if spec.loops else system
     q = np.zeros(tree.f)
     q[: tree.n_r] = q_r0
