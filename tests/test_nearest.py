@@ -23,11 +23,18 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from readme_tables import assert_nearest_row, assert_printed, numbers, table_after
+from readme_tables import (
+    assert_nearest_row,
+    assert_printed,
+    nearest_row_gammas,
+    numbers,
+    table_after,
+)
 
 from relocate.cli import main
 from relocate.plant import make_plant
 from relocate.plant.nearest import Line, nearest_invertible, search_lines
+from relocate.plant.screen import quasi_static_screen
 
 PAPER_SYSTEM = os.environ.get("RELOCATE_PAPER_SYSTEM", "serial-paper")
 SECTION = "#### S2: the nearest invertible output"
@@ -174,14 +181,37 @@ def test_readme_brackets_of_the_nearest_invertible_output(paper, reduction, fami
     tests/test_readme_numbers.py beside the case tables that print them. (The
     arm-3 rows' failing ends take 10-30 s each, hence slow; their trial counts come from
     the README's runs of the whole search, 14.5 min on the linear kinematics and 2.5 min
-    on the quadratic, which no test repeats.)"""
-    assert_nearest_row(_plant(reduction, paper), _rows()[(reduction, family)])
+    on the quadratic, which no test repeats.) The failure screen (relocate.plant.screen)
+    agrees with both ends: singular along the quasi-static path at the failing end, not
+    at the found one."""
+    plant, row = _plant(reduction, paper), _rows()[(reduction, family)]
+    assert_nearest_row(plant, row)
+    G_found, G_fail = nearest_row_gammas(plant.gamma("geometric"), row)
+    assert not _screen(plant, G_found).singular
+    assert _screen(plant, G_fail).singular
+
+
+def _screen(plant, G):
+    verdict = quasi_static_screen(plant.system, G, plant.trajectory)
+    assert verdict is not None
+    return verdict
 
 
 def test_readme_scale_family_search(paper):
-    """The scale family's search (7 inversions) ends where the README says."""
-    res = nearest_invertible(paper, "geometric", families=("scale",))
+    """The scale family's search (7 inversions) ends where the README says, in full
+    (every trial a stable inversion) and with the failure screen (relocate.plant.screen):
+    the screen's verdict on every trial is the full inversion's, so both searches take the
+    same trials to the same bits."""
+    res = nearest_invertible(paper, "geometric", families=("scale",), screen=False)
+    X = paper.gamma("geometric")
+    for trial in res.trials:
+        singular = _screen(paper, X + trial.t * -X).singular  # the scale line
+        assert singular == (not trial.ok), (trial.parameter, trial.status)
+    screened = nearest_invertible(paper, "geometric", families=("scale",))
+    assert screened.options["screen"] and any(t.screened for t in screened.trials)
     f = res.summary()["families"]["scale"]
+    assert screened.summary()["families"]["scale"] == f
+    assert np.array_equal(screened.found.u, res.found.u)
     row = _rows()[("bare 2 (paper)", "scale")]
     assert f["found"]
     assert_printed(f["scale"], numbers(row["found"])[0], what="s*")
@@ -241,6 +271,7 @@ def test_readme_no_single_move_of_the_other_entries_solves(paper):
         assert t == pytest.approx(0.05)
         inv = paper.invert({"gamma": (X + t * ln.direction).tolist()}, "stable")
         assert inv.status == "singular_decoupling", (ln.name, inv.message)
+        assert _screen(paper, X + t * ln.direction).singular, ln.name
         lams.append(100 * inv.info["lambda_reached"])
     assert_printed(min(lams), m[2], what="smallest stall (%)")
     assert_printed(max(lams), m[3], what="largest stall (%)")
@@ -263,6 +294,7 @@ def test_readme_paper_variation_stalls_where_the_readme_says(paper):
     G[1, 1] *= 92.5 / 88.897
     inv = paper.invert({"gamma": G}, "stable")
     assert inv.status == "singular_decoupling"
+    assert _screen(paper, G).singular
     assert_printed(100 * inv.info["lambda_reached"], m.group(1), what="stall (%)")
 
 

@@ -85,8 +85,8 @@ def register(subparsers) -> None:
         "families {scale|entry: {found, line, value, scale, entry, move, distance "
         "(relative Frobenius norm), bracket, verdict, max_e_inverse_m, trials, "
         "exhausted}}, found (the nearest family's entry), trials (every inversion: line, "
-        "t, parameter, distance, status, message, lambda_reached, max_error_m, seconds), "
-        "options, seconds")
+        "t, parameter, distance, status, message, lambda_reached, max_error_m, seconds, "
+        "screened), options, seconds")
     g.add_argument("--nearest-invertible", action="store_true",
                    help="search the nearest invertible output (see above)")
     g.add_argument("--resolution", type=float, default=NEAREST_RESOLUTION,
@@ -102,6 +102,11 @@ def register(subparsers) -> None:
     g.add_argument("--entries", default=None,
                    help="comma-separated entries the entry family moves, 1-based (21 for "
                    "Gamma_21, 3 for w_3; default every non-zero entry)")
+    g.add_argument("--no-screen", action="store_true",
+                   help="invert every trial in full: without it, a trial whose decoupling "
+                   "matrix turns singular along the quasi-static path is rejected before "
+                   "any BVP (stable inversion of a tree without gravity; "
+                   "relocate.plant.screen)")
     p.set_defaults(func=run)
 
 
@@ -262,14 +267,16 @@ def _nearest(args, plant, output):
                [e.strip() for e in args.entries.split(",") if e.strip()])
 
     def progress(trial):
-        print(f"  {trial.line} {trial.parameter:.6g}: {trial.status} "
+        how = " (screened)" if trial.screened else ""
+        print(f"  {trial.line} {trial.parameter:.6g}: {trial.status}{how} "
               f"({trial.seconds:.1f} s)", file=sys.stderr, flush=True)
 
     return nearest_invertible(plant, output, args.method, args.approach,
                               families=families, resolution=args.resolution,
                               scan_step=args.scan_step, max_move=args.max_move,
                               move_step=args.move_step, entries=entries, tol=args.tol,
-                              grid_dt=args.dt, progress=progress)
+                              grid_dt=args.dt, screen=not args.no_screen,
+                              progress=progress)
 
 
 def _family_line(f: dict) -> str:

@@ -48,6 +48,7 @@ import numpy as np
 
 from ..defaults import FAMILIES, MAX_MOVE, MOVE_STEP, NEAREST_RESOLUTION, SCAN_STEP
 from .base import INVERSE_DT, Inverse, Plant
+from .screen import quasi_static_screen, screens
 
 __all__ = ["nearest_invertible", "NearestResult", "FamilyOutcome", "Trial", "Line",
            "search_lines",
@@ -88,7 +89,8 @@ class Trial:
     """One inversion of the search: the line, its ``t``, the reported ``parameter``, the
     relative Frobenius ``distance``, ``status`` and ``message`` of the inversion, the
     amplitude the continuation reached (stable inversion), the inverse model's max error
-    (Eq. (20), m; None unless ok) and ``seconds``."""
+    (Eq. (20), m; None unless ok), ``seconds`` and whether the failure screen rejected it
+    without an inversion (``screened``, relocate.plant.screen)."""
 
     line: str
     t: float
@@ -99,6 +101,7 @@ class Trial:
     lambda_reached: float | None
     max_error_m: float | None
     seconds: float
+    screened: bool = False
 
     @property
     def ok(self) -> bool:
@@ -313,7 +316,8 @@ def nearest_invertible(plant: Plant, output, method: str = "stable",
                        resolution: float = NEAREST_RESOLUTION, scan_step: float = SCAN_STEP,
                        max_move: float = MAX_MOVE, move_step: float = MOVE_STEP,
                        entries=None, max_trials: int = 100, tol: float | None = None,
-                       grid_dt: float = INVERSE_DT, progress=None) -> NearestResult:
+                       grid_dt: float = INVERSE_DT, screen: bool = True,
+                       progress=None) -> NearestResult:
     """The output nearest to ``output`` whose inverse model by ``method`` exists along the
     whole path, searched along stated families (module docstring).
 
@@ -330,6 +334,9 @@ def nearest_invertible(plant: Plant, output, method: str = "stable",
     entries : restrict the entry family to these entries (``"21"``: Gamma_21, 1-based;
         ``"3"``: w_3); None for every non-zero entry
     max_trials : limit on the inversions of each family's search
+    screen : reject a trial whose decoupling matrix turns singular along the quasi-static
+        path before any BVP is solved (relocate.plant.screen; the stable inversion of a
+        tree without gravity); the requested output is always inverted in full
     progress : optional callback ``progress(trial)`` after every inversion
 
     Returns
@@ -360,6 +367,8 @@ def nearest_invertible(plant: Plant, output, method: str = "stable",
                "resolution": resolution, "scan_step": scan_step, "max_move": max_move,
                "move_step": move_step, "entries": None if entries is None else
                list(entries), "max_trials": int(max_trials)}
+    screened = screen and screens(plant, method)
+    options["screen"] = screened
 
     def invert(value) -> Inverse:
         inv = plant.invert({**desc, key: value.tolist()}, method, approach, tol=tol,
@@ -379,7 +388,18 @@ def nearest_invertible(plant: Plant, output, method: str = "stable",
     if not requested.ok:
         def invertible(line, t):
             ts = time.perf_counter()
-            inv = invert(X + t * line.direction)
+            value = X + t * line.direction
+            verdict = (quasi_static_screen(plant.system, value, plant.trajectory)
+                       if screened else None)
+            if verdict is not None and verdict.singular:
+                trials.append(Trial(line.name, float(t), float(line.parameter(t)),
+                                    float(t * line.distance_per_t), "singular_decoupling",
+                                    verdict.message, None, None, time.perf_counter() - ts,
+                                    screened=True))
+                if progress is not None:
+                    progress(trials[-1])
+                return False, None
+            inv = invert(value)
             trials.append(_trial(line, t, inv, time.perf_counter() - ts))
             if progress is not None:
                 progress(trials[-1])
