@@ -39,6 +39,27 @@ def _atomic(path, mode: str = "w", **kwargs):
         tmp.unlink(missing_ok=True)
 
 
+def _figure(figsize, title: str | None) -> tuple[Figure, object]:
+    """A figure with one axes at fixed margins. A layout engine ("constrained") measures
+    every text twice and cost about half of a figure's time (the artifacts of a swarm:
+    3 figures, 3.1 s); fixed margins leave room for the labels these figures have."""
+    fig = Figure(figsize=figsize)
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.13, top=0.9 if title else 0.95)
+    ax = fig.add_subplot()
+    if title:
+        ax.set_title(title, fontsize=9)
+    return fig, ax
+
+
+def _plain_log_ticks(axis) -> None:
+    """Log-axis tick labels as plain text (1e-05, 0.001): the default labels are
+    mathtext, whose parser alone took a second per command."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def _save(fig: Figure, path) -> Path:
     path = Path(path)
     FigureCanvasAgg(fig)
@@ -57,19 +78,16 @@ def plot_errors(t, e_ip, e_op, e_abs, path, title: str | None = None) -> Path:
     path : output image file (the suffix picks the format: .png, .pdf, .svg)
     title : figure title
     """
-    fig = Figure(figsize=(7.0, 4.0), layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _figure((7.0, 4.0), title)
     mm = 1e3
-    ax.plot(t, mm * np.asarray(e_ip), label=r"$e_{ip}$ (in path direction)")
-    ax.plot(t, mm * np.asarray(e_op), label=r"$e_{op}$ (orthogonal to path)")
-    ax.plot(t, mm * np.asarray(e_abs), "k", lw=1.2, label=r"$e_{abs}$")
+    ax.plot(t, mm * np.asarray(e_ip), label="e_ip (in path direction)")
+    ax.plot(t, mm * np.asarray(e_op), label="e_op (orthogonal to path)")
+    ax.plot(t, mm * np.asarray(e_abs), "k", lw=1.2, label="e_abs")
     ax.axhline(0.0, color="0.7", lw=0.6)
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("end-effector error [mm]")
     ax.grid(True, lw=0.3)
-    ax.legend(loc="best", fontsize=8)
-    if title:
-        ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
     return _save(fig, path)
 
 
@@ -89,14 +107,12 @@ def plot_convergence(history, path, title: str | None = None) -> Path:
                 raise ValueError("history entries need a 'best_cost', 'best' or 'f' value")
         else:
             vals.append(float(getattr(h, "best_cost", h)))
-    fig = Figure(figsize=(6.0, 3.8), layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _figure((6.0, 3.8), title)
     ax.semilogy(np.arange(1, len(vals) + 1), vals, "o-", ms=3)
+    _plain_log_ticks(ax.yaxis)
     ax.set_xlabel("iteration")
     ax.set_ylabel("best f(p) [m]")
     ax.grid(True, which="both", lw=0.3)
-    if title:
-        ax.set_title(title)
     return _save(fig, path)
 
 
@@ -106,8 +122,7 @@ def plot_eigenvalues(eigenvalues: Mapping, path, title: str | None = None) -> Pa
 
     ``eigenvalues`` maps a label to complex eigenvalues (any shape, 1/s) or to real
     ``[re, im]`` pairs (shape (..., 2), as in ZeroDynamics.to_dict)."""
-    fig = Figure(figsize=(6.0, 4.5), layout="constrained")
-    ax = fig.add_subplot()
+    fig, ax = _figure((6.0, 4.5), title)
     markers = "oxs^vD+*"
     for i, (label, ev) in enumerate(eigenvalues.items()):
         z = np.asarray(ev)
@@ -121,9 +136,7 @@ def plot_eigenvalues(eigenvalues: Mapping, path, title: str | None = None) -> Pa
     ax.set_xlabel("Re λ [1/s]")
     ax.set_ylabel("Im λ [1/s]")
     ax.grid(True, lw=0.3)
-    ax.legend(loc="best", fontsize=8)
-    if title:
-        ax.set_title(title)
+    ax.legend(loc="upper left", fontsize=8)
     return _save(fig, path)
 
 

@@ -253,7 +253,8 @@ def _run_optimize(request, workdir, progress, should_cancel, plant: Plant) -> di
     }
     if getattr(objective, "robust", None):
         result["robust"] = _robust_fields(objective, res.best_parameters)
-    result["artifacts"] = _optimize_artifacts(plant, objective, res, eigenvalues, workdir)
+    result["artifacts"] = _optimize_artifacts(plant, objective, res, eigenvalues, workdir,
+                                              fields["verdict"])
     result["fidelity"] = plant.fidelity_note()
     result["drawing"] = drawing_of(plant)
     return result
@@ -279,15 +280,18 @@ def _robust_fields(objective, p) -> dict:
             "members_m": [float(e) if np.isfinite(e) else None for e in members]}
 
 
-def _optimize_artifacts(plant: Plant, objective, res, eigenvalues, workdir) -> list[str]:
+def _optimize_artifacts(plant: Plant, objective, res, eigenvalues, workdir,
+                        verdict: str) -> list[str]:
     """history.csv, convergence.png, eigenvalues.png and, where the best output's inverse
     model (classical inversion) exists, its end-effector errors: errors.csv (t, e_ip,
-    e_op, e_abs in m) and error.png."""
+    e_op, e_abs in m) and error.png. A best output that is not minimum phase (no
+    feasible candidate: the swarm's default value) has no bounded classical inverse, and
+    its inversion (seconds of solve_ivp) is not tried."""
     _write_history_csv(workdir / "history.csv", res.history)
     report.plot_convergence(res.history, workdir / "convergence.png")
     report.plot_eigenvalues(eigenvalues, workdir / "eigenvalues.png")
     names = ["history.csv", "convergence.png", "eigenvalues.png"]
-    if np.isfinite(res.best_cost):
+    if np.isfinite(res.best_cost) and verdict == "minimum_phase":
         inv = plant.invert(plant.best_output(objective, res.best_parameters), "classical")
         if inv.ok:
             e_ip, e_op, e_abs, _ = plant.errors(inv)
