@@ -40,7 +40,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 import relocate
 
-from .jobs.models import JobRequest, jsonable
+from .jobs.models import JobRequest
+from .report import to_jsonable
 
 __all__ = ["NightlyConfig", "NightlyJob", "NightlyOutcome", "load_config", "run_nightly",
            "compare_reports", "previous_report", "cost_of", "metrics_of", "METRICS",
@@ -345,7 +346,7 @@ def run_nightly(config: NightlyConfig | str | Path, out: str | Path,
                             shutil.copy2(f, job_dir / f.name)
                             if f.suffix in FIGURE_SUFFIXES:
                                 figures.append(f"{job.name}/{f.name}")
-                (job_dir / "result.json").write_text(json.dumps(jsonable(result), indent=2))
+                (job_dir / "result.json").write_text(json.dumps(to_jsonable(result), indent=2))
                 entry.update(status="succeeded", cost=cost_of(result),
                              verdict=verdict_of(result), metrics=metrics_of(result),
                              figures=figures, error=None)
@@ -381,7 +382,7 @@ def run_nightly(config: NightlyConfig | str | Path, out: str | Path,
         report["previous"] = None
     report["regressions"] = regressions
     report["failures"] = failures
-    (folder / "report.json").write_text(json.dumps(jsonable(report), indent=2))
+    (folder / "report.json").write_text(json.dumps(to_jsonable(report), indent=2))
     (folder / "report.md").write_text(_markdown(report, prev_path))
     return NightlyOutcome(folder, report, regressions, failures, prev_path)
 

@@ -13,6 +13,7 @@ import math
 import os
 from collections.abc import Mapping
 from contextlib import contextmanager
+from datetime import date, datetime
 from pathlib import Path
 
 import numpy as np
@@ -146,7 +147,10 @@ def write_csv(path, columns: Mapping[str, np.ndarray]) -> Path:
 
 
 def to_jsonable(obj):
-    """numpy arrays/scalars to lists/numbers, complex to [re, im], NaN/inf to None."""
+    """``obj`` as strict JSON data: numpy arrays/scalars to lists/numbers, tuples to
+    lists, complex to [re, im], NaN/inf (which JSON cannot carry) to None, paths to
+    strings, dates to ISO 8601 strings. The one converter of the project: the job store,
+    the API and the nightly report use it too."""
     if isinstance(obj, Mapping):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
@@ -161,6 +165,8 @@ def to_jsonable(obj):
         return None
     if isinstance(obj, Path):
         return str(obj)
+    if isinstance(obj, datetime | date):
+        return obj.isoformat()
     return obj
 
 

@@ -10,7 +10,7 @@ from fastapi import APIRouter, Body, Depends, Request
 from pydantic import BaseModel, Field, ValidationError
 
 from relocate.describe import describe
-from relocate.jobs.models import jsonable
+from relocate.report import to_jsonable
 from relocate.systems import PRESETS, ManipulatorSpec, SpecError, preset
 from relocate.systems.loading import format_validation_error
 
@@ -66,11 +66,11 @@ def derived_data(spec: ManipulatorSpec) -> dict[str, Any]:
     spec with kinematic loops (which describe() refuses) masses, coordinates and mode
     frequencies of its cut tree."""
     try:
-        return jsonable(describe(spec))
+        return to_jsonable(describe(spec))
     except ValueError as exc:
         if not spec.loops:
             raise
-        return jsonable(_loop_description(spec, str(exc)))
+        return to_jsonable(_loop_description(spec, str(exc)))
 
 
 @functools.cache

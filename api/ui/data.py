@@ -16,7 +16,8 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
-from relocate.jobs import FINISHED, JobInfo, JobStateError, JobStatus, JobStore, jsonable
+from relocate.jobs import FINISHED, JobInfo, JobStateError, JobStatus, JobStore
+from relocate.report import to_jsonable
 
 __all__ = ["system_name", "list_jobs", "job_view", "end_effector_errors", "series",
            "ErrorsUnavailable", "SORT_KEYS"]
@@ -184,7 +185,7 @@ def job_view(store: JobStore, job_id: str) -> dict[str, Any]:
             "output", "version")}
     elif checkpoint is not None:
         view["history"] = _history(checkpoint.get("history"))
-    return jsonable(view)
+    return to_jsonable(view)
 
 
 # ------------------------------------------------------------------ e(t)
@@ -244,7 +245,7 @@ def end_effector_errors(store: JobStore, job_id: str) -> dict[str, Any]:
     cols = _from_csv(csv_path)
     source = (f"{result['errors_source']} (errors.csv)" if "errors_source" in result else
               "inverse model of the best output, classical inversion (errors.csv)")
-    data = jsonable({"source": source, **_thin(cols),
+    data = to_jsonable({"source": source, **_thin(cols),
                      "max": {k: max(abs(v) for v in cols[k]) for k in
                              ("e_ip", "e_op", "e_abs")}})
     with _cache_lock:
@@ -292,4 +293,4 @@ def series(store: JobStore, min_runs: int = 2) -> list[dict[str, Any]]:
         out.append({"label": _label(items[0].request), "request": items[0].request,
                     "points": points})
     out.sort(key=lambda s: s["label"])
-    return jsonable(out)
+    return to_jsonable(out)

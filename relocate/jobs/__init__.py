@@ -17,7 +17,6 @@ from .models import (
     JobRequest,
     JobStatus,
     SwarmOptions,
-    jsonable,
 )
 from .runner import Runner, StoreLocked
 from .store import MIGRATIONS, SCHEMA_VERSION, JobNotFound, JobStateError, JobStore
@@ -33,7 +32,6 @@ __all__ = [
     "JobRequest",
     "JobStatus",
     "SwarmOptions",
-    "jsonable",
     "Runner",
     "StoreLocked",
     "MIGRATIONS",

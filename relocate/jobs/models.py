@@ -9,7 +9,6 @@ what the store keeps and what :func:`relocate.tasks.run_task` receives.
 
 from __future__ import annotations
 
-import math
 from datetime import datetime
 from enum import StrEnum
 from typing import Annotated, Any, Literal
@@ -39,7 +38,6 @@ __all__ = [
     "Artifact",
     "ErrorDetail",
     "ErrorResponse",
-    "jsonable",
 ]
 
 
@@ -370,21 +368,3 @@ class ErrorResponse(BaseModel):
     errors: list[ErrorDetail] | None = None
     error_id: str | None = Field(None, description="of a 500 only: the id under which the "
                                  "server log has the traceback")
-
-
-def jsonable(value: Any) -> Any:
-    """``value`` as strict JSON data: numpy arrays and scalars to lists and numbers,
-    non-finite floats (which JSON cannot carry) to None, tuples to lists."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if hasattr(value, "tolist") and not isinstance(value, str | bytes):
-        return jsonable(value.tolist())  # numpy array or scalar
-    if isinstance(value, bool) or value is None or isinstance(value, str | int):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, datetime):
-        return value.isoformat()
-    return str(value)

@@ -23,7 +23,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from .models import FINISHED, JobInfo, JobProgress, JobStatus, jsonable
+from ..report import to_jsonable
+from .models import FINISHED, JobInfo, JobProgress, JobStatus
 
 __all__ = ["JobStore", "JobNotFound", "JobStateError", "MIGRATIONS", "SCHEMA_VERSION",
            "DEFAULT_MAX_CRASHES", "canonical_json"]
@@ -235,17 +236,17 @@ class JobStore:
 
     def set_progress(self, job_id: str, progress: dict[str, Any]) -> None:
         """Record the progress of a running job."""
-        data = JobProgress.model_validate(jsonable(progress)).model_dump()
+        data = JobProgress.model_validate(to_jsonable(progress)).model_dump()
         with self._lock:
             self._db.execute("UPDATE jobs SET progress = ? WHERE id = ?",
-                             (json.dumps(jsonable(data)), job_id))
+                             (json.dumps(to_jsonable(data)), job_id))
 
     def finish(self, job_id: str, status: JobStatus, result: dict[str, Any] | None = None,
                error: str | None = None) -> JobInfo:
         """Move a job to a finished state, with its result or its error message."""
         if status not in FINISHED:
             raise ValueError(f"{status} is not a finished state")
-        text = None if result is None else json.dumps(jsonable(result), allow_nan=False)
+        text = None if result is None else json.dumps(to_jsonable(result), allow_nan=False)
         with self._lock:
             self._db.execute(
                 "UPDATE jobs SET status = ?, result = ?, error = ?, finished_at = ?, "
