@@ -2,7 +2,9 @@
 # (add --server http://127.0.0.1:8000 to run the jobs on a relocate server).
 # A job regresses when its verdict changes, it fails after having succeeded, or its
 # criterion value f is worse than in the previous report by more than `tolerance`
-# (relative; a job may set its own).
+# (relative; a job may set its own). Each entry records its result's model (kinematics,
+# reduction, shape functions, version): a job whose model changed is reported as a change
+# of model, and its numbers are not compared.
 tolerance: 0.05
 jobs:
   - name: serial-gamma

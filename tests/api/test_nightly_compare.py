@@ -7,7 +7,15 @@ import json
 
 import pytest
 
-from relocate.nightly import compare_reports, cost_of, load_config, metrics_of, previous_report
+from relocate.nightly import (
+    compare_reports,
+    cost_of,
+    load_config,
+    metrics_of,
+    model_changes,
+    model_of,
+    previous_report,
+)
 
 
 def report(*jobs):
@@ -31,6 +39,77 @@ def test_worse_cost_changed_verdict_and_new_failure_are_regressions():
     assert found[0].startswith("a: f = 1.06 is worse than 1 by 6.0 %")
     assert "verdict changed from 'stable' to 'unstable'" in found[1]
     assert found[2].startswith("c: failed (succeeded before)")
+
+
+#: a fidelity note as relocate.plant.Plant.fidelity_note gives it (the default serial model)
+NOTE = {"kinematics": "quadratic", "reduction": "arm", "shape_functions": [3, 3],
+        "elastic_coordinates": 6, "reference": "unreduced FE model (192 elastic coordinates)",
+        "frequencies_compared": 8, "max_frequency_error": 4.4e-4}
+
+
+def with_model(rep, **changes):
+    """``rep`` with every job's model: NOTE with ``changes``, version 1.0."""
+    for job in rep["jobs"]:
+        job["model"] = model_of({"fidelity": {**NOTE, **changes}, "version": "1.0"})
+    return rep
+
+
+def test_the_model_of_a_result_is_its_fidelity_note_and_version():
+    model = model_of({"fidelity": NOTE, "version": "2.1"})
+    assert model == {"kinematics": "quadratic", "reduction": "arm", "shape_functions": [3, 3],
+                     "elastic_coordinates": 6, "reference": NOTE["reference"],
+                     "max_frequency_error": 4.4e-4, "version": "2.1"}
+    assert model_of({"fidelity": NOTE}, version="3.0")["version"] == "3.0"
+    assert model_of({"best_cost": 1.0}) is None and model_of(None) is None
+
+
+def test_a_changed_model_is_reported_as_such_and_not_as_a_regression():
+    """The same job, worse by half and with another verdict, on the linear kinematics
+    after the quadratic: a change of model naming the field, no regression; on the same
+    model, the same numbers are two regressions."""
+    old = with_model(report(("a", "succeeded", 1.0, "minimum_phase"),
+                            ("b", "succeeded", 1.0, "minimum_phase")))
+    new = report(("a", "succeeded", 1.5, "non_minimum_phase"),
+                 ("b", "succeeded", 1.0, "minimum_phase"))
+    with_model(new, kinematics="linear", shape_functions=[2, 2], elastic_coordinates=4)
+    new["jobs"][1]["model"] = old["jobs"][1]["model"]
+    changes = model_changes(new, old)
+    assert len(changes) == 1 and changes[0].startswith("a: model changed (")
+    assert "kinematics 'quadratic' -> 'linear'" in changes[0]
+    assert "shape_functions [3, 3] -> [2, 2]" in changes[0]
+    assert "version 1.0 -> 1.0" in changes[0]
+    assert compare_reports(new, old, 0.05) == []
+    new["jobs"][0]["model"] = old["jobs"][0]["model"]
+    assert model_changes(new, old) == []
+    assert len(compare_reports(new, old, 0.05)) == 2
+
+
+def test_another_discretisation_or_a_new_version_alone():
+    """The same fields with another largest frequency error (another element count) is
+    a change of model; a new version on the same model is not: that is what a
+    regression is."""
+    old = with_model(report(("a", "succeeded", 1.0, "stable")))
+    new = with_model(report(("a", "succeeded", 1.5, "stable")), max_frequency_error=5e-4)
+    assert "max_frequency_error 0.00044 -> 0.0005" in model_changes(new, old)[0]
+    assert compare_reports(new, old, 0.05) == []
+    new = with_model(report(("a", "succeeded", 1.5, "stable")))
+    new["jobs"][0]["model"]["version"] = "1.1"
+    assert model_changes(new, old) == []
+    assert compare_reports(new, old, 0.05)[0].startswith("a: f = 1.5 is worse")
+
+
+def test_a_failure_on_a_changed_model_and_reports_without_models():
+    """A job that fails after a change of model still fails (a failed job has no model);
+    a report from before the models were recorded is compared as before."""
+    old = with_model(report(("a", "succeeded", 1.0, "stable")))
+    new = report(("a", "failed", None, None))
+    new["jobs"][0]["model"] = None
+    assert model_changes(new, old) == []
+    assert compare_reports(new, old, 0.05)[0].startswith("a: failed (succeeded before)")
+    bare = report(("a", "succeeded", 1.5, "stable"))
+    assert model_changes(with_model(report(("a", "succeeded", 1.0, "stable"))), bare) == []
+    assert len(compare_reports(bare, with_model(report(("a", "succeeded", 1.0,
+                                                        "stable"))), 0.05)) == 1
 
 
 def test_a_job_may_set_its_own_tolerance():
@@ -175,3 +254,18 @@ def test_a_nightly_invert_job_whose_error_grew_is_flagged(tmp_path):
     assert second.regressions[0].startswith("s1: max_e_inverse_m = ")
     assert "by 100.0 %" in second.regressions[0]
     assert "| s1 | succeeded |" in (second.folder / "report.md").read_text()
+    # each entry records its model; one planted on another model is a change, not a
+    # regression, and the run exits with 0
+    model = second.report["jobs"][0]["model"]
+    assert model["kinematics"] == "quadratic" and model["reduction"] == "arm"
+    assert model["shape_functions"] == [3, 3] and model["version"]
+    report = json.loads((second.folder / "report.json").read_text())
+    report["jobs"][0]["metrics"]["max_e_inverse_m"] /= 2
+    report["jobs"][0]["model"]["kinematics"] = "linear"
+    (second.folder / "report.json").write_text(json.dumps(report))
+    third = run_nightly(config, tmp_path, date=dt.date(2031, 5, 7))
+    assert third.exit_code == 0 and third.regressions == []
+    assert third.model_changes[0].startswith("s1: model changed (kinematics 'linear' ->")
+    text = (third.folder / "report.md").read_text()
+    assert "Changes of model" in text and "quadratic, arm 3+3" in text
+    assert "MODEL CHANGED: s1" in third.summary()
