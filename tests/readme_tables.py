@@ -1,4 +1,5 @@
-"""The README's result tables as data, for the tests that pin every number in them.
+"""The result tables of the README and of docs/ as data, for the tests that pin every
+number in them.
 
 A number printed in the README is checked at the precision it is printed with: half a
 unit of its last digit (``printed_tolerance``), unless a test states a wider tolerance
@@ -12,16 +13,34 @@ from pathlib import Path
 
 import numpy as np
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+#: the user documents whose numbers the tests pin: the README, the results, the
+#: verification, then the other docs/*.md (a sentence a test looks for is found in the
+#: first document that has it)
+_FIRST = ("results.md", "verification.md")
+DOCUMENTS = (README, *(ROOT / "docs" / name for name in _FIRST),
+             *sorted(p for p in (ROOT / "docs").glob("*.md") if p.name not in _FIRST))
+
+
+def documents_text() -> str:
+    """The text of every user document (README first, then docs/), one after the other."""
+    return "\n\n".join(path.read_text() for path in DOCUMENTS)
 
 _NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", re.IGNORECASE)
 
 
-def table_after(marker: str, readme: Path = README) -> list[dict[str, str]]:
-    """The first markdown table after the first line containing ``marker``: a list of
-    rows, each a dict from the header's cells to the row's cells (stripped)."""
-    lines = readme.read_text().splitlines()
-    start = next(i for i, line in enumerate(lines) if marker in line)
+def table_after(marker: str, readme: Path | None = None) -> list[dict[str, str]]:
+    """The first markdown table after the first line containing ``marker`` (in
+    ``readme``, or in the first of DOCUMENTS that has it): a list of rows, each a dict
+    from the header's cells to the row's cells (stripped)."""
+    for path in (DOCUMENTS if readme is None else (readme,)):
+        lines = path.read_text().splitlines()
+        start = next((i for i, line in enumerate(lines) if marker in line), None)
+        if start is not None:
+            break
+    else:
+        raise AssertionError(f"no document has a line with {marker!r}")
     i = next(j for j in range(start, len(lines)) if lines[j].lstrip().startswith("|"))
     rows = []
     while i < len(lines) and lines[i].lstrip().startswith("|"):

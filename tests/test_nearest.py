@@ -30,7 +30,7 @@ from relocate.plant import make_plant
 from relocate.plant.nearest import Line, nearest_invertible, search_lines
 
 PAPER_SYSTEM = os.environ.get("RELOCATE_PAPER_SYSTEM", "serial-paper")
-SECTION = "#### S2: the nearest invertible output"
+SECTION = "# S2: the nearest invertible output"
 
 
 # ------------------------------------------------------------ the search on known lines
@@ -223,11 +223,11 @@ def test_readme_no_single_move_of_the_other_entries_solves(paper):
     stall at a singular decoupling matrix."""
     import re
 
-    from readme_tables import README
+    from readme_tables import documents_text
 
     from relocate.plant.nearest import MAX_MOVE, MOVE_STEP, SCAN_STEP, _lines
 
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     m = re.search(r"--entries 12,21,22,23,24`: the 1 % grid up to \+/-5 %, (\d+) inversions,"
                   r" .*? all stall, at ([\d.]+) to ([\d.]+) % of the path", text)
     assert m, "the README's sentence on the other entries"
@@ -252,9 +252,9 @@ def test_readme_paper_variation_stalls_where_the_readme_says(paper):
     continuation stalls at the printed share of the path."""
     import re
 
-    from readme_tables import README
+    from readme_tables import documents_text
 
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     head = text.index(SECTION)
     m = re.search(r"paper's own variation[^.]*?stalls at ([\d.]+) % of the path", text[head:])
     assert m, "the README's sentence on the paper's variation"
@@ -327,9 +327,9 @@ def test_readme_parallel_weights_scaled_until_invertible(parallel):
     integration finishes (each classical inversion of the loop 10-80 s)."""
     import re
 
-    from readme_tables import README
+    from readme_tables import documents_text
 
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     m = re.search(r"--families scale --scan-step 0\.01 --simulate` finds s = ([\d.]+) "
                   r"\(w = ([\d.]+), minimum phase, largest Re ([-\d.]+) 1/s\), not "
                   r"invertible at s = ([\d.]+) .*? its inverse model's error is ([\d.]+) mm",

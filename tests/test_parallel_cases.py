@@ -21,9 +21,9 @@ import pickle
 import numpy as np
 import pytest
 from readme_tables import (
-    README,
     assert_parallel_case_table,
     assert_printed,
+    documents_text,
     numbers,
     table_after,
 )
@@ -66,7 +66,7 @@ def p2(problem):
     batched reference in tests/test_weights_compiled.py, and small weights swarms run end
     to end in tests/test_examples.py (the two-car machine's P2) and through the CLI and
     the API below."""
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     head = text.index("P2's weights ") + len("P2's weights ")
     weights = [float(v) for v in numbers(text[head:text.index(" from a swarm", head)])]
     return solve_case("P2", problem, output={"weights": weights})
@@ -153,7 +153,7 @@ def test_the_stability_boundary_of_the_uniform_weights(problem):
     README prints (the zero dynamics at the start configuration, secant frame)."""
     import re
 
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     m = re.search(r"with all six weights ([\d.]+) the output is minimum phase \(largest Re "
                   r"([-\d.]+) 1/s\).*?with all ([\d.]+) it is not \(([\d.]+) 1/s\)", text)
     assert m, "the README's sentence on the boundary"

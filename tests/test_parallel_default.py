@@ -19,7 +19,13 @@ import re
 
 import numpy as np
 import pytest
-from readme_tables import README, assert_parallel_case_table, assert_printed, numbers, table_after
+from readme_tables import (
+    assert_parallel_case_table,
+    assert_printed,
+    documents_text,
+    numbers,
+    table_after,
+)
 
 from relocate.cases import solve_case
 from relocate.plant import LoopPlant
@@ -40,7 +46,7 @@ def plant():
 def runs(plant):
     """P1-P4 on the default model as ``relocate cases parallel`` runs them, P2 from its
     printed weights."""
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     head = text.index("the default model's P2 weights ") + len("the default model's P2 weights ")
     weights = [float(v) for v in numbers(text[head:text.index(" from the case's swarm", head)])]
     assert len(weights) == 6
@@ -81,7 +87,7 @@ def test_p4_replayed_in_the_engine_within_the_goal(plant, runs, tmp_path):
     assert np.max(inv.output_residual) < 1e-11
     csv = write_csv(tmp_path / "p4q.csv", plant.columns(inv))
     out = verify_feedforward(plant.spec, read_feedforward(csv, plant.spec))
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     m = re.search(r"engine ([\d.]+) mm open loop and ([\d.]+) mm with the car PID \(goal "
                   r"0\.03 mm", text)
     assert m, "the README's sentence on P4's replay on the quadratic model"

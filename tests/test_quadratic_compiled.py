@@ -79,9 +79,9 @@ def test_readme_swarm_on_the_quadratic_model(s3_case):
     seeded swarm repeats to the bit; 26 s of optimisation here)."""
     import re
 
-    from readme_tables import README, assert_printed, numbers
+    from readme_tables import assert_printed, documents_text, numbers
 
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     m = re.search(r"The swarm on the quadratic model \(`relocate optimize serial --kinematics "
                   r"quadratic --particles 100 --iters 50 --seed 1`.*?finds ([\d.]+) mm "
                   r"\(Gamma (\[\[.*?\]\])\)", text)

@@ -1,14 +1,16 @@
-"""The README's engine verification numbers, recomputed and compared with what it prints
-(tests/readme_tables.py): the verification table (the project's prediction and the
-independent engine's replay of S1, S3, S2-0.97 on the default model and on
-``serial-paper``, P1 and P4), the PID bandwidth table and the engine fidelity tables
-(``relocate fidelity serial|parallel --engine exudyn``). A file of its own beside
+"""The engine verification numbers of docs/verification.md, recomputed and compared with
+what it prints (tests/readme_tables.py): the verification table (the project's
+prediction and the independent engine's replay of S1, S3, S2-0.97 and S2* on the
+default model and on ``serial-paper``, P1 and P4 on the default model), the PID
+bandwidth table, the engine fidelity tables (``relocate fidelity serial|parallel
+--engine exudyn``) and the second-order kinematics' gap table. A file of its own beside
 tests/test_readme_numbers.py, so that the two run on different workers.
 
 Tolerances: as in tests/test_readme_numbers.py, the printed precision. The engine at the
-README's settings (8 ANCF elements per elastic part, 1e-4 s steps) is converged well
+documents' settings (8 ANCF elements per elastic part, 1e-4 s steps) is converged well
 below it: S3's open-loop error on serial-paper moves by 2e-5 relative from 4 to 8 to 16
-elements and by 1.5e-6 with a 5e-5 s step (README); a run repeats to the bit.
+elements and by 1.5e-6 with a 5e-5 s step (docs/verification.md); a run repeats to the
+bit.
 """
 
 from __future__ import annotations
@@ -24,24 +26,26 @@ from readme_tables import (
 
 from relocate.outputs import geometric_gamma
 
-#: the kinematics of the README's verification table on every system: the feedforwards
-#: were designed on the linear model (``--kinematics linear`` for the presets whose
-#: default is quadratic)
-KINEMATICS = "linear"
+#: the marker of the verification table (every row on its system's own model: the
+#: default model of ``serial`` and ``parallel``, the paper's of ``serial-paper``)
+TABLE = "<!-- engine table, default model -->"
 
 
 @pytest.fixture(scope="module")
 def s3_gammas(s3_case):
-    """Case S3's swarm optimum (100 x 50, seed 1) on the default reduction with linear
-    kinematics and on the paper's model, as in ``relocate cases serial --kinematics
-    linear`` and ``relocate cases serial-paper`` (conftest: once per run)."""
-    return {"serial": s3_case("serial", "linear")["Gamma"],
-            "serial-paper": s3_case("serial-paper")["Gamma"]}
+    """Case S3's swarm optimum (100 x 50, seed 1) on the default model, on its reduction
+    with linear kinematics (the gap table's feedforward) and on the paper's model, as
+    ``relocate cases`` gives them (conftest: once per run, shared with the case
+    tables)."""
+    return {("serial", None): s3_case("serial")["Gamma"],
+            ("serial", "linear"): s3_case("serial", "linear")["Gamma"],
+            ("serial-paper", None): s3_case("serial-paper")["Gamma"]}
 
 
 # ------------------------------------------------------------------ engine verification
-#: the rows of the README's verification table: (system, output, method); "S3" takes
-#: the Gamma of the case fixtures' swarm optimum, "S2-0.97" 0.97 x the geometric Gamma
+#: the rows of the verification table: (system, output, method); "S3" takes the Gamma
+#: of the case fixtures' swarm optimum, "S2-0.97" 0.97 x the geometric Gamma, "S2*" the
+#: nearest invertible output of the nearest-invertible table
 VERIFY_ROWS = {"S1": ("serial", "rigid", "classical"),
                "S3": ("serial", "S3", "classical"),
                "S2-0.97": ("serial", "S2-0.97", "stable"),
@@ -55,23 +59,23 @@ VERIFY_ROWS = {"S1": ("serial", "rigid", "classical"),
 
 
 def _s2_star_gamma(system: str):
-    """Case S2*'s output on ``system`` as the README's nearest-invertible table prints it
-    (the entry family's move, to its bisection digits; pinned there by
-    tests/test_nearest.py and tests/test_readme_numbers.py)."""
+    """Case S2*'s output on ``system`` as the nearest-invertible table prints it (the
+    entry family's move, to its bisection digits; pinned there by tests/test_nearest.py
+    and tests/test_readme_numbers.py)."""
     from relocate.plant import make_plant
 
-    reduction = {"serial": "arm 3 (linear)", "serial-paper": "bare 2 (paper)"}[system]
-    row = next(r for r in table_after("#### S2: the nearest invertible output")
+    reduction = {"serial": "arm 3 (quadratic)", "serial-paper": "bare 2 (paper)"}[system]
+    row = next(r for r in table_after("# S2: the nearest invertible output")
                if r["reduction"] == reduction and r["family"] == "entry")
-    G = geometric_gamma(make_plant(system, kinematics=KINEMATICS).system)
+    G = geometric_gamma(make_plant(system).system)
     return nearest_row_gammas(G, row)[0]
 
 
 @pytest.fixture(scope="module")
 def verified(s3_gammas, tmp_path_factory):
-    """The README's verification table's jobs (``kind: verify`` at the README's engine
-    settings, 8 ANCF elements per elastic part and 1e-4 s steps), run on demand and kept:
-    row -> (result, job folder)."""
+    """The verification table's jobs (``kind: verify`` at the documents' engine settings,
+    8 ANCF elements per elastic part and 1e-4 s steps, each system on its own model),
+    run on demand and kept: row -> (result, job folder)."""
     from relocate.plant import make_plant
     from relocate.tasks import run_task
 
@@ -81,16 +85,14 @@ def verified(s3_gammas, tmp_path_factory):
         if row not in done:
             system, output, method = VERIFY_ROWS[row]
             if output == "S3":
-                output = {"gamma": s3_gammas[system]}
+                output = {"gamma": s3_gammas[(system, None)]}
             elif output == "S2*":
                 output = {"gamma": _s2_star_gamma(system).tolist()}
             elif output == "S2-0.97":
-                output = {"gamma": (0.97 * geometric_gamma(
-                    make_plant(system, kinematics=KINEMATICS).system)).tolist()}
+                output = {"gamma": (0.97 * geometric_gamma(make_plant(system).system)).tolist()}
             work = tmp_path_factory.mktemp("verify")
             done[row] = run_task({"kind": "verify", "system": system, "output": output,
-                                  "method": method, "kinematics": KINEMATICS},
-                                 work), work
+                                  "method": method}, work), work
         return done[row]
     return run
 
@@ -103,8 +105,7 @@ def test_engine_verification_table(verified, row):
     open-loop figure on serial-paper by 2e-5 relative (4 -> 8 -> 16 elements, README),
     below the printed digits; a run repeats to the bit."""
     result, _ = verified(row)
-    printed = next(r for r in table_after("### Verification in an independent engine")
-                   if r["case"] == row)
+    printed = next(r for r in table_after(TABLE) if r["case"] == row)
     assert result["status"] == "ok", result.get("message")
     predicted = numbers(printed["project's prediction (its simulation, PID)"])[0]
     open_loop = numbers(printed["engine, open loop: max e_abs (e_ip, e_op)"])
@@ -123,7 +124,7 @@ def test_engine_verification_table(verified, row):
 
 
 @pytest.mark.parametrize("row, label", [("S3 on `serial-paper`", "S3 on `serial-paper`, with PID"),
-                                        ("S3", "S3 (`arm` x 3, linear), with PID")])
+                                        ("S3", "S3 (default model), with PID")])
 def test_engine_pid_bandwidth_table(verified, row, label):
     """The README's bandwidth table: the engine with the joint PID at 2, 5, 10, 20 Hz
     under S3's feedforward (the 5 Hz column is the verification table's)."""
@@ -134,8 +135,7 @@ def test_engine_pid_bandwidth_table(verified, row, label):
     result, work = verified(row)
     printed = next(r for r in table_after("How the PID's bandwidth matters")
                    if r["bandwidth"] == label)
-    system = VERIFY_ROWS[row][0]
-    spec = resolve(system, kinematics=KINEMATICS)
+    spec = resolve(VERIFY_ROWS[row][0])
     ff = read_feedforward(work / "inversion.csv", spec)
     for hz in (2.0, 5.0, 10.0, 20.0):
         col = next(c for c in printed if c.startswith(f"{hz:g} Hz"))
@@ -175,37 +175,15 @@ def _check_engine_frequency_table(result, marker):
         assert (row["within 1 %"] == "yes") == r["within_1pct"]
 
 
-def test_engine_fidelity_tables_of_the_serial_machine(verified):
-    """``relocate fidelity serial --engine exudyn --feedforward S1=.. S3=.. S3-arm3=..``
-    (S1 and S3 on serial-paper, S3 on the default model): the frequency table and the
-    open-loop response table, and the smallest setting within 1 % (the default's)."""
+def test_engine_frequency_table_of_the_serial_machine():
+    """``relocate fidelity serial --engine exudyn``: every reduction's locked- and
+    free-joint frequencies against the engine's, and the smallest setting within 1 %
+    (the default's)."""
     from relocate.verify.fidelity import run_engine_fidelity
 
-    ffs = [(label, verified(row)[1] / "inversion.csv") for label, row in
-           (("S1", "S1 on `serial-paper`"), ("S3", "S3 on `serial-paper`"),
-            ("S3-arm3", "S3"))]
-    result = run_engine_fidelity("serial", ffs)
+    result = run_engine_fidelity("serial")
     assert result["smallest_within_1pct"] == {"reduction": "arm", "modes": 3}
     _check_engine_frequency_table(result, "**The reductions against the engine**")
-    printed = table_after("Open-loop response to each CSV's torques")
-    responses = result["engine"]["responses"]
-    rows = {(r["reduction"], r["modes"]): r for r in result["rows"]}
-    columns = (("S1", "S1", "S1: distance"), ("S3", "S3", "S3: distance"),
-               ("S3-arm3", "arm-3 optimum", "its distance"))
-    for row in printed:
-        name = row["model"].split()
-        for label, col, dcol in columns:
-            if name[0] == "engine":
-                assert_printed(responses[label]["max_e_abs_m"], numbers(row[col])[0],
-                               scale=1e3, what=f"engine {label}")
-                continue
-            r = rows[(name[0], int(name[1]))]["responses"][label]
-            assert r["status"] == "ok"
-            mm, pct = numbers(row[dcol])
-            assert_printed(r["max_e_abs_m"], numbers(row[col])[0], scale=1e3,
-                           what=f"{name} {label}")
-            assert_printed(r["max_diff_m"], mm, scale=1e3, what=f"{name} {label} distance")
-            assert_printed(r["rel_diff"], pct, scale=100, what=f"{name} {label} distance %")
 
 
 def test_engine_fidelity_table_of_the_parallel_machine(verified):
@@ -218,27 +196,34 @@ def test_engine_fidelity_table_of_the_parallel_machine(verified):
     _check_engine_frequency_table(result, "The parallel machine (`relocate fidelity parallel")
 
 
-def test_second_order_kinematics_gap_table(verified):
-    """Issue 14 B's table: S1's and S3's torques (the default model's CSVs of the
-    verification table) drive the engine and the project's model open loop, on `arm` x 3
-    and `bare` x 2 with linear and quadratic kinematics; every cell at its printed
-    precision, and the issue's goals (S1 <= 3 mm, an optimum <= 0.15 mm) on the default
+def test_second_order_kinematics_gap_table(s3_gammas, tmp_path):
+    """The second-order kinematics' table: S1's and S3's torques, designed on the
+    default reduction with linear kinematics (``relocate invert serial --kinematics
+    linear``), drive the engine and the project's model open loop, on `arm` x 3 and
+    `bare` x 2 with linear and quadratic kinematics; every cell at its printed
+    precision, and the goals (S1 <= 3 mm, an optimum <= 0.15 mm) on the default
     reduction, where the linear model misses them (16.3 and 0.72 mm measured)."""
     from relocate.systems import resolve
+    from relocate.tasks import run_task
     from relocate.verify.engine import start_configuration
     from relocate.verify.feedforward import read_feedforward
     from relocate.verify.fidelity import engine_fidelity
 
     spec = resolve("serial", kinematics="linear")
-    ffs = [(label, read_feedforward(verified(label)[1] / "inversion.csv", spec))
-           for label in ("S1", "S3")]
+    ffs = []
+    for label, output in (("S1", "rigid"), ("S3", {"gamma": s3_gammas[("serial", "linear")]})):
+        work = tmp_path / label
+        work.mkdir()
+        run_task({"kind": "invert", "system": "serial", "kinematics": "linear",
+                  "output": output, "method": "classical"}, work)
+        ffs.append((label, read_feedforward(work / "inversion.csv", spec)))
     out = engine_fidelity(spec, start_configuration(spec), ffs, [("arm", 3), ("bare", 2)],
                           kinematics=("linear", "quadratic"))
     names = {("arm", "linear"): "`arm` x 3 (default), linear",
              ("arm", "quadratic"): "`arm` x 3 (default), quadratic",
              ("bare", "linear"): "`bare` x 2 (paper's modes), linear",
              ("bare", "quadratic"): "`bare` x 2 (paper's modes), quadratic"}
-    table = {r["model"]: r for r in table_after("#### Second-order deformation kinematics")}
+    table = {r["model"]: r for r in table_after("# Second-order deformation kinematics")}
     assert set(table) == {"engine", *names.values()}
     gaps = {}
     for label in ("S1", "S3"):

@@ -47,9 +47,9 @@ def _matrix_after(marker: str, text: str) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def readme_text():
-    from readme_tables import README
+    from readme_tables import documents_text
 
-    return " ".join(README.read_text().split())  # line breaks inside sentences removed
+    return " ".join(documents_text().split())  # line breaks inside sentences removed
 
 
 SERIAL_CASES = ("S1", "S2", "S2-0.97")
@@ -115,7 +115,7 @@ def _s2_star_from_its_bracket(system: str, kinematics: str | None, reduction: st
     check, done here once instead of in tests/test_nearest.py as well)."""
     from relocate.plant import make_plant
 
-    row = next(r for r in table_after("#### S2: the nearest invertible output")
+    row = next(r for r in table_after("# S2: the nearest invertible output")
                if r["reduction"] == reduction and r["family"] == "entry")
     entry, move = numbers(row["found"])
     plant = make_plant(system, kinematics=kinematics)
@@ -165,7 +165,7 @@ def _row_key(row: dict) -> tuple:
 
 
 def test_fidelity_table(fidelity_rows):
-    printed = table_after("### The model: fidelity of the reduction")
+    printed = table_after("# The model: fidelity of the reduction")
     computed = {(r["reduction"], r["modes"], r["elements"]): r for r in fidelity_rows}
     assert len(printed) == len(computed) == 11
     for row in printed:

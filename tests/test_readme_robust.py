@@ -14,17 +14,17 @@ import re
 
 import numpy as np
 import pytest
-from readme_tables import README, assert_printed, assert_printed_mm, numbers, table_after
+from readme_tables import assert_printed, assert_printed_mm, documents_text, numbers, table_after
 
 from relocate.plant import make_plant
 from relocate.simulation.ensemble import Feedforwards, simulate_rows
 from relocate.systems.variation import vary_spec
 
-SECTION = "### Sensitivity and robust relocation"
+SECTION = "# Sensitivity and robust relocation"
 
 
 def _outputs() -> dict:
-    text = README.read_text()
+    text = documents_text()
     start = text.index(SECTION)
     block = re.search(r"```json\n(.*?)\n```", text[start:], re.S).group(1)
     return {k: np.array(v, float) for k, v in json.loads(block).items()}
@@ -71,7 +71,7 @@ def test_margins_of_the_two_outputs(plant):
     """"moves the zero dynamics' largest real part from -2.05 to -2.25 1/s"."""
     from relocate.zero_dynamics import analyze
 
-    text = README.read_text()
+    text = documents_text()
     claim = re.search(r"largest real part from (-[\d.]+) to (-[\d.]+) 1/s", text)
     for G, printed in zip(_outputs().values(), claim.groups(), strict=True):
         assert_printed(analyze(plant.system, G, plant.rest_outputs()).margin, printed)
@@ -146,7 +146,7 @@ def _check_engine_validation(plant, inv, marker, tmp_path):
 
 
 def _weights_block() -> dict:
-    text = README.read_text()
+    text = documents_text()
     start = text.index("The weights of the parallel table")
     block = re.search(r"```json\n(.*?)\n```", text[start:], re.S).group(1)
     return {k: np.array(v, float) for k, v in json.loads(block).items()}

@@ -214,9 +214,9 @@ def test_readme_p2_weights_on_both_kinematics(objective, qobjective):
     model and on the linear one, both minimum phase."""
     import re
 
-    from readme_tables import README, assert_printed, numbers
+    from readme_tables import assert_printed, documents_text, numbers
 
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     m = re.search(r"P2 weights give f = ([\d.]+) mm on the quadratic model against ([\d.]+) "
                   r"mm on the linear one", text)
     assert m, "the README's sentence on P2's weights on both models"
