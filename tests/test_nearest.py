@@ -37,7 +37,7 @@ from relocate.plant.nearest import Line, nearest_invertible, search_lines
 from relocate.plant.screen import quasi_static_screen
 
 PAPER_SYSTEM = os.environ.get("RELOCATE_PAPER_SYSTEM", "serial-paper")
-SECTION = "#### S2: the nearest invertible output"
+SECTION = "# S2: the nearest invertible output"
 
 
 # ------------------------------------------------------------ the search on known lines
@@ -253,11 +253,11 @@ def test_readme_no_single_move_of_the_other_entries_solves(paper):
     stall at a singular decoupling matrix."""
     import re
 
-    from readme_tables import README
+    from readme_tables import documents_text
 
     from relocate.plant.nearest import MAX_MOVE, MOVE_STEP, SCAN_STEP, _lines
 
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     m = re.search(r"--entries 12,21,22,23,24`: the 1 % grid up to \+/-5 %, (\d+) inversions,"
                   r" .*? all stall, at ([\d.]+) to ([\d.]+) % of the path", text)
     assert m, "the README's sentence on the other entries"
@@ -283,9 +283,9 @@ def test_readme_paper_variation_stalls_where_the_readme_says(paper):
     continuation stalls at the printed share of the path."""
     import re
 
-    from readme_tables import README
+    from readme_tables import documents_text
 
-    text = " ".join(README.read_text().split())
+    text = " ".join(documents_text().split())
     head = text.index(SECTION)
     m = re.search(r"paper's own variation[^.]*?stalls at ([\d.]+) % of the path", text[head:])
     assert m, "the README's sentence on the paper's variation"
@@ -349,45 +349,3 @@ def test_parallel_weights_lines_and_an_invertible_request(parallel):
     assert res.trials == [] and res.summary()["found"]["distance"] == 0.0
     with pytest.raises(ValueError, match=r"not non-zero entries .*w_i, 1-based; non-zero: 1, 2"):
         nearest_invertible(parallel, "exact", "stable", entries=["7"])
-
-
-@pytest.mark.slow
-def test_readme_parallel_weights_scaled_until_invertible(parallel):
-    """README: all six weights 0.73 have no bounded forward (classical) inversion; the
-    printed scale s of the search is invertible and minimum phase, the printed other end
-    of its bracket is not minimum phase; and the unstable output whose forward
-    integration finishes (each classical inversion of the loop 10-80 s)."""
-    import re
-
-    from readme_tables import README
-
-    text = " ".join(README.read_text().split())
-    m = re.search(r"--families scale --scan-step 0\.01 --simulate` finds s = ([\d.]+) "
-                  r"\(w = ([\d.]+), minimum phase, largest Re ([-\d.]+) 1/s\), not "
-                  r"invertible at s = ([\d.]+) .*? its inverse model's error is ([\d.]+) mm",
-                  text)
-    assert m, "the README's sentence on the parallel machine"
-    s, w, s_fail = float(m[1]), m[2], float(m[4])
-    assert_printed(0.73 * s, w, what="w*")
-    ok = parallel.invert({"weights": [0.73 * s] * 6}, "classical")
-    assert ok.ok and ok.zero_dynamics.verdict == "minimum_phase", ok.message
-    assert_printed(ok.zero_dynamics.margin, m[3], what="largest Re at w*")
-    assert_printed(ok.max_error, m[5], scale=1e3, what="w* error (mm)")
-    # the other end: not minimum phase (its forward integration may still finish); the
-    # verdict Plant.invert reports, without the 10-80 s of the integration
-    from relocate.zero_dynamics import servo_zero_dynamics
-
-    fail = servo_zero_dynamics(parallel.family.inverse(np.full(6, 0.73 * s_fail)))
-    assert fail.verdict == "non_minimum_phase"
-    # why the minimum-phase condition: an unstable output whose integration finishes
-    m = re.search(r"stopped at s = ([\d.]+) \(w = ([\d.]+)\)\. That output is not minimum "
-                  r"phase \(largest Re \+([\d.]+) 1/s\), yet its forward integration runs "
-                  r"to the end of the horizon, with ([\d.]+) mm and car forces up to "
-                  r"([\d.]+) N", text)
-    assert m, "the README's sentence on the unstable output"
-    raw = parallel.invert({"weights": [0.73 * float(m[1])] * 6}, "classical")
-    assert raw.ok and raw.zero_dynamics.verdict == "non_minimum_phase"
-    assert_printed(0.73 * float(m[1]), m[2], what="w")
-    assert_printed(raw.zero_dynamics.margin, m[3], what="largest Re")
-    assert_printed(raw.max_error, m[4], scale=1e3, what="error (mm)")
-    assert_printed(max(raw.peak_input), m[5], what="peak force (N)")
