@@ -26,6 +26,26 @@ jobs:
       system: serial
       options: {particles: 100, iterations: 50, seed: 1}
       compare: {engine: true}
+  # the parallel machine's OCP on the 5 ms grid, started from the 20 ms grid's optimum
+  # (docs/compare.md), beside rigid computed torque (P1) and the exact output (P4)
+  - name: parallel-compare-ocp
+    request:
+      kind: compare
+      system: parallel
+      compare: {methods: [rigid, exact, ocp], engine: true}
+  # the example machines' tables of docs/compare.md (their swarms as there)
+  - name: two-link-compare
+    system_file: two_link.yaml
+    request:
+      kind: compare
+      options: {particles: 30, iterations: 12, seed: 1}
+      compare: {engine: true}
+  - name: parallel-two-car-compare
+    system_file: parallel_two_car.yaml
+    request:
+      kind: compare
+      options: {particles: 12, iterations: 4, seed: 0}
+      compare: {engine: true}
   # your own machines (docs/machines.md): each example's swarm of 30 x 10 and its
   # verification in the independent engine
   - name: single-link-gamma

@@ -117,3 +117,51 @@ def test_the_dashboard_shows_the_methods_side_by_side(compare_job):
         assert max(s["e_abs"]) == pytest.approx(result["rows"][0]["max_e_abs_m"], rel=1e-9)
         assert c.get("/ui/static/methods.js").status_code == 200
         assert 'methods.js' in c.get("/ui").text
+
+
+def test_compare_refuses_what_does_not_apply_to_a_machine_saying_why():
+    """On the pose task (examples/three_link_pose.yaml) the OCP, whose cost is the
+    end-effector point's distance, is refused with the reason in its row; so it is under
+    gravity (examples/vertical_two_link.yaml: no unloaded rest); the shapers refuse a
+    curved path (examples/two_link_arc.yaml). The other methods of such a comparison
+    still run (tests/test_shaping.py shapes a joint task and the pose task's line)."""
+    from pathlib import Path
+
+    from relocate.baselines.compare import CompareOptions, run_method
+    from relocate.baselines.ocp import ocp_refusal
+    from relocate.plant import make_plant
+
+    ex = Path(__file__).resolve().parents[1] / "examples"
+    pose = make_plant(str(ex / "three_link_pose.yaml"))
+    run = run_method(pose, "ocp", CompareOptions(methods=("ocp",)))
+    assert run.row["status"] == "refused" and "orientation" in run.row["message"]
+    assert run.row["max_e_abs_m"] is None and run.simulation is None
+    assert "gravity" in ocp_refusal(make_plant(str(ex / "vertical_two_link.yaml")))
+    assert ocp_refusal(make_plant(str(ex / "single_link.yaml"))) is None
+    assert ocp_refusal(make_plant("parallel")) is None
+    arc = make_plant(str(ex / "two_link_arc.yaml"))
+    row = run_method(arc, "zv", CompareOptions(methods=("zv",), shaper_modes=1)).row
+    assert row["status"] == "refused" and "straight-line path" in row["message"]
+    assert "refused" in format_table([row])
+
+
+def test_the_example_machines_rows_of_rigid_and_zv():
+    """docs/compare.md's tables of the example machines (the project's simulation with
+    the PID): examples/two_link.yaml, rigid computed torque 12.08 mm, ZV 8.484 mm adding
+    0.246 s; examples/parallel_two_car.yaml, ZV adds 0.173 s and ZVD 0.346 s."""
+    from pathlib import Path
+
+    from relocate.baselines.compare import CompareOptions, run_method
+    from relocate.baselines.shaping import design_modes, make_shaper
+    from relocate.plant import make_plant
+
+    ex = Path(__file__).resolve().parents[1] / "examples"
+    plant = make_plant(str(ex / "two_link.yaml"))
+    opts, ctx = CompareOptions(methods=("rigid", "zv")), {}
+    rows = {m: run_method(plant, m, opts, ctx).row for m in ("rigid", "zv")}
+    assert rows["rigid"]["max_e_abs_m"] == pytest.approx(12.08e-3, abs=5e-6)
+    assert rows["zv"]["max_e_abs_m"] == pytest.approx(8.484e-3, abs=5e-7)
+    assert rows["zv"]["time_added_s"] == pytest.approx(0.246, abs=5e-4)
+    design = design_modes(make_plant(str(ex / "parallel_two_car.yaml")), 2)["design"]
+    assert make_shaper("zv", design).duration == pytest.approx(0.173, abs=5e-4)
+    assert make_shaper("zvd", design).duration == pytest.approx(0.346, abs=5e-4)

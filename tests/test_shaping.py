@@ -131,3 +131,46 @@ def test_design_modes_are_the_locked_joint_modes_of_the_serial_arm():
     # damping ratio of stiffness-proportional damping: beta_d w / 2
     zeta = [m[1] for m in dm["modes"][0]]
     assert np.allclose(zeta, 1e-3 * np.sqrt(w2[:2]) / 2, rtol=1e-2)
+
+
+def test_the_parallel_machines_shapers_add_half_periods_of_its_two_modes():
+    """The time the shapers add on the parallel machine (docs/compare.md's table: ZV
+    0.181 s, ZVD and EI 0.362 s) is half a damped period of each of its two design modes
+    for ZV (3.395 and 14.84 Hz), a whole one for ZVD."""
+    from relocate.plant import make_plant
+
+    dm = design_modes(make_plant("parallel"), 2)
+    (f1, z1), (f2, z2) = dm["design"]
+    assert (f1, f2) == (pytest.approx(3.395, abs=5e-4), pytest.approx(14.84, abs=5e-3))
+    half = sum(0.5 / (f * np.sqrt(1 - z**2)) for f, z in dm["design"])
+    assert make_shaper("zv", dm["design"]).duration == pytest.approx(half, rel=1e-12)
+    assert make_shaper("zv", dm["design"]).duration == pytest.approx(0.181, abs=5e-4)
+    assert make_shaper("zvd", dm["design"]).duration == pytest.approx(0.362, abs=5e-4)
+
+
+def _example(name):
+    from pathlib import Path
+
+    from relocate.plant import make_plant
+
+    return make_plant(str(Path(__file__).resolve().parents[1] / "examples" / name))
+
+
+def test_shaping_keeps_a_joint_task_and_refuses_a_curved_path():
+    """examples/single_link.yaml (task: joints) is shaped in its joint coordinates: the
+    shaped reference is the same joint motion, later, its trajectory keeps the task; a
+    path that is not a straight line (examples/two_link_arc.yaml) is refused, saying
+    why."""
+    from relocate.baselines.shaping import NotShapeable, shaped_plant
+
+    plant = _example("single_link.yaml")
+    s = make_shaper("zv", design_modes(plant, 1)["design"])
+    shaped = shaped_plant(plant, s)
+    assert shaped.trajectory.task == "joints" and plant.trajectory.task == "joints"
+    tr0, tr1 = plant.trajectory, shaped.trajectory
+    assert tr1.horizon == pytest.approx(tr0.horizon + s.duration)
+    t = np.array([0.0, tr0.t0, tr0.tf + s.duration + 0.05])
+    assert np.allclose(tr1(t)[0], tr0(np.array([0.0, tr0.t0, tr0.tf]))[0], atol=1e-12)
+    arc = _example("two_link_arc.yaml")
+    with pytest.raises(NotShapeable, match="straight-line path.*this one is Arc"):
+        shaped_plant(arc, s)

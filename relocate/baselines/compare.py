@@ -36,8 +36,8 @@ from ..plant.base import INVERSE_DT
 from ..plant.loops import FEEDFORWARD_DT
 from ..report import write_csv
 from .feedforward import feedforward_inverse
-from .ocp import OCPOptions, OCPUnavailable
-from .shaping import design_modes, make_shaper, shaped_plant
+from .ocp import OCPOptions, OCPUnavailable, ocp_refusal
+from .shaping import NotShapeable, design_modes, make_shaper, shaped_plant
 
 __all__ = ["METHODS", "ROW_KEYS", "CompareOptions", "MethodRun", "check_methods",
            "run_method", "run_comparison", "refine_ocp", "engine_check",
@@ -138,6 +138,20 @@ def _simulate(plant, inv):
     return sim
 
 
+@dataclass
+class _Refused:
+    """The inverse model of a method that does not apply to the plant."""
+
+    message: str
+    status: str = "refused"
+    ok: bool = False
+
+
+def _refused(method, label, plant, message):
+    inv = _Refused(message)
+    return plant, inv, None, _row(method, label, plant, inv, None, 0.0)
+
+
 def _rigid(plant, ctx, opts):
     t = time.perf_counter()
     inv = plant.invert("rigid", "classical")
@@ -154,7 +168,10 @@ def _shaped(name):
         if "modes" not in ctx:
             ctx["modes"] = design_modes(plant, opts.shaper_modes)
         shaper = make_shaper(name, ctx["modes"]["design"])
-        shaped = shaped_plant(plant, shaper)
+        try:
+            shaped = shaped_plant(plant, shaper)
+        except NotShapeable as exc:
+            return _refused(name, f"{shaper.name}-shaped reference", plant, str(exc))
         inv = shaped.invert("rigid", "classical")
         seconds = time.perf_counter() - t
         sim = _simulate(shaped, inv)
@@ -210,6 +227,9 @@ def import_collocation():
 
 def _ocp(plant, ctx, opts):
     solve_ocp = import_collocation().solve_ocp
+    why = ocp_refusal(plant)
+    if why:
+        return _refused("ocp", "optimal control (CasADi, IPOPT)", plant, why)
     guess = ctx.get("rigid") or plant.invert("rigid", "classical")
     sol = solve_ocp(plant, guess, opts.ocp)
     extra = {"ocp": {**opts.ocp.to_dict(), **sol.sizes, "iterations": sol.iterations,

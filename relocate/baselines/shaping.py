@@ -26,18 +26,18 @@ the same straight line; its time law is the convolution, longer by the shaper's 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..kinematics import EndEffectorTrajectory, KinematicTrajectory
 from ..relocation.weights import ServoFamily
-from ..trajectory import rest_to_rest
+from ..trajectory import StraightLine, rest_to_rest
 from ..zero_dynamics import analyze, servo_zero_dynamics
 
-__all__ = ["Shaper", "zv", "zvd", "ei", "SHAPERS", "EI_TOLERANCE", "residual_vibration",
-           "design_modes", "make_shaper", "ShapedLine", "shaped_plant"]
+__all__ = ["NotShapeable", "Shaper", "zv", "zvd", "ei", "SHAPERS", "EI_TOLERANCE",
+           "residual_vibration", "design_modes", "make_shaper", "ShapedLine", "shaped_plant"]
 
 #: the residual vibration that the EI shaper tolerates at its design frequency
 EI_TOLERANCE = 0.05
@@ -219,18 +219,30 @@ class ShapedLine:
         return r, (np.asarray(sd) / T)[..., None] * d, (np.asarray(sdd) / T**2)[..., None] * d
 
 
+class NotShapeable(ValueError):
+    """The plant's path is not a straight line: its reference cannot be shaped."""
+
+
 def shaped_plant(plant, shaper: Shaper):
     """A copy of ``plant`` whose desired motion is its path with the shaped time law
     (ShapedLine), on a horizon longer by the shaper's duration (the same post-actuation
-    time after the motion)."""
+    time after the motion). The path may be in any task's coordinates (the end-effector
+    point, the pose, the joints: the trajectory keeps its task, branch and grid); it
+    must be a straight line (NotShapeable otherwise: shaping convolves a straight line's
+    rest-to-rest time law, and the convolution of a curved path's points leaves it)."""
+    if type(plant.path) is not StraightLine:
+        raise NotShapeable(f"input shaping needs a straight-line path (kind line or joint), "
+                         f"this one is {type(plant.path).__name__}: it convolves the line's "
+                         "rest-to-rest time law, and convolving a curved path's points "
+                         "would leave the path")
     path = ShapedLine(plant.path, shaper)
     horizon = float(plant.trajectory.horizon) + shaper.duration
     out = copy.copy(plant)
     if plant.kind == "loops":
-        out.rigid_trajectory = KinematicTrajectory(plant.system, path, horizon)
-        out.trajectory = EndEffectorTrajectory(path, horizon)
+        out.rigid_trajectory = dataclasses.replace(plant.rigid_trajectory, path=path,
+                                                   horizon=horizon)
+        out.trajectory = dataclasses.replace(plant.trajectory, path=path, horizon=horizon)
         out.family = ServoFamily(plant.system, out.trajectory, plant.frame)
     else:
-        out.trajectory = KinematicTrajectory(plant.system, path, horizon,
-                                             plant.trajectory.coordinates)
+        out.trajectory = dataclasses.replace(plant.trajectory, path=path, horizon=horizon)
     return out
