@@ -33,14 +33,14 @@ report as converged (``Solve_Succeeded`` or ``Solved_To_Acceptable_Level``) give
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .feedforward import tree_of
 
 __all__ = ["OCPOptions", "OCPSolution", "OCPUnavailable", "lagrange_basis",
-           "dynamics_residual", "OCP_DEGREE"]
+           "dynamics_residual", "OCP_DEGREE", "ocp_refusal"]
 
 #: degree of the Radau IIA collocation
 OCP_DEGREE = 3
@@ -49,6 +49,21 @@ OCP_DEGREE = 3
 class OCPUnavailable(ImportError):
     """CasADi (the optional extra ``compare``) is not installed: the solver,
     relocate.baselines.collocation.solve_ocp, cannot be imported."""
+
+
+def ocp_refusal(plant) -> str | None:
+    """Why the problem (module docstring) does not fit ``plant``, or None: its cost is
+    the end-effector point's distance (a pose task's orientation is not in it), and it
+    starts and ends unloaded at q_e = 0, which under gravity is no static equilibrium."""
+    from ..inversion.equilibrium import has_gravity
+
+    if getattr(plant, "task", None) == "pose":
+        return ("the OCP's cost is the end-effector point's distance from its path; the "
+                "pose task's error also weighs the orientation, which it does not track")
+    if has_gravity(tree_of(plant.system)):
+        return ("the OCP starts and ends at rest unloaded with the beams undeformed, "
+                "which under gravity is no static equilibrium")
+    return None
 
 
 @dataclass(frozen=True)
@@ -61,7 +76,10 @@ class OCPOptions:
     limit per solve; ``constr_viol_tol`` IPOPT's absolute tolerance on the constraints
     (scaled: the collocation residuals by each state's magnitude along the warm start,
     the dynamics by each row's largest force); ``hessian`` ``gauss-newton`` or
-    ``exact``.
+    ``exact``; ``warm_dt`` the grid of the warm start: when it is coarser than ``dt``,
+    the OCP is first solved on intervals of ``warm_dt`` from the guess, and the fine
+    grid's solve starts from that solution (its collocation polynomials at the fine
+    grid's points) with the end at rest (None: from the guess on ``dt`` only).
     """
 
     dt: float = 5e-3
@@ -72,11 +90,20 @@ class OCPOptions:
     constr_viol_tol: float = 1e-10
     max_iter: int = 300
     hessian: str = "gauss-newton"
+    warm_dt: float | None = 0.02
+
+    @property
+    def coarse(self):
+        """The options of the warm start's coarse solve, or None (no coarser grid)."""
+        if self.warm_dt is None or not self.warm_dt > 1.5 * self.dt:
+            return None
+        return replace(self, dt=self.warm_dt, warm_dt=None)
 
     def to_dict(self) -> dict:
         return {"dt": self.dt, "degree": self.degree, "error_scale_m": self.error_scale,
                 "rate_weight": self.rate_weight, "tol": self.tol,
                 "constr_viol_tol": self.constr_viol_tol, "max_iter": self.max_iter,
+                "warm_dt": None if self.coarse is None else self.warm_dt,
                 "transcription": f"direct collocation, Radau IIA degree {self.degree}, "
                                  "input rate piecewise constant"}
 
@@ -140,11 +167,15 @@ def lagrange_basis(tau, s) -> np.ndarray:
 
 
 def _guess(system, guess, t_all):
-    """States [q, qd, u] and [qdd, lambda] at the times t_all from a guess inverse model
-    (its q, qd, u interpolated; qdd, lambda from the project's model)."""
-    cols = lambda a: np.stack([np.interp(t_all, guess.t, a[:, i]) for i in  # noqa: E731
-                               range(a.shape[1])], axis=1)
-    q, qd, u = cols(guess.q), cols(guess.qd), cols(guess.u)
+    """States [q, qd, u] and [qdd, lambda] at the times t_all from a guess: an inverse
+    model (its q, qd, u interpolated) or an OCPSolution (its collocation polynomials);
+    qdd, lambda from the project's model."""
+    if isinstance(guess, OCPSolution):
+        q, qd, u = guess.states(t_all)
+    else:
+        cols = lambda a: np.stack([np.interp(t_all, guess.t, a[:, i]) for i in  # noqa: E731
+                                   range(a.shape[1])], axis=1)
+        q, qd, u = cols(guess.q), cols(guess.qd), cols(guess.u)
     acc = system.accelerations(q, qd, u)
     qdd, lam = acc if isinstance(acc, tuple) else (acc, np.zeros((len(t_all), 0)))
     return np.concatenate([q, qd, u], axis=1), np.concatenate([qdd, lam], axis=1)
