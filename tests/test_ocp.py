@@ -108,6 +108,26 @@ def test_ocp_on_a_rigid_machine_reproduces_rigid_computed_torque(rigid):
     assert err[1e-2] / err[5e-3] == pytest.approx(4.0, rel=0.15)
 
 
+def test_the_fine_grid_starts_from_the_coarse_grids_solution(rigid):
+    """By default (warm_dt = 0.02 s) the 10 and 5 ms grids are solved from the 20 ms
+    grid's optimum, one solve with the end at rest; without it (warm_dt None) from the
+    guess in two solves. Both reach the same optimum, to IPOPT's tolerance."""
+    plant, t, u, sols = rigid
+    warm = sols[5e-3]
+    names = [s["stage"] for s in warm.info["stages"]]
+    assert names == ["0.02 s grid: free end", "0.02 s grid: at rest at the end",
+                     "at rest at the end, from the 0.02 s grid's solution"]
+    assert all(s["success"] for s in warm.info["stages"])
+    assert warm.options.to_dict()["warm_dt"] == 0.02
+    guess = feedforward_inverse(plant, "guess", "half torque", t, *_computed_torque(plant, t)[:2],
+                                0.5 * u)
+    cold = solve_ocp(plant, guess, OCPOptions(dt=5e-3, rate_weight=1e-9, warm_dt=None))
+    assert cold.ok and [s["stage"] for s in cold.info["stages"]] == ["free end",
+                                                                     "at rest at the end"]
+    assert cold.options.to_dict()["warm_dt"] is None
+    assert _rel(warm.states(t)[2], cold.states(t)[2]) < 1e-6
+
+
 def test_ocp_optimum_satisfies_the_dynamics_to_its_tolerance(rigid):
     """The project's numerical model (system.dynamics, not the symbols) at the
     collocation points of the optimum: the residual of Eq. (1) relative to the largest
@@ -139,3 +159,7 @@ def test_a_failed_solve_says_so_with_ipopts_status():
     assert not sol.ok and sol.status == "failed"
     assert sol.return_status == "Maximum_Iterations_Exceeded"
     assert "Maximum_Iterations_Exceeded" in sol.message and "IPOPT" in sol.message
+    # a failed coarse grid: the fine grid starts from the guess, and its failure is told
+    sol = solve_ocp(plant, guess, OCPOptions(dt=0.01, max_iter=1))
+    assert [s["stage"] for s in sol.info["stages"]] == ["0.02 s grid: free end", "free end"]
+    assert not sol.ok and "(free end): Maximum_Iterations_Exceeded" in sol.message

@@ -161,6 +161,25 @@ def _transcribe(plant, guess, opts: OCPOptions) -> _Transcription:
         t_mesh, tau, (sx, sz), (f, m, n_x, n_z, d, N))
 
 
+def _run(tr, warm) -> tuple:
+    """IPOPT on the transcription ``tr``: from a coarse grid's solution (``warm``) one
+    solve with the end at rest; else from the guess with the end free, then, warm-started
+    from that optimum (primal and dual), with the end at rest. The last result, its
+    stages and whether every stage was run and converged."""
+    if warm is not None:
+        out = tr.solver(x0=tr.w0, lbx=tr.lbx, ubx=tr.ubx, lbg=0.0, ubg=0.0)
+        stages = [_stage(tr.solver, "at rest at the end, from the "
+                         f"{warm.options.dt:g} s grid's solution")]
+        return out, stages, stages[0]["success"]
+    out = tr.solver(x0=tr.w0, lbx=tr.free[0], ubx=tr.free[1], lbg=0.0, ubg=0.0)
+    stages = [_stage(tr.solver, "free end")]
+    if stages[0]["success"]:
+        out = tr.solver(x0=out["x"], lam_x0=out["lam_x"], lam_g0=out["lam_g"], lbx=tr.lbx,
+                        ubx=tr.ubx, lbg=0.0, ubg=0.0)
+        stages.append(_stage(tr.solver, "at rest at the end"))
+    return out, stages, len(stages) == 2 and stages[-1]["success"]
+
+
 def solve_ocp(plant, guess, options: OCPOptions | None = None) -> OCPSolution:
     """The optimal-control feedforward of ``plant`` along its test trajectory (module
     docstring).
@@ -175,26 +194,33 @@ def solve_ocp(plant, guess, options: OCPOptions | None = None) -> OCPSolution:
     Returns
     -------
     OCPSolution (``status`` ``failed`` with IPOPT's return status when IPOPT does not
-    report convergence in either solve).
+    report convergence on the requested grid; ``info["stages"]`` every solve's outcome,
+    the warm start's first).
 
     Notes
     -----
-    IPOPT runs twice on the same NLP: from the guess with the end left free (the rigid
+    With ``options.coarse`` (``warm_dt`` coarser than ``dt``) the problem is first solved
+    on the coarse grid (from the guess, as below), and its solution, evaluated by its
+    collocation polynomials at the fine grid's points, starts one solve on the fine grid
+    with the end at rest; if the coarse solve fails, the fine grid starts from the guess.
+    From the guess IPOPT runs twice on the same NLP: with the end left free (the rigid
     computed torque leaves the arms vibrating at T, far from the end conditions), then
-    from that solution (primal and dual, IPOPT's warm start) with the end at rest.
+    from that solution (primal and dual, IPOPT's warm start) with the end at rest. The
+    build and solve times include the coarse grid's.
     """
     opts = options or OCPOptions()
+    warm = None if opts.coarse is None else solve_ocp(plant, guess, opts.coarse)
+    start = warm if warm is not None and warm.ok else None
     t0 = time.perf_counter()
-    tr = _transcribe(plant, guess, opts)
+    tr = _transcribe(plant, guess if start is None else start, opts)
     build = time.perf_counter() - t0
     t0 = time.perf_counter()
-    out = tr.solver(x0=tr.w0, lbx=tr.free[0], ubx=tr.free[1], lbg=0.0, ubg=0.0)
-    stages = [_stage(tr.solver, "free end")]
-    if stages[0]["success"]:
-        out = tr.solver(x0=out["x"], lam_x0=out["lam_x"], lam_g0=out["lam_g"], lbx=tr.lbx,
-                        ubx=tr.ubx, lbg=0.0, ubg=0.0)
-        stages.append(_stage(tr.solver, "at rest at the end"))
+    out, stages, ok = _run(tr, start)
     solve = time.perf_counter() - t0
+    if warm is not None:
+        stages = [{**s, "stage": f"{warm.options.dt:g} s grid: {s['stage']}"}
+                  for s in warm.info["stages"]] + stages
+        build, solve = build + warm.build_seconds, solve + warm.solve_seconds
     f, m, n_x, n_z, d, N = tr.dims
     sx, sz = tr.scales
     x = np.asarray(out["x"]).ravel()
@@ -203,7 +229,7 @@ def solve_ocp(plant, guess, options: OCPOptions | None = None) -> OCPSolution:
     X = np.concatenate([Xm[:-1, None], x[a:b].reshape(N, d, n_x) * sx], axis=1)
     Z = x[b:b + n_z * d * N].reshape(N, d, n_z) * sz
     last = stages[-1]
-    ok = last["success"] and len(stages) == 2 and bool(np.all(np.isfinite(x)))
+    ok = ok and bool(np.all(np.isfinite(x)))
     sol = OCPSolution(
         "ok" if ok else "failed",
         "" if ok else (f"IPOPT did not converge ({last['stage']}): "

@@ -62,6 +62,10 @@ def register(subparsers) -> None:
                    help=f"the OCP's collocation interval (s, default {d.dt:g})")
     p.add_argument("--ocp-rate-weight", type=float, default=d.rate_weight,
                    help=f"the OCP's weight on the input rate (default {d.rate_weight:g})")
+    p.add_argument("--ocp-warm-dt", type=float, default=d.warm_dt, metavar="DT",
+                   help="solve the OCP first on intervals of DT (s) and start the finer "
+                   f"grid from that solution (default {d.warm_dt:g}; 0: from the rigid "
+                   "computed torque on the grid itself)")
     p.add_argument("--ocp-refine", type=float, nargs="+", default=None, metavar="DT",
                    help="instead of the comparison: the OCP on each of these intervals "
                    "(s), verified like the methods (convergence under grid refinement)")
@@ -101,7 +105,8 @@ def _options(args):
         engine_elements=args.elements, engine_step=args.step,
         shaper_modes=args.shaper_modes, relocation=rel, relocation_seconds=seconds,
         swarm=swarm or None,
-        ocp=OCPOptions(dt=args.ocp_dt, rate_weight=args.ocp_rate_weight))
+        ocp=OCPOptions(dt=args.ocp_dt, rate_weight=args.ocp_rate_weight,
+                       warm_dt=args.ocp_warm_dt or None))
 
 
 def _progress(method, row):
@@ -131,8 +136,8 @@ def run(args) -> int:
     from ..verify.engine import EngineUnavailable
 
     opts = _options(args)
-    if args.ocp_dt <= 0 or args.step <= 0:
-        raise ValueError("--ocp-dt and --step must be positive")
+    if args.ocp_dt <= 0 or args.step <= 0 or args.ocp_warm_dt < 0:
+        raise ValueError("--ocp-dt and --step must be positive, --ocp-warm-dt not negative")
     plant = make_plant(str(args.system), args.modes, args.reduction, args.kinematics)
     try:
         if args.ocp_refine:
