@@ -21,6 +21,8 @@ def test_compare_refuses_an_unknown_method_listing_the_known_ones(capsys):
     assert main(["compare", "serial", "--methods", "rigid", "lqr"]) == 2
     err = capsys.readouterr().err
     assert "unknown method 'lqr'" in err and "rigid, zv, zvd, ei, relocation, exact, ocp" in err
+    assert main(["compare", "serial", "--methods", "ocp", "--ocp-warm-dt", "-1"]) == 2
+    assert "--ocp-warm-dt not negative" in capsys.readouterr().err
 
 
 def test_the_job_request_knows_the_methods():
