@@ -9,7 +9,8 @@ relocate.plant.nearest, relocate.cases.runner).
 from __future__ import annotations
 
 __all__ = ["STABLE_TOL", "PID_BANDWIDTH_HZ", "NEAREST_RESOLUTION", "SCAN_STEP", "MAX_MOVE",
-           "MOVE_STEP", "FAMILIES", "TABLE_KEYS", "COMPARE_METHODS", "OCP_DT", "OCP_RATE_WEIGHT"]
+           "MOVE_STEP", "FAMILIES", "TABLE_KEYS", "COMPARE_METHODS", "OCP_DT", "OCP_RATE_WEIGHT",
+           "OCP_WARM_DT"]
 
 #: default collocation tolerance of solve_bvp (relative residual of the scaled states)
 STABLE_TOL = 1e-6
@@ -37,3 +38,5 @@ COMPARE_METHODS = ("rigid", "zv", "zvd", "ei", "relocation", "exact", "ocp")
 #: rate (relocate.baselines.ocp.OCPOptions)
 OCP_DT = 5e-3
 OCP_RATE_WEIGHT = 1e-6
+#: the coarser grid (s) that the OCP is solved on first, to start the fine grid from
+OCP_WARM_DT = 0.02
