@@ -120,6 +120,14 @@ class Settings(BaseSettings):
             if o.workers > self.max_task_workers:
                 raise LimitExceeded("options.workers", f"{o.workers} workers exceed the "
                                     f"limit of {self.max_task_workers}")
+        motions = [("trajectory", request.trajectory)] if request.trajectory else []
+        if request.motions is not None:
+            motions += [(f"motions.{i}", m) for i, m in
+                        enumerate(request.motions.trajectories())]
+        for loc, tr in motions:
+            if tr.horizon > self.max_horizon:
+                raise LimitExceeded(f"{loc}.horizon", f"horizon {tr.horizon} s exceeds the "
+                                    f"limit of {self.max_horizon} s")
         if request.modes is not None and request.modes > self.max_modes:
             raise LimitExceeded("modes", f"{request.modes} shape functions per part exceed "
                                 f"the limit of {self.max_modes}")

@@ -112,6 +112,25 @@ class Client:
         body = {**(request or {}), **fields}
         return self._json("POST", "/jobs", json=body)["id"]
 
+    def feedforward(self, system: Any = "serial", output: Any = "geometric",
+                    trajectory: dict[str, Any] | None = None, rate: float = 1000.0,
+                    timeout: float | None = 60.0, poll: float = 0.05,
+                    **fields: Any) -> dict[str, Any]:
+        """The feedforward of ``output`` (a name, ``{"gamma": [[...]]}`` or
+        ``{"weights": [...]}``) along ``trajectory`` (any kind; default the system's
+        own) at ``rate`` (Hz): a ``feedforward`` job, waited for, and its result (the
+        summary with ``units``, ``series`` and ``artifacts``; download
+        ``feedforward.csv`` or ``feedforward.json`` with :meth:`artifact`). ApiError
+        422 for a motion outside the workspace (with its time and point); RuntimeError
+        when the job failed."""
+        body = {"kind": "feedforward", "system": system, "output": output, "rate": rate,
+                **({"trajectory": trajectory} if trajectory is not None else {}), **fields}
+        job_id = self.submit(body)
+        job = self.wait(job_id, progress=False, timeout=timeout, poll=poll)
+        if job["status"] != "succeeded":
+            raise RuntimeError(f"feedforward job {job_id} {job['status']}: {job.get('error')}")
+        return {"job": job_id, **self.result(job_id)}
+
     def get(self, job_id: str) -> dict[str, Any]:
         """The job's state: status, progress, timestamps, error."""
         return self._json("GET", f"/jobs/{job_id}")

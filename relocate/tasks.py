@@ -42,9 +42,11 @@ from .plant import Plant, make_plant
 from .systems import PRESETS
 
 __all__ = ["Cancelled", "PRESET_NAMES", "validate_request", "run_task", "build_problem",
-           "plant_of", "robust_objective", "drawing_of"]
+           "plant_of", "robust_objective", "drawing_of", "spec_of", "KINDS"]
 
 PRESET_NAMES = tuple(PRESETS)
+#: the kinds of a request
+KINDS = ("optimize", "invert", "verify", "compare", "feedforward")
 
 
 class Cancelled(Exception):
@@ -60,6 +62,18 @@ def plant_of(request: dict) -> Plant:
         raise ValueError(f"unknown preset {system!r}; presets: {', '.join(PRESETS)}")
     return make_plant(system, request.get("modes"), request.get("reduction"),
                       request.get("kinematics"))
+
+
+def spec_of(request: dict):
+    """The ManipulatorSpec of a request's ``system`` with its overrides (as plant_of,
+    without building the model)."""
+    from .systems import resolve
+
+    system = request.get("system", "serial")
+    if isinstance(system, str) and system not in PRESETS:
+        raise ValueError(f"unknown preset {system!r}; presets: {', '.join(PRESETS)}")
+    return resolve(system, request.get("modes"), request.get("reduction"),
+                   kinematics=request.get("kinematics"))
 
 
 def build_problem(request: dict):
@@ -142,9 +156,13 @@ def validate_request(request: dict) -> None:
                     from None
     elif kind == "compare":
         _validate_compare(request)
+    elif kind == "feedforward":  # the motion's workspace check and the output's shape
+        from .relocation.feedforward import _choice, plant_for
+
+        plant_for(spec_of(request), request.get("trajectory")).output(
+            _choice(request.get("output", "geometric")))
     else:
-        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert', 'verify' or "
-                         "'compare'")
+        raise ValueError(f"unknown kind {kind!r}; use {', '.join(map(repr, KINDS))}")
 
 
 def _validate_compare(request) -> None:
@@ -191,9 +209,12 @@ def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None
         result = _run_verify(request, workdir)
     elif kind == "compare":
         result = _run_compare(request, workdir, progress)
+    elif kind == "feedforward":
+        from .relocation.feedforward import run_feedforward
+
+        result = run_feedforward(spec_of(request), request, workdir)
     else:
-        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert', 'verify' or "
-                         "'compare'")
+        raise ValueError(f"unknown kind {kind!r}; use {', '.join(map(repr, KINDS))}")
     report.write_json(workdir / "result.json", result)
     return result
 

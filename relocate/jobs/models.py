@@ -16,6 +16,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
 
+from ..systems.motion import Trajectory
+from ..systems.motions import MotionSet
 from ..systems.schema import ManipulatorSpec
 
 __all__ = [
@@ -233,14 +235,16 @@ class JobRequest(_Strict):
     swarm; ``kind="invert"`` runs one inverse model for a given output and reports the
     end-effector error; ``kind="verify"`` is an ``invert`` job with the verification
     simulation whose feedforward is then replayed in the independent, geometrically exact
-    engine (``verify`` options), open loop and with the PID; ``kind="compare"`` runs the
+    engine (``verify`` options), open loop and with the PID; ``kind="feedforward"``
+    inverts one output along a new motion (``trajectory``) and exports it at ``rate``
+    (the fast path: no swarm); ``kind="compare"`` runs the
     feedforward methods users pick instead of relocation beside it (``compare``
     options; the relocation swarm takes ``options``). Everything but the system
     has a default; the smallest request is ``{"system": "serial", "options":
     {"particles": 12, "iterations": 4}}``.
     """
 
-    kind: Literal["optimize", "invert", "verify", "compare"] = Field(
+    kind: Literal["optimize", "invert", "verify", "compare", "feedforward"] = Field(
         "optimize", description="what to compute")
     system: SystemChoice = Field(
         "serial", description="a preset name (GET /systems) or an inline manipulator spec")
@@ -273,6 +277,14 @@ class JobRequest(_Strict):
     robust: RobustOptions | None = Field(
         None, description="for kind 'optimize' of a serial manipulator's Gamma: the "
         "robust criterion over an ensemble of varied machines (default: the nominal one)")
+    motions: MotionSet | None = Field(
+        None, description="for kind 'optimize': the criterion over a set of motions "
+        "(docs/workspace.md), their f aggregated (worst or mean)")
+    trajectory: Trajectory | None = Field(
+        None, description="for kind 'feedforward': the motion (any kind; default the "
+        "system's own trajectory)")
+    rate: float = Field(1000.0, ge=1, le=100_000, description="for kind 'feedforward': "
+                        "the grid of the exported feedforward (Hz)")
 
     @property
     def evaluations(self) -> int:
@@ -281,6 +293,8 @@ class JobRequest(_Strict):
         n = self.options.particles * self.options.iterations
         if self.robust is not None:
             n *= self.robust.ensemble or 2 ** len(self.robust.ranges) + 1
+        if self.motions is not None:  # each motion is an inversion of its own
+            n *= len(self.motions)
         return n
 
 

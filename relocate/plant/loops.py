@@ -77,7 +77,7 @@ class LoopPlant(Plant):
     approaches = (None, "servo", "transform")
     default_output = "rigid"
 
-    def __init__(self, spec=None, frame: str = "secant"):
+    def __init__(self, spec=None, frame: str = "secant", system=None):
         from ..systems import preset
 
         spec = preset("parallel") if spec is None else spec
@@ -85,7 +85,8 @@ class LoopPlant(Plant):
             raise ValueError(f"system {spec.name!r} has no kinematic loop (not a parallel "
                              "manipulator)")
         self.spec = spec
-        self.system = spec.build()
+        # ``system``: the spec's model already built (a feedforward server's cache)
+        self.system = spec.build() if system is None else system
         self.rigid_trajectory, self.trajectory = desired_trajectories(spec, self.system)
         self.minimal = parallel_minimal(self.system)
         self.frame = frame

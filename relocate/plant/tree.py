@@ -49,12 +49,13 @@ class TreePlant(Plant):
     kind = "tree"
     default_output = "geometric"
 
-    def __init__(self, spec, trajectory=None):
+    def __init__(self, spec, trajectory=None, system=None):
         if spec.loops:
             raise ValueError(f"system {spec.name!r} has a kinematic loop: use LoopPlant")
         self.spec = spec
         self.task = spec.task
-        self.system = spec.build()
+        # ``system``: the spec's model already built (a feedforward server's cache)
+        self.system = spec.build() if system is None else system
         self.trajectory = (KinematicTrajectory.from_spec(spec, self.system)
                            if trajectory is None else trajectory)
         self.q_start = self.trajectory.configuration(np.array([0.0]))[0]

@@ -370,6 +370,20 @@ function errorChart(e, id = 'errors') {
       `${mm(e.max.e_abs)}, |e_ip| ${mm(e.max.e_ip)}, |e_op| ${mm(e.max.e_op)}.`});
 }
 
+/* A feedforward job's inputs u_d(t) (the result's series, thinned to <= 400 points). */
+function feedforwardChart(r) {
+  const s = r.series || {t: []}, units = r.units || {};
+  const names = Object.keys(s).filter(k => /^[TF]\d+$/.test(k));
+  const series = names.map((k, i) => ({name: `${k} (${units[k] || ''})`, color: i,
+    points: s.t.map((t, j) => [t, s[k][j]])}));
+  const zd = r.zero_dynamics || {};
+  return chart({id: 'feedforward-chart', title: 'Feedforward u_d against time',
+    xLabel: 't (s)', yLabel: 'u_d (N m or N)', series, note: `${r.samples} samples at ` +
+      `${r.rate_hz} Hz (${r.engine}); predicted largest e ${mm(r.max_e_inverse_m)}; zero ` +
+      `dynamics along the motion ${verdictText(zd.verdict)} (largest Re ${num(zd.margin, 4)} ` +
+      `1/s at t = ${num(zd.worst_t, 3)} s). CSV and JSON under Artifacts.`});
+}
+
 /* The desired end-effector path and the machine at the start and the end of its motion
  * (the result's drawing: relocate.describe.drawing), x and y on one scale. */
 function pathChart(d, id = 'path-chart') {
@@ -601,6 +615,8 @@ function viewJob(id) {
   const motion = h('section', {'aria-labelledby': 'h-path', id: 'sec-path'},
     h('h2', {id: 'h-path'}, 'Path'));
   const req = h('section', {'aria-labelledby': 'h-req'}, h('h2', {id: 'h-req'}, 'Request'));
+  const ffSec = h('section', {'aria-labelledby': 'h-ff', id: 'sec-feedforward'},
+    h('h2', {id: 'h-ff'}, 'Feedforward'));
   const arts = h('section', {'aria-labelledby': 'h-art'}, h('h2', {id: 'h-art'}, 'Artifacts'));
   plots.append(conv, eig, err, motion);
   main.append(line, head, actions, plots, params, req, arts);
@@ -658,6 +674,12 @@ function viewJob(id) {
     motion.replaceChildren(motion.firstChild, view.drawing ? pathChart(view.drawing)
       : h('p', {class: 'muted'}, finished ? 'This job has no path drawing.'
         : 'Shown when the job has finished.'));
+    if (job.kind === 'feedforward') {
+      plots.prepend(ffSec);
+      ffSec.replaceChildren(ffSec.firstChild, job.status === 'succeeded'
+        ? feedforwardChart(await api(`/jobs/${id}/result`)) : h('p', {class: 'muted'},
+          finished ? 'No feedforward: the job did not succeed.' : 'Shown when the job has finished.'));
+    }
     req.replaceChildren(req.firstChild, h('pre', {class: 'json', tabindex: '0'},
       JSON.stringify(job.request, null, 2)));
     line.className = 'status';
