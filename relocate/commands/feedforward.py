@@ -39,7 +39,7 @@ def register(sub) -> None:
 def run(args) -> int:
     """Compute, write, print a summary; exit 1 when the inversion did not succeed."""
     from ..relocation.feedforward import feedforward
-    from ..report import write_csv, write_json
+    from ..report import write_csv
     from ..systems import resolve
     from ..systems.motions import load_trajectory
     from .invert import output_choice
@@ -63,6 +63,6 @@ def run(args) -> int:
         write_csv(args.csv, ff.columns)
         print(f"written: {args.csv}")
     if args.json:
-        write_json(args.json, ff.to_json())
+        ff.write_json(args.json)
         print(f"written: {args.json}")
     return 0

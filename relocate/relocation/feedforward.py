@@ -40,6 +40,8 @@ __all__ = ["Feedforward", "feedforward", "plant_for", "motion_zero_dynamics", "u
 ZD_NODES = 21
 #: built models by spec (without its trajectory), the most recent few
 SYSTEMS: dict = {}
+#: plants by spec and motion (the rigid inverse kinematics along it), the most recent few
+PLANTS: dict = {}
 _KEEP = 4
 
 
@@ -60,10 +62,20 @@ class Feedforward:
         return self.summary["status"] == "ok"
 
     def to_json(self) -> dict:
-        """The JSON form: the summary, ``units`` and ``data`` (name -> list)."""
-        return to_jsonable({**self.summary, "columns": list(self.columns),
-                            "units": self.units,
-                            "data": {k: v for k, v in self.columns.items()}})
+        """The JSON form: the summary, ``units`` and ``data`` (name -> list; a
+        non-finite value is None)."""
+        data = {k: [None if not np.isfinite(x) else x for x in v.tolist()]
+                if not np.all(np.isfinite(v)) else v.tolist()
+                for k, v in self.columns.items()}
+        return {**self.summary, "columns": list(self.columns), "units": self.units,
+                "data": data}
+
+    def write_json(self, path) -> None:
+        """The JSON form into ``path``, compact (a 1 kHz export has ~30 000 numbers)."""
+        from pathlib import Path
+
+        Path(path).write_text(json.dumps(self.to_json(), separators=(",", ":"),
+                                         allow_nan=False))
 
 
 def _key(spec) -> str:
@@ -79,6 +91,17 @@ def plant_for(spec, trajectory=None):
     workspace or meets a singular pose."""
     moved = spec if trajectory is None else with_trajectory(spec, trajectory)
     key = _key(spec)
+    motion = (key, json.dumps(moved.trajectory.model_dump(mode="json"), sort_keys=True))
+    plant = PLANTS.pop(motion, None)
+    if plant is None:
+        plant = _plant(spec, moved, key)
+    PLANTS[motion] = plant  # a request's validation builds it, its run takes it
+    while len(PLANTS) > _KEEP:
+        PLANTS.pop(next(iter(PLANTS)))
+    return plant
+
+
+def _plant(spec, moved, key):
     system = SYSTEMS.pop(key, None)
     if system is None:
         system = spec.build()
@@ -231,7 +254,7 @@ def run_feedforward(spec, request: dict, workdir) -> dict:
     from pathlib import Path
 
     from ..describe import drawing
-    from ..report import write_csv, write_json
+    from ..report import write_csv
 
     workdir = Path(workdir)
     ff = feedforward(spec, request.get("output", "geometric"), request.get("trajectory"),
@@ -239,7 +262,7 @@ def run_feedforward(spec, request: dict, workdir) -> dict:
     out = dict(ff.summary, kind="feedforward", artifacts=[])
     if ff.ok:
         write_csv(workdir / "feedforward.csv", ff.columns)
-        write_json(workdir / "feedforward.json", ff.to_json())
+        ff.write_json(workdir / "feedforward.json")
         e_ip, e_op, e_abs, what = ff.plant.errors(ff.inverse)
         write_csv(workdir / "errors.csv", {"t": ff.inverse.t, "e_ip": e_ip, "e_op": e_op,
                                            "e_abs": e_abs})
