@@ -5,7 +5,7 @@ the nightly runs, so that all three do exactly the same thing.
 A request is a JSON-able dict (see relocate.jobs.models.JobRequest for the schema):
 
 ``kind``
-    ``optimize`` (particle swarm over the output) or ``invert`` (one output, one method)
+    ``optimize`` (a swarm over the output), ``invert``, ``verify``, ``compare``, ``feedforward``
 ``system``
     a preset name or an inline manipulator spec (dict)
 ``modes``, ``reduction``
@@ -57,16 +57,11 @@ def plant_of(request: dict) -> Plant:
     """The plant of a request's ``system`` (a preset name or an inline spec) with its
     ``modes`` and ``reduction``; ValueError for an unknown preset (a path is not a
     system here: the API's requests are data)."""
-    system = request.get("system", "serial")
-    if isinstance(system, str) and system not in PRESETS:
-        raise ValueError(f"unknown preset {system!r}; presets: {', '.join(PRESETS)}")
-    return make_plant(system, request.get("modes"), request.get("reduction"),
-                      request.get("kinematics"))
+    return make_plant(spec_of(request))
 
 
 def spec_of(request: dict):
-    """The ManipulatorSpec of a request's ``system`` with its overrides (as plant_of,
-    without building the model)."""
+    """A request's ManipulatorSpec (plant_of without building the model)."""
     from .systems import resolve
 
     system = request.get("system", "serial")
@@ -94,6 +89,12 @@ def robust_objective(plant: Plant, objective, meta: dict, request: dict):
     weights of a machine with loops, whose car PID has fixed gains: ``bandwidth_hz``
     does not apply). ValueError where it does not apply."""
     rb = request.get("robust")
+    if request.get("motions"):  # the criterion over a set of motions (docs/workspace.md)
+        from .relocation.workspace import workspace_objective
+
+        if rb:
+            raise ValueError("motions and robust: one or the other, not both")
+        return workspace_objective(plant, objective, request["motions"])
     if not rb:
         return objective
     if plant.kind == "loops" and meta.get("parameters") == "weights":
@@ -273,6 +274,8 @@ def _run_optimize(request, workdir, progress, should_cancel) -> dict:
     if getattr(objective, "robust", None):
         result["robust"] = _robust_fields(objective, res.best_parameters)
     result["artifacts"] = _optimize_artifacts(plant, objective, res, eigenvalues, workdir)
+    if hasattr(objective, "result_fields"):  # f per motion of the best output
+        result["motions"] = objective.result_fields(res.best_parameters)
     result["fidelity"] = plant.fidelity_note()
     result["drawing"] = drawing_of(plant)
     return result
@@ -381,7 +384,6 @@ def _run_verify(request, workdir) -> dict:
                engine_gap_m=max(gaps))
     out["artifacts"] += ["verify.json", "verify.png"]
     return out
-
 
 
 def _run_compare(request, workdir, progress) -> dict:

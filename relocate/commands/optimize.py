@@ -56,6 +56,10 @@ def register(sub):
     p.add_argument("--margin", type=float, default=None, metavar="SIGMA",
                    help="with --robust: step 1 requires the zero dynamics' largest real "
                    "part <= -SIGMA (1/s; default 0)")
+    p.add_argument("--motions", type=Path, default=None, metavar="SET.yaml",
+                   help="the criterion over a set of motions (motions: [...] or random: "
+                   "{count, box, duration, seed}; aggregate: worst | mean), "
+                   "docs/workspace.md")
     p.add_argument("--out", type=Path, default=Path("out/optimize"),
                    help="output folder (default out/optimize)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -150,6 +154,13 @@ def run(args) -> int:
                     "workers": args.workers, "backend": args.backend,
                     "scheduler": args.scheduler},
     }
+    if args.motions is not None:
+        from ..systems.motions import load_motions
+
+        request["motions"] = load_motions(args.motions).model_dump(mode="json")
+        if isinstance(system, dict) and system.get("trajectory") is None:
+            system["trajectory"] = load_motions(args.motions).trajectories()[0].model_dump(
+                mode="json")
     robust = robust_options(args)
     if robust is not None:  # absent otherwise: the request (and its checkpoint) as before
         request["robust"] = robust
@@ -182,5 +193,10 @@ def run(args) -> int:
         print(f"robust ({rb['aggregate']} of {rb['ensemble']} members, margin "
               f"{rb['margin']:g} 1/s): aggregate {rb['aggregate_m'] * 1e3:.4f} mm, nominal "
               f"model {rb['nominal_m'] * 1e3:.4f} mm")
+    if "motions" in result:
+        ms = result["motions"]
+        print(f"motions: {ms['count']}, worst f {ms['worst_m'] * 1e3:.4f} mm, mean "
+              f"{ms['mean_m'] * 1e3:.4f} mm" if ms["worst_m"] is not None else
+              f"motions: {ms['count']}, the best output fails on some: {ms['reasons']}")
     print(f"written: {args.out}/result.json, " + ", ".join(result.get("artifacts", [])))
     return 0

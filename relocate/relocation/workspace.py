@@ -1,0 +1,199 @@
+"""The two-step criterion over a set of motions (a workspace): one output for all of
+them (docs/workspace.md).
+
+For every candidate and every motion k, step 1 (Eq. (19)) checks the zero dynamics at
+the motion's start and end rest configurations (for a tree in one batched call over all
+motions' configurations before any integration), and step 2 (Eq. (20), (21)) integrates
+the motion's internal dynamics and takes f_k(p) = max_t e_k(t), by the single-motion
+criterion of the plant (relocate.relocation.criterion.evaluate_gammas, compiled; the
+array path relocate.plant.tree_objective.evaluate_task_gammas under gravity or for the
+pose task; relocate.relocation.weights.evaluate_weights for a machine with loops). The
+candidate's f is the worst f_k (default) or their mean; a candidate that fails on any
+motion (unstable zero dynamics, divergence) gets DEFAULT_COST with that motion's reason.
+
+The motions run one after another, each as one batched call with all the candidates
+still feasible: a candidate that fails on a motion is not integrated along the rest.
+(Running the motions of one candidate inside the same compiled loop is left for the
+compiled kernels' rewrite.)
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ..plant.tree_objective import evaluate_task_gammas
+from ..systems.motions import MotionSet, with_trajectory
+from ..zero_dynamics import batch_margins
+from .criterion import DEFAULT_COST, Criterion, GammaParameterization, evaluate_gammas
+from .weights import evaluate_weights
+
+__all__ = ["WorkspaceObjective", "workspace_objective"]
+
+_WORKER_CACHE: dict = {}
+
+
+class WorkspaceObjective:
+    """f(p) over the motions of ``motions`` (a MotionSet or its dict) for the design
+    space of ``base`` (the plant's single-motion objective: SerialObjective,
+    TreeObjective or WeightsObjective), aggregated by ``motions.aggregate``.
+
+    The interface of the single-motion objectives (``evaluate``, ``__call__``,
+    ``bounds``, ``settings``, ``parameterization`` and ``geometric`` or ``lower``,
+    ``upper`` and ``frame``), pickled as data and rebuilt once per worker process.
+    ``outputs(X)`` evaluates given Gammas (P, m, f_e) or weights (P, n_w) on every motion
+    without the early stop (held-out evaluation).
+    """
+
+    def __init__(self, spec, motions, base):
+        self.spec = spec
+        self.motion_set = motions if isinstance(motions, MotionSet) else \
+            MotionSet.model_validate(motions)
+        self.aggregate = self.motion_set.aggregate
+        self.kind = "weights" if hasattr(base, "frame") else "gamma"
+        self.settings = dict(base.settings)
+        self.system = base.system
+        if self.kind == "gamma":
+            self.parameterization = base.parameterization
+            self.geometric = base.geometric
+            self.task = getattr(base, "task", None)
+            self.compiled = type(base).__name__ == "SerialObjective"
+        else:
+            self.lower, self.upper, self.frame = base.lower, base.upper, base.frame
+        self.trajectories = [self._trajectory(m) for m in self.motion_set.trajectories()]
+
+    def _trajectory(self, motion):
+        from ..kinematics import KinematicTrajectory, desired_trajectories
+
+        spec = with_trajectory(self.spec, motion)
+        if self.kind == "weights":
+            return desired_trajectories(spec, self.system)[1]
+        return KinematicTrajectory.from_spec(spec, self.system)
+
+    @property
+    def bounds(self):
+        if self.kind == "gamma":
+            return self.parameterization.lower, self.parameterization.upper
+        return self.lower, self.upper
+
+    def __len__(self) -> int:
+        return len(self.trajectories)
+
+    # ------------------------------------------------------------ pickled as data
+    def __getstate__(self):
+        base = ({"param": self.parameterization.to_data(), "compiled": self.compiled}
+                if self.kind == "gamma" else
+                {"lower": self.lower.tolist(), "upper": self.upper.tolist(),
+                 "frame": self.frame})
+        return {"spec": self.spec.model_dump(mode="json"),
+                "motions": self.motion_set.model_dump(mode="json"), "kind": self.kind,
+                "base": base, "settings": self.settings}
+
+    def __setstate__(self, state):
+        key = json.dumps(state, sort_keys=True)
+        cached = _WORKER_CACHE.get(key)
+        if cached is None:
+            cached = _rebuild(state)
+            _WORKER_CACHE.clear()
+            _WORKER_CACHE[key] = cached
+        self.__dict__.update(cached.__dict__)
+
+    # ------------------------------------------------------------------ criterion
+    def _one(self, k, X) -> Criterion:
+        """The single-motion criterion of motion k for Gammas or weights X."""
+        tr = self.trajectories[k]
+        if self.kind == "weights":
+            return evaluate_weights(self.system, tr, X, frame=self.frame, **self.settings)
+        if self.compiled:
+            return evaluate_gammas(self.system, tr, X, **self.settings)
+        return evaluate_task_gammas(self.system, tr, X, self.task, **self.settings)
+
+    def _designs(self, p):
+        p = np.atleast_2d(np.asarray(p, float))
+        return self.parameterization.gammas(p) if self.kind == "gamma" else p
+
+    def outputs(self, X, stop_early: bool = False):
+        """Per motion: ``(cost, reason, margin)`` each (P, K) for the designs X (Gammas
+        (P, m, f_e) or weights (P, n_w)); with ``stop_early`` a design is not evaluated
+        on the motions after its first failure (NaN cost, reason ``skipped``)."""
+        X = np.asarray(X, float)
+        X = X[None] if X.ndim == (2 if self.kind == "gamma" else 1) else X
+        P, K = X.shape[0], len(self.trajectories)
+        cost = np.full((P, K), np.nan)
+        reason = np.full((P, K), "skipped", dtype=object)
+        margin = np.full((P, K), np.nan)
+        alive = np.arange(P)
+        if self.kind == "gamma" and self.compiled and stop_early:
+            rests = np.concatenate([[tr.rest("start"), tr.rest("end")]
+                                    for tr in self.trajectories])
+            m_all, _ = batch_margins(self.system, X, rests)
+            reason[m_all >= 0, 0] = "unstable_zero_dynamics"
+            margin[:, 0] = np.where(m_all >= 0, m_all, np.nan)
+            alive = np.flatnonzero(m_all < 0)
+        for k in range(K):
+            if not alive.size:
+                break
+            c = self._one(k, X[alive])
+            cost[alive, k], reason[alive, k], margin[alive, k] = c.cost, c.reason, c.margin
+            if stop_early:
+                alive = alive[c.reason == "ok"]
+        return cost, reason.astype(str), margin
+
+    def evaluate(self, p) -> Criterion:
+        """The aggregated criterion for design vectors p (P, d)."""
+        X = self._designs(p)
+        cost, reason, margin = self.outputs(X, stop_early=True)
+        ok = np.all(reason == "ok", axis=1)
+        agg = np.max(cost, axis=1) if self.aggregate == "worst" else np.mean(cost, axis=1)
+        first_bad = np.argmax(reason != "ok", axis=1)
+        why = np.where(ok, "ok", reason[np.arange(len(ok)), first_bad])
+        out = np.where(ok, agg, DEFAULT_COST)
+        m = np.max(np.where(np.isnan(margin), -np.inf, margin), axis=1)
+        # the eigenvalues stay with the single-motion criteria (the swarm reads cost
+        # and reason); the plant's optimum_fields gives the best output's
+        return Criterion(out, why.astype(str), m, np.zeros((len(ok), 1, 1), complex),
+                         np.full(len(ok), np.nan), 0)
+
+    def __call__(self, p) -> Criterion:
+        return self.evaluate(p)
+
+    def result_fields(self, p, rigid=None) -> dict:
+        """The ``motions`` entry of an optimisation's result for the best design ``p``:
+        count, aggregate, f and reason per motion (m), worst, mean and median."""
+        cost, reason, margin = self.outputs(self._designs(p))
+        f = cost[0]
+        good = reason[0] == "ok"
+        return {"count": len(self), "aggregate": self.aggregate,
+                "f_m": [float(x) if g else None for x, g in zip(f, good, strict=True)],
+                "reasons": reason[0].tolist(), "margins": margin[0].tolist(),
+                "worst_m": float(np.max(f)) if good.all() else None,
+                "mean_m": float(np.mean(f)) if good.all() else None,
+                "median_m": float(np.median(f)) if good.all() else None}
+
+
+def _rebuild(state) -> WorkspaceObjective:
+    """A WorkspaceObjective from its pickled data (its model built once per process)."""
+    from ..systems import ManipulatorSpec
+
+    spec = ManipulatorSpec.model_validate(state["spec"])
+    b = state["base"]
+    obj = WorkspaceObjective.__new__(WorkspaceObjective)
+    obj.__dict__.update(spec=spec, motion_set=MotionSet.model_validate(state["motions"]),
+                        kind=state["kind"], settings=dict(state["settings"]),
+                        system=spec.build())
+    obj.aggregate = obj.motion_set.aggregate
+    if obj.kind == "gamma":
+        param = GammaParameterization.from_data(b["param"])
+        obj.__dict__.update(parameterization=param, geometric=param.base, task=spec.task,
+                            compiled=b["compiled"])
+    else:
+        obj.__dict__.update(lower=np.asarray(b["lower"], float),
+                            upper=np.asarray(b["upper"], float), frame=b["frame"])
+    obj.trajectories = [obj._trajectory(m) for m in obj.motion_set.trajectories()]
+    return obj
+
+
+def workspace_objective(plant, objective, motions) -> WorkspaceObjective:
+    """The plant's single-motion ``objective`` (Plant.objective) over ``motions``."""
+    return WorkspaceObjective(plant.spec, motions, objective)
