@@ -1,0 +1,139 @@
+"""One output for a workspace (docs/workspace.md): motion sets, the criterion over them,
+the held-out evaluation, and the feedforward on demand of a chosen output along a new
+motion (its compiled fast path against the reference inversion)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from relocate.cli import main
+from relocate.inversion.classical import classical_inversion
+from relocate.plant import make_plant
+from relocate.relocation.criterion import DEFAULT_COST, SerialObjective
+from relocate.relocation.evaluate import evaluate_output
+from relocate.relocation.feedforward import feedforward
+from relocate.relocation.workspace import WorkspaceObjective
+from relocate.systems import preset
+from relocate.systems.motions import load_motions, load_trajectory, with_trajectory
+from relocate.trajectory import WorkspaceError
+
+BOX = [[0.12, -0.50], [0.36, -0.35]]
+MOTION = {"kind": "line", "start": [0.20, -0.40], "end": [0.32, -0.50]}
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return make_plant("serial")
+
+
+@pytest.fixture(scope="module")
+def gamma(plant):
+    """A minimum-phase output of the serial preset: 0.9 x its geometric Gamma."""
+    return 0.9 * plant.geometric()
+
+
+def test_random_motions_are_seeded_lines_in_the_box():
+    a = load_motions({"random": {"count": 6, "box": BOX, "duration": 0.8, "seed": 4}})
+    b = load_motions({"random": {"count": 6, "box": BOX, "duration": 0.8, "seed": 4}})
+    c = load_motions({"random": {"count": 6, "box": BOX, "duration": 0.8, "seed": 5}})
+    lines = a.trajectories()
+    assert len(a) == 6 and a.aggregate == "worst"
+    assert lines == b.trajectories() and lines != c.trajectories()
+    for tr in lines:
+        assert tr.kind == "line" and (tr.t0, tr.tf, tr.horizon) == (0.2, 1.0, 1.4)
+        for p in (tr.start, tr.end):
+            assert BOX[0][0] <= p[0] <= BOX[1][0] and BOX[0][1] <= p[1] <= BOX[1][1]
+
+
+def test_motion_sets_refuse_bad_input_naming_the_field(tmp_path):
+    with pytest.raises(ValueError, match="box"):
+        load_motions({"random": {"count": 3, "box": [[0.3, -0.5], [0.1, -0.4]]}})
+    with pytest.raises(ValueError, match="motions"):
+        load_motions({})
+    with pytest.raises(ValueError, match="aggregate"):
+        load_motions({"motions": [MOTION], "aggregate": "best"})
+    f = tmp_path / "m.yaml"
+    f.write_text("motions:\n  - {kind: arc, centre: [0.2, -0.4], radius: 0.05, "
+                 "start_angle: 0, end_angle: 1.5}\n  - {start: [0.2, -0.4], end: "
+                 "[0.3, -0.4]}\naggregate: mean\n")
+    m = load_motions(f)
+    assert [t.kind for t in m.trajectories()] == ["arc", "line"] and m.aggregate == "mean"
+    assert load_trajectory(MOTION).end == (0.32, -0.50)
+
+
+def test_the_compiled_feedforward_is_the_reference_inversion(plant, gamma):
+    """The fast path (the criterion's compiled integrator, states recorded) against
+    solve_ivp's DOP853 at rtol 1e-8 along the same new motion; its predicted error is
+    the criterion's f of that motion (the same steps)."""
+    spec = with_trajectory(preset("serial"), MOTION)
+    ff = feedforward(spec, {"gamma": gamma.tolist()}, rate=1000)
+    assert ff.ok and ff.summary["engine"] == "compiled" and ff.summary["samples"] == 1601
+    ref_plant = make_plant(spec)
+    ref = classical_inversion(ref_plant.system, gamma, ref_plant.trajectory,
+                              t_eval=ff.inverse.t)
+    u_peak = np.abs(ref.u).max()
+    assert np.abs(ff.inverse.u - ref.u).max() < 1e-6 * u_peak
+    assert np.abs(ff.inverse.q - ref.q).max() < 1e-8
+    f = SerialObjective(spec, ref_plant.objective()[0].parameterization).evaluate(
+        ref_plant.objective()[0].parameterization.parameters(gamma)[None]).cost[0]
+    assert abs(ff.summary["max_e_inverse_m"] - f) < 1e-12
+    assert ff.summary["zero_dynamics"]["verdict"] == "minimum_phase"
+    assert ff.units["T1"] == "N m" and ff.units["alpha_dot"] == "rad/s"
+
+
+def test_feedforward_grid_rate_and_refusals(gamma):
+    spec = preset("serial")
+    ff = feedforward(spec, {"gamma": gamma.tolist()}, MOTION, rate=250)
+    np.testing.assert_allclose(np.diff(ff.columns["t"]), 1 / 250, rtol=1e-12)
+    assert ff.columns["t"][-1] == pytest.approx(1.6)
+    with pytest.raises(WorkspaceError, match=r"outside the workspace") as err:
+        feedforward(spec, {"gamma": gamma.tolist()}, {**MOTION, "end": [0.70, -0.50]})
+    assert "t = " in str(err.value) and "(0." in str(err.value)
+    bad = feedforward(spec, "geometric", MOTION)
+    assert bad.summary["status"] == "diverged" and "t = " in bad.summary["message"]
+    assert bad.summary["zero_dynamics"]["verdict"] == "non_minimum_phase"
+
+
+def test_the_workspace_criterion_is_the_worst_or_mean_of_the_motions(plant, gamma):
+    objective = plant.objective()[0]
+    motions = {"random": {"count": 3, "box": BOX, "seed": 2}}
+    ws = WorkspaceObjective(plant.spec, motions, objective)
+    p = objective.parameterization.parameters(gamma)
+    geo = objective.parameterization.parameters(plant.geometric())
+    c = ws.evaluate(np.stack([p, geo]))
+    single = [SerialObjective(with_trajectory(plant.spec, tr),
+                              objective.parameterization).evaluate(p[None]).cost[0]
+              for tr in ws.motion_set.trajectories()]
+    assert c.reason.tolist() == ["ok", "unstable_zero_dynamics"]
+    assert c.cost[0] == pytest.approx(max(single), rel=1e-12) and c.cost[1] == DEFAULT_COST
+    mean = WorkspaceObjective(plant.spec, {**motions, "aggregate": "mean"}, objective)
+    assert mean.evaluate(p[None]).cost[0] == pytest.approx(np.mean(single), rel=1e-12)
+    import pickle
+
+    again = pickle.loads(pickle.dumps(ws))
+    assert again.evaluate(p[None]).cost[0] == c.cost[0]
+
+
+def test_held_out_evaluation_and_the_cli(gamma, tmp_path):
+    out = tmp_path / "g.json"
+    out.write_text(json.dumps({"gamma": gamma.tolist()}))
+    held = tmp_path / "held.yaml"
+    held.write_text(f"random: {{count: 4, box: {BOX}, seed: 9}}\n")
+    r = evaluate_output(preset("serial"), {"gamma": gamma.tolist()}, load_motions(held))
+    assert r["output_summary"]["non_minimum_phase"] == 0 and r["output_summary"]["ok"] == 4
+    # the relocated output beats the rigid one on every motion
+    assert all(m["f_m"] < m["rigid_f_m"] for m in r["motions"])
+    assert main(["evaluate", "serial", "--output", str(out), "--motions", str(held),
+                 "--json", str(tmp_path / "e.json"), "--plot", str(tmp_path / "e.png")]) == 0
+    assert json.loads((tmp_path / "e.json").read_text())["count"] == 4
+    assert (tmp_path / "e.png").stat().st_size > 1000
+    traj = tmp_path / "m.yaml"
+    traj.write_text("kind: line\nstart: [0.2, -0.4]\nend: [0.32, -0.5]\n")
+    assert main(["feedforward", "serial", "--output", str(out), "--trajectory", str(traj),
+                 "--rate", "500", "--csv", str(tmp_path / "ff.csv")]) == 0
+    rows = list(csv.reader((tmp_path / "ff.csv").open()))
+    assert rows[0][0] == "t" and rows[0][-1] == "e" and len(rows) == 1 + 801
