@@ -2,8 +2,9 @@
 them (docs/workspace.md).
 
 For every candidate and every motion k, step 1 (Eq. (19)) checks the zero dynamics at
-the motion's start and end rest configurations (for a tree in one batched call over all
-motions' configurations before any integration), and step 2 (Eq. (20), (21)) integrates
+the motion's start and end rest configurations (for a tree also at STEP1_NODES
+configurations along it, frozen at rest there, and for a random set a grid over its
+box, in one batched call before any integration), and step 2 (Eq. (20), (21)) integrates
 the motion's internal dynamics and takes f_k(p) = max_t e_k(t), by the single-motion
 criterion of the plant (relocate.relocation.criterion.evaluate_gammas, compiled; the
 array path relocate.plant.tree_objective.evaluate_task_gammas under gravity or for the
@@ -29,9 +30,15 @@ from ..zero_dynamics import batch_margins
 from .criterion import DEFAULT_COST, Criterion, GammaParameterization, evaluate_gammas
 from .weights import evaluate_weights
 
-__all__ = ["WorkspaceObjective", "workspace_objective"]
+__all__ = ["WorkspaceObjective", "workspace_objective", "STEP1_NODES", "BOX_GRID"]
 
 _WORKER_CACHE: dict = {}
+
+#: configurations of step 1 along each motion of a tree (t0 to tf, evenly; its start
+#: and end among them): the zero dynamics frozen at rest there, Eq. (19)
+STEP1_NODES = 9
+#: points per side of the grid over a random set's box that step 1 checks too
+BOX_GRID = 5
 
 
 class WorkspaceObjective:
@@ -62,6 +69,29 @@ class WorkspaceObjective:
         else:
             self.lower, self.upper, self.frame = base.lower, base.upper, base.frame
         self.trajectories = [self._trajectory(m) for m in self.motion_set.trajectories()]
+        self._step1()
+
+    def _step1(self):
+        """The rest outputs of step 1 for a tree: STEP1_NODES along every motion, its
+        start and end among them, and for random motions the BOX_GRID x BOX_GRID points
+        of their box (the region itself, by the rigid inverse kinematics from the first
+        motion's start: its branch)."""
+        if self.kind != "gamma":
+            return
+        outputs = [tr(np.linspace(tr.t0, tr.tf, STEP1_NODES))[0] for tr in self.trajectories]
+        rnd = self.motion_set.random
+        if rnd is not None and len(rnd.box[0]) == 2:
+            from ..kinematics import start_configuration
+
+            tr0 = self.trajectories[0]
+            guess = tr0.configuration(np.array([tr0.t0]))[0][:self.system.n_r]
+            (x0, y0), (x1, y1) = rnd.box
+            for x in np.linspace(x0, x1, BOX_GRID):
+                for y in np.linspace(y0, y1, BOX_GRID):
+                    q = start_configuration(self.system, np.array([x, y]), guess,
+                                            task=self.spec.task)
+                    outputs.append(q[None, list(tr0.coordinates)])
+        self.step1_outputs = np.concatenate(outputs)
 
     def _trajectory(self, motion):
         from ..kinematics import KinematicTrajectory, desired_trajectories
@@ -124,10 +154,8 @@ class WorkspaceObjective:
         reason = np.full((P, K), "skipped", dtype=object)
         margin = np.full((P, K), np.nan)
         alive = np.arange(P)
-        if self.kind == "gamma" and self.compiled and stop_early:
-            rests = np.concatenate([[tr.rest("start"), tr.rest("end")]
-                                    for tr in self.trajectories])
-            m_all, _ = batch_margins(self.system, X, rests)
+        if self.kind == "gamma" and stop_early:
+            m_all, _ = batch_margins(self.system, X, self.step1_outputs)
             reason[m_all >= 0, 0] = "unstable_zero_dynamics"
             margin[:, 0] = np.where(m_all >= 0, m_all, np.nan)
             alive = np.flatnonzero(m_all < 0)
@@ -191,6 +219,7 @@ def _rebuild(state) -> WorkspaceObjective:
         obj.__dict__.update(lower=np.asarray(b["lower"], float),
                             upper=np.asarray(b["upper"], float), frame=b["frame"])
     obj.trajectories = [obj._trajectory(m) for m in obj.motion_set.trajectories()]
+    obj._step1()
     return obj
 
 
