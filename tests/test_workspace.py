@@ -137,3 +137,26 @@ def test_held_out_evaluation_and_the_cli(gamma, tmp_path):
                  "--rate", "500", "--csv", str(tmp_path / "ff.csv")]) == 0
     rows = list(csv.reader((tmp_path / "ff.csv").open()))
     assert rows[0][0] == "t" and rows[0][-1] == "e" and len(rows) == 1 + 801
+
+
+def test_small_workspace_optimum_stays_minimum_phase_on_held_out_motions(plant):
+    """The report of docs/workspace.md at a small size: the single-path swarm and the
+    workspace swarm (4 training motions, step 1 on a grid over their box), 16 particles
+    x 4 iterations each, evaluated on 6 held-out motions of the same box: the workspace
+    optimum is minimum phase and finite on every one, and beats the rigid output on
+    each (the full-size figures are the nightly's and docs/workspace.md's commands)."""
+    from relocate.relocation.swarm import SwarmOptions, particle_swarm
+
+    objective, lo, hi, _ = plant.objective()
+    opts = SwarmOptions(particles=16, iterations=4, seed=1)
+    ws = WorkspaceObjective(plant.spec, {"random": {"count": 4, "box": BOX, "seed": 1}},
+                            objective)
+    best = particle_swarm(ws, lo, hi, opts)
+    assert best.best_cost < DEFAULT_COST
+    G = objective.parameterization.gammas(best.best_parameters)[0]
+    held = {"random": {"count": 6, "box": BOX, "seed": 1001}}
+    r = evaluate_output(plant.spec, {"gamma": G.tolist()}, held)
+    s = r["output_summary"]
+    assert (s["ok"], s["non_minimum_phase"], s["diverged"]) == (6, 0, 0)
+    assert all(m["f_m"] < m["rigid_f_m"] for m in r["motions"])
+    assert s["worst_m"] < 2e-3  # measured 1.34 mm (the rigid output's worst: 83 mm)
