@@ -68,7 +68,13 @@ class WorkspaceObjective:
             self.compiled = type(base).__name__ == "SerialObjective"
         else:
             self.lower, self.upper, self.frame = base.lower, base.upper, base.frame
-        self.trajectories = [self._trajectory(m) for m in self.motion_set.trajectories()]
+        self.trajectories = []
+        for k, m in enumerate(self.motion_set.trajectories()):
+            try:
+                self.trajectories.append(self._trajectory(m))
+            except ValueError as exc:  # outside the workspace: which motion, when, where
+                raise ValueError(f"motion {k + 1} of {len(self.motion_set)}: {exc}") \
+                    from None
         self._step1()
 
     def _step1(self):
