@@ -5,7 +5,7 @@ the nightly runs, so that all three do exactly the same thing.
 A request is a JSON-able dict (see relocate.jobs.models.JobRequest for the schema):
 
 ``kind``
-    ``optimize`` (particle swarm over the output) or ``invert`` (one output, one method)
+    ``optimize`` (a swarm over the output), ``invert``, ``verify``, ``compare``, ``feedforward``
 ``system``
     a preset name or an inline manipulator spec (dict)
 ``modes``, ``reduction``
@@ -42,9 +42,11 @@ from .plant import Plant, make_plant
 from .systems import PRESETS
 
 __all__ = ["Cancelled", "PRESET_NAMES", "validate_request", "run_task", "build_problem",
-           "plant_of", "robust_objective", "drawing_of"]
+           "plant_of", "robust_objective", "drawing_of", "spec_of", "KINDS"]
 
 PRESET_NAMES = tuple(PRESETS)
+#: the kinds of a request
+KINDS = ("optimize", "invert", "verify", "compare", "feedforward")
 
 
 class Cancelled(Exception):
@@ -55,11 +57,18 @@ def plant_of(request: dict) -> Plant:
     """The plant of a request's ``system`` (a preset name or an inline spec) with its
     ``modes`` and ``reduction``; ValueError for an unknown preset (a path is not a
     system here: the API's requests are data)."""
+    return make_plant(spec_of(request))
+
+
+def spec_of(request: dict):
+    """A request's ManipulatorSpec (plant_of without building the model)."""
+    from .systems import resolve
+
     system = request.get("system", "serial")
     if isinstance(system, str) and system not in PRESETS:
         raise ValueError(f"unknown preset {system!r}; presets: {', '.join(PRESETS)}")
-    return make_plant(system, request.get("modes"), request.get("reduction"),
-                      request.get("kinematics"))
+    return resolve(system, request.get("modes"), request.get("reduction"),
+                   kinematics=request.get("kinematics"))
 
 
 def build_problem(request: dict, plant: Plant | None = None):
@@ -80,6 +89,12 @@ def robust_objective(plant: Plant, objective, meta: dict, request: dict):
     weights of a machine with loops, whose car PID has fixed gains: ``bandwidth_hz``
     does not apply). ValueError where it does not apply."""
     rb = request.get("robust")
+    if request.get("motions"):  # the criterion over a set of motions (docs/workspace.md)
+        from .relocation.workspace import workspace_objective
+
+        if rb:
+            raise ValueError("motions and robust: one or the other, not both")
+        return workspace_objective(plant, objective, request["motions"])
     if not rb:
         return objective
     if plant.kind == "loops" and meta.get("parameters") == "weights":
@@ -122,9 +137,14 @@ def validate_request(request: dict) -> Plant:
     Raises ValueError with a message naming the problem.
     """
     kind = request.get("kind", "optimize")
-    if kind not in ("optimize", "invert", "verify", "compare"):
-        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert', 'verify' or "
-                         "'compare'")
+    if kind not in KINDS:
+        raise ValueError(f"unknown kind {kind!r}; use {', '.join(map(repr, KINDS))}")
+    if kind == "feedforward":  # the motion's plant: its workspace check, the output's shape
+        from .relocation.feedforward import _choice, plant_for
+
+        plant = plant_for(spec_of(request), request.get("trajectory"))
+        plant.output(_choice(request.get("output", "geometric")))
+        return plant
     if kind == "optimize" and request.get("approach") is not None:
         raise ValueError("approach applies to kind 'invert' only")
     if kind in ("invert", "verify") and request.get("robust"):
@@ -144,28 +164,11 @@ def validate_request(request: dict) -> Plant:
             except EngineUnavailable as exc:
                 raise ValueError(f"kind 'verify' needs the verification engine: {exc}") \
                     from None
-    else:
-        _validate_compare(request, plant)
+    elif kind == "compare":
+        from .baselines.job import validate
+
+        validate(request, plant)
     return plant
-
-
-def _validate_compare(request, plant) -> None:
-    """A ``compare`` request: its plant, the given relocated output's shape, and the
-    optional dependencies its methods need (CasADi for ``ocp``, Exudyn for ``engine``)."""
-    from .baselines.compare import import_collocation
-
-    c = request.get("compare") or {}
-    if c.get("relocation"):
-        plant.output(c["relocation"])
-    try:
-        if "ocp" in (c.get("methods") or ["ocp"]):
-            import_collocation()
-        if c.get("engine"):
-            from .verify.engine import import_exudyn
-
-            import_exudyn()
-    except ImportError as exc:
-        raise ValueError(f"kind 'compare': {exc}") from None
 
 
 def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None] | None = None,
@@ -187,9 +190,14 @@ def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     kind = request.get("kind", "optimize")
-    if kind not in ("optimize", "invert", "verify", "compare"):
-        raise ValueError(f"unknown kind {kind!r}; use 'optimize', 'invert', 'verify' or "
-                         "'compare'")
+    if kind not in KINDS:
+        raise ValueError(f"unknown kind {kind!r}; use {', '.join(map(repr, KINDS))}")
+    if kind == "feedforward":  # the motion's plant, cached by relocate.relocation.feedforward
+        from .relocation.feedforward import run_feedforward
+
+        result = run_feedforward(spec_of(request), request, workdir)
+        report.write_json(workdir / "result.json", result)
+        return result
     plant = plant_of(request) if plant is None else plant
     if kind == "optimize":
         result = _run_optimize(request, workdir, progress, should_cancel, plant)
@@ -198,7 +206,9 @@ def run_task(request: dict, workdir: str | Path, progress: Callable[[dict], None
     elif kind == "verify":
         result = _run_verify(request, workdir, plant)
     else:
-        result = _run_compare(request, workdir, progress, plant)
+        from .baselines.job import run
+
+        result = run(request, workdir, progress, plant)
     report.write_json(workdir / "result.json", result)
     return result
 
@@ -260,6 +270,8 @@ def _run_optimize(request, workdir, progress, should_cancel, plant: Plant) -> di
         result["robust"] = _robust_fields(objective, res.best_parameters)
     result["artifacts"] = _optimize_artifacts(plant, objective, res, eigenvalues, workdir,
                                               fields["verdict"])
+    if hasattr(objective, "result_fields"):  # f per motion of the best output
+        result["motions"] = objective.result_fields(res.best_parameters)
     result["fidelity"] = plant.fidelity_note()
     result["drawing"] = drawing_of(plant)
     return result
@@ -369,36 +381,4 @@ def _run_verify(request, workdir, plant: Plant) -> dict:
     out.update(verify=v, engine_open_loop_m=engine_open, engine_pid_m=engine_pid,
                engine_gap_m=max(gaps))
     out["artifacts"] += ["verify.json", "verify.png"]
-    return out
-
-
-
-def _run_compare(request, workdir, progress, plant: Plant) -> dict:
-    """A ``compare`` job (relocate.baselines.compare): every method's feedforward CSV
-    (``<method>.csv``), ``compare.png`` (e_abs(t) of all) and the rows in the result
-    (relocate.baselines.report.comparison_summary); progress counts the methods."""
-    from .baselines.compare import METHODS, CompareOptions, run_comparison
-    from .baselines.ocp import OCPOptions
-    from .baselines.report import comparison_summary, plot_comparison
-
-    c = request.get("compare") or {}
-    o = request.get("options") or {}
-    methods = tuple(c.get("methods") or METHODS)
-    opts = CompareOptions(
-        methods=methods, engine="exudyn" if c.get("engine") else None,
-        shaper_modes=int(c.get("shaper_modes") or 2), relocation=c.get("relocation"),
-        swarm={k: o[k] for k in ("particles", "iterations", "seed") if k in o} or None,
-        ocp=OCPOptions(dt=float(c.get("ocp_dt") or 5e-3),
-                       rate_weight=float(c.get("ocp_rate_weight") or 1e-6)))
-
-    def step(method, row):
-        if progress is not None:
-            progress({"iteration": methods.index(method) + 1, "iterations": len(methods),
-                      "best_cost": None, "feasible_fraction": None})
-
-    runs = run_comparison(plant, opts, workdir, step)
-    plot_comparison(runs, workdir / "compare.png", f"{plant.name}: e_abs of every method")
-    out = comparison_summary(plant, runs, opts)
-    out["artifacts"] = [r.row["csv"] for r in runs if r.row.get("csv")] + ["compare.png"]
-    out["fidelity"] = plant.fidelity_note()
     return out
