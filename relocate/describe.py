@@ -23,13 +23,16 @@ import numpy as np
 import scipy.linalg
 
 from .inversion.equilibrium import has_gravity, rest_state
+from .inversion.loop_output import loop_frequencies, loop_gamma
 from .inversion.normal_form import decoupling_matrix
-from .kinematics import KinematicTrajectory
+from .inversion.servo_setup import parallel_servo
+from .kinematics import KinematicTrajectory, desired_trajectories
 from .kinematics import start_configuration as kinematic_start
+from .kinematics.newton import two_car_topology
 from .kinematics.paths import make_path
 from .kinematics.trajectories import path_task
 from .model import ElasticPart, FlexibleMultibodySystem, MarkedPoint, RigidPart
-from .outputs import geometric_gamma, task_gamma
+from .outputs import geometric_gamma, parallel_gamma, task_gamma
 from .systems import ManipulatorSpec, resolve
 from .zero_dynamics import minimum_phase_scale
 
@@ -42,17 +45,12 @@ __all__ = [
     "spec_of",
     "build_tree",
     "drawing",
-    "plot_drawing",
+    "describe_loops",
 ]
 
 
 def spec_of(spec) -> ManipulatorSpec:
-    spec = resolve(spec)
-    if getattr(spec, "loops", None):
-        raise ValueError(f"{spec.name!r} has kinematic loops; describe handles tree "
-                         "systems (locked/free frequencies of a closed loop need its "
-                         "constraints)")
-    return spec
+    return resolve(spec)
 
 
 def build_tree(spec: ManipulatorSpec) -> FlexibleMultibodySystem:
@@ -248,6 +246,8 @@ def describe(spec) -> dict:
       ``holding_input`` (N m or N) of Eq. (8)
     """
     spec = spec_of(spec)
+    if spec.loops:
+        return describe_loops(spec)
     system = build_tree(spec)
     q0, start = start_configuration(system, spec)
     bodies = [_body_entry(b) for b in system.bodies]
@@ -293,6 +293,40 @@ def describe(spec) -> dict:
             "holding_input": u.tolist(),
             "note": "the rest state of the collocated output (Gamma = 0) at the start"}
     return out
+
+
+def describe_loops(spec) -> dict:
+    """describe() of a machine with kinematic loops: masses and modal data of the cut
+    tree's bodies, the loops, the start configuration (the rigid inverse kinematics with
+    the loops closed), the constrained natural frequencies there (relocate.inversion.
+    loop_output.loop_frequencies: joints locked, i.e. the actuated ones, the loops
+    closed; and free), the trajectory checked along its whole path and the weights of the
+    output (one per elastic coordinate that moves the end-effector, their J_e columns'
+    lengths ``phi``)."""
+    system = spec.build()
+    tree = system.tree
+    two_car = two_car_topology(system) is not None
+    rigid, ee = desired_trajectories(spec, system)
+    q0 = rigid.configuration(np.array([0.0]))[0]
+    bodies = [_body_entry(b) for b in tree.bodies]
+    locked, free = loop_frequencies(system, q0)
+    out = parallel_servo(system, ee).output
+    G = parallel_gamma(system) if two_car else loop_gamma(system, q0)
+    return {
+        "name": spec.name, "modes": spec.modes, "reduction": spec.reduction,
+        "coordinates": {"f": tree.f, "n_r": tree.n_r, "n_e": tree.n_e, "n_c": system.n_c},
+        "total_mass": float(sum(b["mass"] for b in bodies)),
+        "masses": {b["name"]: b["mass"] for b in bodies}, "bodies": bodies,
+        "loops": [lp.model_dump() for lp in spec.loops],
+        "start_configuration": {"q_r": q0[: tree.n_r].tolist(), "source": "rigid inverse "
+                                "kinematics (Newton on the task and loop equations)"},
+        "frequencies_locked_hz": locked.tolist(), "frequencies_free_hz": free.tolist(),
+        "frequencies_note": "constrained by the loops; locked: the actuated joints held",
+        "task": spec.task, "trajectory": _trajectory_entry(spec, rigid),
+        "weights": {"n": int(out.phi.size), "phi": out.phi.tolist(),
+                    "frame": "secant"},
+        "gamma_geometric": G.tolist(),
+    }
 
 
 def _trajectory_entry(spec, traj) -> dict:
@@ -349,38 +383,3 @@ def drawing(system, trajectory, points: int = 200, rest=None) -> dict:
     if rest is not None:
         out["rest"] = _bodies_at(tree, np.asarray(rest, float), 21)
     return out
-
-
-def plot_drawing(d: dict, path, title: str = ""):
-    """The desired path and the machine at its start and end (drawing) in one figure,
-    equal scales (matplotlib's object API, no pyplot state); returns the Path."""
-    from pathlib import Path
-
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(6.4, 5.6), layout="constrained")
-    ax = fig.subplots()
-    ax.plot(d["path"]["x"], d["path"]["y"], "-", lw=2.0, color="C0",
-            label="desired end-effector path")
-    styles = (("start", "-", "C1", "machine at the start"),
-              ("end", "--", "C2", "machine at the end"),
-              ("rest", ":", "C3", "at rest under gravity, deflected (start)"))
-    for key, ls, color, label in styles:
-        for i, body in enumerate(d.get(key) or []):
-            ax.plot(body["x"], body["y"], ls, lw=2.5 if key != "rest" else 1.5,
-                    color=color, marker="o" if key != "rest" else None, ms=4,
-                    markevery=[0], label=label if i == 0 else None)
-    ax.plot(d["path"]["x"][:1], d["path"]["y"][:1], "s", color="C0", ms=6)
-    ax.plot(d["path"]["x"][-1:], d["path"]["y"][-1:], "D", color="C0", ms=6)
-    ax.plot([0.0], [0.0], "k+", ms=10)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=8, loc="best")
-    if title:
-        ax.set_title(title, fontsize=9)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    return path

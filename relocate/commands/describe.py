@@ -73,7 +73,7 @@ def _plot(spec, path) -> None:
     """``--plot``: the path and the machine (relocate.describe.drawing)."""
     import numpy as np
 
-    from ..describe import drawing, plot_drawing
+    from ..describe import drawing
     from ..inversion.equilibrium import has_gravity, rest_state
     from ..kinematics import KinematicTrajectory
 
@@ -82,7 +82,7 @@ def _plot(spec, path) -> None:
     system = spec.build()
     traj = KinematicTrajectory.from_spec(spec, system)
     rest = None
-    if has_gravity(system):
+    if not spec.loops and has_gravity(system):
         rest = rest_state(system, np.zeros((system.n_r, system.n_e)), traj.rest("start"))[0]
     plot_drawing(drawing(system, traj, rest=rest), path,
                  f"{spec.name}: task {spec.task}, trajectory {spec.trajectory.kind}")
@@ -161,3 +161,38 @@ def format_description(d: dict) -> str:
                          f"(largest Re {mp['margins'][0]:.3g} to {mp['margins'][1]:.3g} 1/s "
                          "across it)")
     return "\n".join(lines)
+
+
+def plot_drawing(d: dict, path, title: str = ""):
+    """The desired path and the machine at its start and end (drawing) in one figure,
+    equal scales (matplotlib's object API, no pyplot state); returns the Path."""
+    from pathlib import Path
+
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 5.6), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(d["path"]["x"], d["path"]["y"], "-", lw=2.0, color="C0",
+            label="desired end-effector path")
+    styles = (("start", "-", "C1", "machine at the start"),
+              ("end", "--", "C2", "machine at the end"),
+              ("rest", ":", "C3", "at rest under gravity, deflected (start)"))
+    for key, ls, color, label in styles:
+        for i, body in enumerate(d.get(key) or []):
+            ax.plot(body["x"], body["y"], ls, lw=2.5 if key != "rest" else 1.5,
+                    color=color, marker="o" if key != "rest" else None, ms=4,
+                    markevery=[0], label=label if i == 0 else None)
+    ax.plot(d["path"]["x"][:1], d["path"]["y"][:1], "s", color="C0", ms=6)
+    ax.plot(d["path"]["x"][-1:], d["path"]["y"][-1:], "D", color="C0", ms=6)
+    ax.plot([0.0], [0.0], "k+", ms=10)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8, loc="best")
+    if title:
+        ax.set_title(title, fontsize=9)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    return path

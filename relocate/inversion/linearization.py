@@ -116,16 +116,20 @@ def servo_zero_dynamics_matrix(inv: ServoConstraintInversion, weights, q_rest) -
     if np.any(tree.gravity):
         raise ValueError("the closed-form linearization assumes no in-plane gravity")
     z = np.zeros_like(q0)
-    rigid = WeightedOutput(out.body, out.x, out.phi, np.zeros_like(out.phi), out.e_slice)
-    base = rigid.evaluate(tree, q0, z)  # c = 0: the elastic columns are added below
     ck = inv.system.constraints(q0, z)
     M0 = tree.mass_matrix(q0)[0]
     K, D = tree.stiffness, tree.damping
-    _, th, *_ = tree.frame(q0, z, out.body)
-    n2 = np.array([-np.sin(th[0]), np.cos(th[0])])  # A(theta) [0, 1]
-    Xi = np.repeat(np.concatenate([base.H, ck.C], axis=1), P, axis=0)  # (P, n, f)
-    e_cols = np.arange(tree.f)[out.e_slice]
-    Xi[:, :2, e_cols] += n2[None, :, None] * out.coefficients(W)[:, None, :]
+    if hasattr(out, "rest_jacobian"):  # y = r_ee(q_r, W q_e) (relocate.outputs.scaled)
+        Hy = out.rest_jacobian(tree, q0, W)
+        Xi = np.concatenate([Hy, np.repeat(ck.C, P, axis=0)], axis=1)  # (P, n, f)
+    else:
+        rigid = WeightedOutput(out.body, out.x, out.phi, np.zeros_like(out.phi), out.e_slice)
+        base = rigid.evaluate(tree, q0, z)  # c = 0: the elastic columns are added below
+        _, th, *_ = tree.frame(q0, z, out.body)
+        n2 = np.array([-np.sin(th[0]), np.cos(th[0])])  # A(theta) [0, 1]
+        Xi = np.repeat(np.concatenate([base.H, ck.C], axis=1), P, axis=0)  # (P, n, f)
+        e_cols = np.arange(tree.f)[out.e_slice]
+        Xi[:, :2, e_cols] += n2[None, :, None] * out.coefficients(W)[:, None, :]
     Th = np.concatenate([tree.input_matrix(), ck.C[0].T], axis=1)
     J_l = projections(Xi[:1], Th[None]).J_l[0]  # Theta does not depend on w
     dr, it = inv.driven, inv.internal

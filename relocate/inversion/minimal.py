@@ -33,10 +33,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics.closed_forms import deformed_closure
+from ..kinematics.guesses import RigidStart
+from ..kinematics.newton import chain_coordinates, two_car_topology
 from ..model.constraints import ASSEMBLY_TOL, COND_MAX, ConstrainedSystem
 from ..model.system import MarkedPoint, PointKinematics
 
-__all__ = ["MinimalCoordinates", "Partition", "parallel_minimal"]
+__all__ = ["MinimalCoordinates", "Partition", "parallel_minimal", "loop_minimal"]
 
 
 @dataclass
@@ -241,3 +243,29 @@ def parallel_minimal(system: ConstrainedSystem, **kwargs) -> MinimalCoordinates:
 
     kwargs.setdefault("guess", guess)
     return MinimalCoordinates(system, [1, 3], **kwargs)
+
+
+def loop_minimal(system: ConstrainedSystem, rigid=None, **kwargs) -> MinimalCoordinates:
+    """Minimal form of any machine with loops: q_i = [the actuated joints, q_e], q_d the
+    passive joints (as many as loop equations; else the joints off the end-effector's
+    chain, chain_coordinates). Newton starts from the rigid trajectory ``rigid`` (a
+    KinematicTrajectory: the node nearest in the independent joint coordinates,
+    RigidStart), else from the spec's joint configuration. The two-car topology keeps
+    parallel_minimal (q_i = [s1, alpha, q_e], its closed-form start)."""
+    if two_car_topology(system) is not None:
+        return parallel_minimal(system, **kwargs)
+    tree = system.tree
+    act = set(tree.actuated)
+    dependent = [i for i in range(tree.n_r) if i not in act]
+    if len(dependent) != system.n_c:
+        chain = chain_coordinates(system)
+        dependent = [i for i in range(tree.n_r) if i not in chain]
+    if len(dependent) != system.n_c:
+        raise ValueError(f"{system.name!r}: no {tree.n_r - system.n_c} independent joint "
+                         "coordinates (the actuated joints or the end-effector's chain) for "
+                         "the minimal form")
+    indep = [i for i in range(tree.n_r) if i not in dependent]
+    if rigid is not None and "guess" not in kwargs:
+        start = RigidStart(rigid, indep)
+        kwargs["guess"] = lambda q: start(q[:, indep])[:, dependent]
+    return MinimalCoordinates(system, dependent, **kwargs)

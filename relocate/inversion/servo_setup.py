@@ -1,11 +1,19 @@
-"""The servo-constraint inverse models (relocate.inversion.servo) of a machine with one
-kinematic loop closed between two arms on two cars (paper Sec. 7): which coordinates the
-servo- and loop constraints drive (s1, s2, alpha, beta), and Newton's starting guesses
-from the closed-form kinematics of the rigid and the deformed arms.
+"""The servo-constraint inverse models (relocate.inversion.servo) of a machine with
+kinematic loops: which coordinates the servo- and loop constraints drive, and Newton's
+starting guesses.
 
-``parallel_servo`` has the weighted output of Eq. (57) (relocate.outputs.WeightedOutput),
-``linear_servo`` the linearly combined output of Eq. (34) as servo-constraint
-(relocate.outputs.LinearServoOutput).
+For any topology the driven coordinates are all the joint coordinates (the task's 2 and
+the loops' n_c equations for n_r = 2 + n_c of them; the spec's validation checks the
+count) and the internal ones the elastic coordinates; Newton starts from the spec's own
+rigid inverse kinematics (``RigidStart``: the rigid joint coordinates at the node of the
+rigid trajectory nearest to the target). For the paper's two-car topology
+(relocate.kinematics.two_car_topology) the closed forms of the rigid and the deformed
+arms are the faster start (``closed_form_start``); nothing requires them.
+
+``parallel_servo`` has the weighted output: Eq. (57) (relocate.outputs.WeightedOutput)
+on the two-car machine, y = r_ee(q_r, W q_e) (relocate.outputs.scaled.ScaledPointOutput)
+on any other; ``linear_servo`` the linearly combined output of Eq. (34) as
+servo-constraint (relocate.outputs.LinearServoOutput).
 """
 
 from __future__ import annotations
@@ -13,14 +21,57 @@ from __future__ import annotations
 import numpy as np
 
 from ..kinematics.closed_forms import deformed_closure
+from ..kinematics.guesses import RigidStart
+from ..kinematics.newton import chain_coordinates, two_car_topology
 from ..model.constraints import ConstrainedSystem
+from ..outputs.scaled import ScaledPointOutput
 from ..outputs.weighted import LinearServoOutput, WeightedOutput
+from .loop_output import LoopPointOutput, passive_joints
 from .servo import ServoConstraintInversion
 
-__all__ = ["closed_form_start", "parallel_servo", "linear_servo"]
+__all__ = ["closed_form_start", "parallel_servo", "linear_servo", "RigidStart",
+           "rigid_of", "start_of"]
+
+
+def rigid_of(system, trajectory):
+    """The KinematicTrajectory (rigid inverse kinematics) of ``trajectory``: its own
+    (``rigid`` of an EndEffectorTrajectory, or itself), else solved here on its path."""
+    from ..kinematics.trajectories import KinematicTrajectory
+
+    rigid = getattr(trajectory, "rigid", None)
+    if rigid is None and hasattr(trajectory, "nodes"):
+        rigid = trajectory
+    if rigid is None:
+        rigid = KinematicTrajectory(system, trajectory.path, trajectory.horizon)
+    return rigid
+
+
+def start_of(system, trajectory):
+    """``make(out)`` -> ``guess(q, r_d)`` of the driven coordinates (all joint
+    coordinates): closed_form_start on the two-car topology, else RigidStart."""
+    if two_car_topology(system) is not None:
+        return _two_car_start(system, trajectory)
+    start = RigidStart(rigid_of(system, trajectory))
+
+    def make(out):
+        def guess(q, r):
+            return start(r)
+
+        return guess
+
+    return make
 
 
 def closed_form_start(system: ConstrainedSystem, trajectory):
+    """``make(out)`` -> ``guess(q, r_d)``: the closed forms of _two_car_start on the
+    two-car topology; on any other topology the rigid inverse kinematics' start
+    (start_of, RigidStart), so that callers of this name work for every machine."""
+    if two_car_topology(system) is None:
+        return start_of(system, trajectory)
+    return _two_car_start(system, trajectory)
+
+
+def _two_car_start(system: ConstrainedSystem, trajectory):
     """Starting points for the Newton iterations of the parallel manipulator's driven
     coordinates: the output equation of Eq. (57) solved for s1 and alpha in closed form
     (the weighted deflection enters as an angle offset), then the closure of the deformed
@@ -70,8 +121,20 @@ def parallel_servo(system: ConstrainedSystem, trajectory, weights=0.0, frame: st
     elastic link 1, is a non-collocated problem. The paper's rigid output is the secant
     one, whose zero dynamics are stable (case P1).
 
-    The Newton iterations start from closed_form_start.
+    The Newton iterations start from closed_form_start. Any other topology has the
+    output of relocate.inversion.loop_output: ``secant`` the closed machine's
+    end-effector with the elastic coordinates scaled (LoopPointOutput), ``tangent``
+    the cut tree's r_ee(q_r, W q_e) (ScaledPointOutput); it starts from RigidStart.
     """
+    if two_car_topology(system) is None:
+        rigid = rigid_of(system, trajectory)
+        q0 = rigid.configuration(np.array([0.0]))[0]
+        kind = LoopPointOutput if frame == "secant" else ScaledPointOutput
+        if frame not in ("secant", "tangent"):
+            raise ValueError(f"frame {frame!r}: use 'secant' or 'tangent'")
+        out = kind.at_start(system, q0, weights)
+        kwargs.setdefault("guess", start_of(system, rigid)(out))
+        return ServoConstraintInversion(system, out, trajectory, **kwargs)
     out = WeightedOutput.at_point(system, weights, frame=frame, x_s=system.loops[0].b.x)
     guess = closed_form_start(system, trajectory)(out)
     kwargs.setdefault("guess", guess)
@@ -82,11 +145,24 @@ def linear_servo(system, gamma, trajectory) -> ServoConstraintInversion:
     """The servo-constraint inverse model (Eq. (35), (54)) with the output Eq. (34)
     tracking ``trajectory`` (relocate.kinematics.KinematicTrajectory: y_d = [s1_d,
     alpha_d]). Newton starts from the closed form s1 = y1 - Gamma_1 q_e,
-    alpha = y2 - Gamma_2 q_e and the closure of the deformed arms."""
+    alpha = y2 - Gamma_2 q_e and the closure of the deformed arms on the two-car
+    topology; on any other from the rigid trajectory's node nearest to y - Gamma q_e
+    (RigidStart over the chain coordinates)."""
     tree = system.tree
     G = np.asarray(gamma, float)
     if G.shape != (2, tree.n_e):
         raise ValueError(f"Gamma has shape {G.shape}; Eq. (34) needs (2, {tree.n_e})")
+    if two_car_topology(system) is None:
+        chain = [i for i in range(tree.n_r) if i not in (passive_joints(system) or [])]
+        if len(chain) != 2:
+            chain = list(chain_coordinates(system))
+        out = LinearServoOutput(G, tuple(chain), tree.n_r)
+        start = RigidStart(rigid_of(system, trajectory), chain)
+
+        def near(q, y):
+            return start(y - q[:, tree.n_r:] @ G.T)
+
+        return ServoConstraintInversion(system, out, trajectory, guess=near)
     out = LinearServoOutput(G, (0, 2), tree.n_r)
     lp = system.loops[0]
     S_long = tree.bodies[lp.b.body].shape_at(lp.b.x)[0]

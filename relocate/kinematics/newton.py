@@ -18,17 +18,15 @@ joint coordinates themselves (one per joint); n_r = n_task + n_c in every case.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ..model import FlexibleMultibodySystem, MarkedPoint
 from ..model.constraints import COND_MAX, ConstrainedSystem, points_and_frames
 from ..trajectory import WorkspaceError
-from .closed_forms import long_arm_ik, rigid_closure, two_link_ik
+from .guesses import _closed_form_guess, two_car_topology
 
 __all__ = ["RigidKinematics", "start_configuration", "chain_coordinates", "NEWTON_TOL",
-           "TASKS", "task_size"]
+           "TASKS", "task_size", "two_car_topology"]
 
 #: Newton tolerance of the rigid inverse kinematics: largest |F| (m) accepted.
 NEWTON_TOL = 1e-13
@@ -282,70 +280,6 @@ class RigidKinematics:
             Qd[i:j], Qdd[i:j] = self.rates(q, rd[i:j], rdd[i:j])
             i, size = j, min(block, 2 * size)
         return Q, Qd, Qdd
-
-
-# ---------------------------------------------------------------- closed-form guesses
-def _two_link_guess(tree, point, t):
-    """q_r from Eq. (10) (two_link_ik) for two revolute arms in series, or None."""
-    j0, j1 = tree.joints
-    ee = tree.points["end_effector"]
-    if (j0.kind, j1.kind) != ("revolute", "revolute") or j1.parent != 0 or ee.body != 1:
-        return None
-    l1 = j1.at[0]
-    l2, delta = math.hypot(ee.x, ee.y), math.atan2(ee.y, ee.x)
-    p = np.subtract(point, j0.at)[None]
-    z = np.zeros_like(p)
-    y, _, _ = two_link_ik(np.full(1, t), p, z, z, l1, l2)
-    # Eq. (10): arm 1 points along e(y1) = [sin y1, -cos y1], i.e. at the angle y1 - pi/2
-    return np.array([y[0, 0] - math.pi / 2 - j0.angle, y[0, 1] - j1.angle - delta])
-
-
-def _two_car_guess(system, point, t):
-    """q_r from long_arm_ik and rigid_closure for two cars on one rail with an arm each,
-    the end-effector on one arm and one loop to the other, or None."""
-    tree = system.tree
-    ee = tree.points["end_effector"]
-    js = tree.joints
-    arm_a = ee.body
-    (lp,) = system.loops
-    pa, pb = (lp.a, lp.b) if lp.a.body == arm_a else (lp.b, lp.a)
-    if pa.body != arm_a:
-        return None
-    arm_b = pb.body
-    car_a, car_b = js[arm_a].parent, js[arm_b].parent
-    if min(car_a, car_b) < 0 or car_a == car_b:
-        return None
-    cars, arms = (js[car_a], js[car_b]), (js[arm_a], js[arm_b])
-    if (any(c.kind != "prismatic" or c.parent >= 0 or c.axis != 0.0 for c in cars)
-            or any(a.kind != "revolute" or a.at != (0.0, 0.0) for a in arms)
-            or cars[0].at[1] != cars[1].at[1] or pa.y != 0.0 or pb.y != 0.0):
-        return None
-    l_long, delta = math.hypot(ee.x, ee.y), math.atan2(ee.y, ee.x)
-    p = np.subtract(point, cars[0].at)[None]
-    z = np.zeros_like(p)
-    qr, _, _ = long_arm_ik(np.full(1, t), p, z, z, l_long=l_long)
-    s_a, alpha = qr[0, 0], qr[0, 1] - delta
-    try:
-        s_b, beta = rigid_closure(cars[0].at[0] + s_a - cars[1].at[0], alpha, pa.x, pb.x)
-    except ValueError as exc:
-        raise WorkspaceError(t, point, f"the loop cannot close: {exc}") from None
-    q = np.zeros(tree.n_r)
-    q[car_a], q[car_b] = s_a, float(s_b)
-    q[arm_a] = alpha - cars[0].angle - arms[0].angle
-    q[arm_b] = float(beta) - cars[1].angle - arms[1].angle
-    return q
-
-
-def _closed_form_guess(system, point, t=0.0, task: str = "end_effector"):
-    """A starting guess of q_r at ``point`` from a closed form of the topology, or None."""
-    tree = _tree(system)
-    if task != "end_effector":
-        return None
-    if not isinstance(system, ConstrainedSystem) and tree.n_r == 2:
-        return _two_link_guess(tree, point, t)
-    if isinstance(system, ConstrainedSystem) and tree.n_r == 4 and len(system.loops) == 1:
-        return _two_car_guess(system, point, t)
-    return None
 
 
 #: steps of the homotopy from the zero configuration (start_configuration's last resort)

@@ -202,11 +202,13 @@ class EndEffectorTrajectory(PathTrajectory):
     of Eq. (57) in the servo-constraints h(q, t) = y(q; w) - y_d(t) (Eq. (35b)).
     ``__call__(t)`` returns ``(y, yd, ydd)`` each (T, 2); ``end_effector(t)`` returns r_d;
     ``branch`` names the branch of the closed-form starting guesses (``right``:
-    cos alpha > 0)."""
+    cos alpha > 0); ``rigid`` the KinematicTrajectory of the same path (the rigid inverse
+    kinematics, whose nodes start the Newton iterations of any loop topology), if known."""
 
     path: StraightLine
     horizon: float = 1.6
     branch: str = "right"
+    rigid: object = field(default=None, repr=False, compare=False)
 
     def __call__(self, t):
         return self.path(np.atleast_1d(np.asarray(t, float)))
@@ -220,9 +222,10 @@ def path_task(spec) -> str:
     return getattr(spec, "task", "end_effector")
 
 
-def desired_trajectories(spec, system=None):
+def desired_trajectories(spec, system=None, coordinates=None):
     """The desired trajectories of a spec's test path: a KinematicTrajectory of the rigid
-    output (all joint coordinates of the end-effector's chain), and for a machine with
+    output (the joint coordinates ``coordinates``, default those of the end-effector's
+    chain), and for a machine with
     loops also the EndEffectorTrajectory of the servo-constraints (the end-effector
     task along a line). Returns ``(output_trajectory, end_effector_trajectory or
     None)``."""
@@ -232,7 +235,7 @@ def desired_trajectories(spec, system=None):
         raise ValueError(f"{spec.name!r}: a machine with kinematic loops tracks its "
                          "end-effector (task 'end_effector') along a line (trajectory kind "
                          "'line')")
-    output = KinematicTrajectory.from_spec(spec, system)
+    output = KinematicTrajectory.from_spec(spec, system, coordinates)
     if not spec.loops:
         return output, None
-    return output, EndEffectorTrajectory(output.path, output.horizon)
+    return output, EndEffectorTrajectory(output.path, output.horizon, rigid=output)

@@ -33,15 +33,18 @@ from ..inversion.linearization import (
     servo_zero_dynamics_matrix,
     zero_dynamics_matrix,
 )
-from ..inversion.minimal import parallel_minimal
+from ..inversion.loop_output import loop_gamma, passive_joints
+from ..inversion.minimal import loop_minimal
 from ..inversion.servo_setup import linear_servo
 from ..inversion.servo_stable import BVP_TOL, servo_stable_inversion
 from ..inversion.stable import stable_inversion
-from ..kinematics import desired_trajectories
+from ..kinematics import chain_coordinates, desired_trajectories
+from ..kinematics.newton import two_car_topology
 from ..outputs import parallel_gamma
 from ..relocation.weights import ServoFamily, build_weights_problem
 from ..report import to_jsonable
 from ..simulation.loops import SIM_ATOL, SIM_RTOL, CarPID, Feedforward, simulate_parallel
+from ..trajectory import WorkspaceError
 from ..zero_dynamics import analyze, servo_zero_dynamics
 from .base import INVERSE_DT, METHODS, Inverse, Plant
 
@@ -86,15 +89,43 @@ class LoopPlant(Plant):
                              "manipulator)")
         self.spec = spec
         self.system = spec.build()
-        self.rigid_trajectory, self.trajectory = desired_trajectories(spec, self.system)
-        self.minimal = parallel_minimal(self.system)
+        #: the paper's topology (two cars, an arm each): its closed forms start Newton
+        self.two_car = two_car_topology(self.system) is not None
+        tree = self.system.tree
+        passive = passive_joints(self.system)
+        #: the rigid coordinates of Eq. (34)'s output: [s1, alpha] on the two-car machine,
+        #: else the actuated joints (the independent ones of the minimal form)
+        self.chain = (chain_coordinates(self.system) if self.two_car or passive is None
+                      else tuple(i for i in range(tree.n_r) if i not in passive))
+        try:
+            self.rigid_trajectory, self.trajectory = desired_trajectories(
+                spec, self.system, None if self.two_car else self.chain)
+        except WorkspaceError as exc:
+            if exc.t > spec.trajectory.t0:
+                raise
+            names = ", ".join(f"loops.{i} ({lp.name})" for i, lp in enumerate(spec.loops))
+            raise ValueError(f"{names}: the loop does not close at the start of the "
+                             f"trajectory (the end-effector at {exc.point}, t = {exc.t:g} s): "
+                             f"{exc}") from None
+        self.minimal = loop_minimal(self.system, self.rigid_trajectory)
+        self.actuated = list(self.system.tree.actuated)
         self.frame = frame
         self.family = ServoFamily(self.system, self.trajectory, frame)
 
     @property
     def n_weights(self) -> int:
-        """Weights of Eq. (57): one per shape function of the end-effector's arm."""
+        """Weights of the output: one per shape function of the long arm (Eq. (57), the
+        two-car machine), else one per elastic coordinate whose shape moves the
+        end-effector (relocate.outputs.scaled)."""
         return self.family.base.output.phi.size
+
+    def gamma(self, weights=1.0) -> np.ndarray:
+        """Gamma (2, n_e) of Eq. (34) that the weighted output linearizes: parallel_gamma
+        (two-car, in the frame of the weights), else loop_gamma at the path's start."""
+        if self.two_car:
+            return parallel_gamma(self.system, weights, self.frame)
+        q0 = self.rigid_trajectory.configuration(np.array([0.0]))[0]
+        return loop_gamma(self.system, q0, weights)
 
     def rest_outputs(self, trajectory=None) -> np.ndarray:
         """The rigid output [s1, alpha] at the start and end rest configurations."""
@@ -112,15 +143,17 @@ class LoopPlant(Plant):
         if choice == "exact":
             return {"weights": [1.0] * n_w, "frame": self.frame}, "exact (w = 1)", "servo"
         if choice == "geometric":
-            G = parallel_gamma(self.system, 1.0, self.frame)
+            G = self.gamma(1.0)
             return {"gamma": G.tolist()}, "geometric Gamma (Eq. (34))", "transform"
         if isinstance(choice, dict) and "weights" in choice:
             val = np.asarray(choice["weights"], float)
             if val.ndim == 0:
                 val = np.full(n_w, float(val))
             if val.shape != (n_w,) or not np.all(np.isfinite(val)):
+                what = ("shape function of the long arm" if self.two_car else "elastic "
+                        "coordinate that moves the end-effector")
                 raise ValueError(f"output.weights: {n_w} finite weights are needed (one per "
-                                 "shape function of the long arm)")
+                                 f"{what})")
             return {"weights": val.tolist(), "frame": self.frame}, "weights", "servo"
         if isinstance(choice, dict) and "gamma" in choice:
             val = np.asarray(choice["gamma"], float)
@@ -150,7 +183,7 @@ class LoopPlant(Plant):
         tol = BVP_TOL if tol is None else tol
         t_start = time.perf_counter()
         G = (np.asarray(desc["gamma"]) if "gamma" in desc
-             else parallel_gamma(self.system, np.asarray(desc["weights"]), self.frame))
+             else self.gamma(np.asarray(desc["weights"])))
         run = self._invert_servo if approach == "servo" else self._invert_transform
         out = run(desc, label, G, method, tol, grid_dt, rtol, atol)
         out.seconds = time.perf_counter() - t_start
@@ -186,7 +219,8 @@ class LoopPlant(Plant):
         info = dict(res.info)
         info["max_output_residual"] = (float(np.max(res.residual_position)) if ok
                                        else float("nan"))
-        ff = Feedforward.from_inverse(inv, res, FEEDFORWARD_DT) if ok else None
+        ff = (Feedforward.from_inverse(inv, res, FEEDFORWARD_DT, cars=self.actuated) if ok
+              else None)
         out_res = (np.abs(inv.output.evaluate(self.system.tree, res.q, res.qd).y
                           - res.y_d).max(axis=1) if ok else np.full(len(res.t), np.nan))
         return Inverse(method, "servo", desc, label, res.t, res.q, res.qd, res.u,
@@ -210,7 +244,8 @@ class LoopPlant(Plant):
         nT = tg.size
         if r.ok:
             part = mc.partition(r.q, r.qd)
-            ff = Feedforward(tf, r.u, part.q[:, [0, 1]], part.qd[:, [0, 1]])
+            act = self.actuated
+            ff = Feedforward(tf, r.u, part.q[:, act], part.qd[:, act])
             q, qd, u = part.q[::step], part.qd[::step], r.u[::step]
             r_ee = tree.point(q, qd).r
             e_abs = np.linalg.norm(r_d - r_ee, axis=1)
@@ -245,7 +280,7 @@ class LoopPlant(Plant):
         return simulate_parallel(self.system, ff, inverse.q[0], inverse.qd[0], inverse.t,
                                  gains=g, trajectory=self.trajectory,
                                  rtol=SIM_RTOL if rtol is None else rtol, atol=atol,
-                                 minimal=self.minimal)
+                                 minimal=self.minimal, cars=self.actuated)
 
     # ------------------------------------------------------------------ criterion
     def objective(self, parameters: str | None = None, bounds: dict | None = None):
