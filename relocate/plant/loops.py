@@ -45,6 +45,7 @@ from ..relocation.weights import ServoFamily, build_weights_problem
 from ..report import to_jsonable
 from ..simulation.loops import SIM_ATOL, SIM_RTOL, CarPID, Feedforward, simulate_parallel
 from ..trajectory import WorkspaceError
+from ..verify.feedforward import joint_names
 from ..zero_dynamics import analyze, servo_zero_dynamics
 from .base import INVERSE_DT, METHODS, Inverse, Plant
 
@@ -358,17 +359,29 @@ class LoopPlant(Plant):
         return to_jsonable(out)
 
     def columns(self, inverse: Inverse, simulation=None) -> dict:
-        """Order: CSV_HEAD = ``t``, the inputs ``F1``, ``F2`` (u_d, N), the car positions
-        and rates ``s1``, ``s2``, ``s1_dot``, ``s2_dot`` (m, m/s), the desired end-effector
-        ``x_d``, ``y_d`` (m), the arm angles ``alpha``, ``beta`` (rad); the elastic
-        coordinates ``qe1..qeN`` (the long arm's first, then the short arm's, as in q);
-        the inverse model's end-effector ``x``, ``y`` (full deformed kinematics); with a
-        simulation ``x_sim``, ``y_sim``, ``e_abs`` and then ``e_ip``, ``e_op`` (m)."""
+        """Order (two-car machine): CSV_HEAD = ``t``, the inputs ``F1``, ``F2`` (u_d, N),
+        the car positions and rates ``s1``, ``s2``, ``s1_dot``, ``s2_dot`` (m, m/s), the
+        desired end-effector ``x_d``, ``y_d`` (m), the arm angles ``alpha``, ``beta``
+        (rad). Any other topology: ``t``, the inputs ``T1``.. (revolute) or ``F1``..,
+        the joint coordinates and rates named by relocate.verify.feedforward.joint_names,
+        ``x_d``, ``y_d``. Then the elastic coordinates ``qe1..qeN`` (as in q), the
+        inverse model's end-effector ``x``, ``y`` (full deformed kinematics); with a
+        simulation ``x_sim``, ``y_sim``, ``e_abs``, ``e_ip``, ``e_op`` (m)."""
         q, qd = inverse.q, inverse.qd
-        cols = {"t": inverse.t, "F1": inverse.u[:, 0], "F2": inverse.u[:, 1],
-                "s1": q[:, 0], "s2": q[:, 1], "s1_dot": qd[:, 0], "s2_dot": qd[:, 1],
-                "x_d": inverse.r_d[:, 0], "y_d": inverse.r_d[:, 1],
-                "alpha": q[:, 2], "beta": q[:, 3]}
+        if not self.two_car:  # any other topology: the names of relocate.verify
+            cols = {"t": inverse.t}
+            for k, i in enumerate(self.actuated):
+                kind = self.system.tree.joints[i].kind
+                cols[f"{'T' if kind == 'revolute' else 'F'}{k + 1}"] = inverse.u[:, k]
+            names = joint_names(self.spec)
+            cols.update({n: q[:, i] for i, n in enumerate(names)})
+            cols.update({f"{n}_dot": qd[:, i] for i, n in enumerate(names)})
+            cols["x_d"], cols["y_d"] = inverse.r_d[:, 0], inverse.r_d[:, 1]
+        else:
+            cols = {"t": inverse.t, "F1": inverse.u[:, 0], "F2": inverse.u[:, 1],
+                    "s1": q[:, 0], "s2": q[:, 1], "s1_dot": qd[:, 0], "s2_dot": qd[:, 1],
+                    "x_d": inverse.r_d[:, 0], "y_d": inverse.r_d[:, 1],
+                    "alpha": q[:, 2], "beta": q[:, 3]}
         for j in range(self.system.n_e):
             cols[f"qe{j + 1}"] = q[:, self.system.n_r + j]
         cols["x"], cols["y"] = inverse.r_ee[:, 0], inverse.r_ee[:, 1]
