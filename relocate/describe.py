@@ -312,8 +312,10 @@ def describe_loops(spec) -> dict:
     locked, free = loop_frequencies(system, q0)
     out = parallel_servo(system, ee).output
     G = parallel_gamma(system) if two_car else loop_gamma(system, q0)
+    counts = [n for b in bodies for n in b["elements"]]
     return {
         "name": spec.name, "modes": spec.modes, "reduction": spec.reduction,
+        "elements": counts[0] if counts and len(set(counts)) == 1 else counts,
         "coordinates": {"f": tree.f, "n_r": tree.n_r, "n_e": tree.n_e, "n_c": system.n_c},
         "total_mass": float(sum(b["mass"] for b in bodies)),
         "masses": {b["name"]: b["mass"] for b in bodies}, "bodies": bodies,

@@ -93,7 +93,7 @@ def test_the_uniform_weights_boundary_of_the_docs(plant):
         mid = 0.5 * (lo + hi)
         m = servo_batch_margins(plant.family.base, np.full((1, 4), mid))[0][0]
         lo, hi = (mid, hi) if m < 0 else (lo, mid)
-    assert round(lo, 4) == printed
+    assert f"{lo:.4f}" == printed
 
 
 def test_the_two_car_secant_weights_are_the_closed_machine_s():

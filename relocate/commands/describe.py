@@ -133,6 +133,12 @@ def format_description(d: dict) -> str:
         "  joints free:   " + _vec(d["frequencies_free_hz"], "{:.3f}"),
         "",
     ]
+    if "loops" in d:
+        lines += ["Loops (cut joints): " + "; ".join(
+            f"{lp['name']}: {lp['body_a']} at {lp['x_a']:g} m = {lp['body_b']} at "
+            f"{lp['x_b']:g} m" for lp in d["loops"]) + f"; frequencies {d['frequencies_note']}",
+            f"Weights of the output: {d['weights']['n']} (frame {d['weights']['frame']}), "
+            "|J_e| columns " + _vec(d["weights"]["phi"]) + " m", ""]
     if "trajectory" in d:
         tr = d["trajectory"]
         lines += [f"Task {d['task']}, trajectory {tr['kind']} from t0 = {tr['t0']:g} s to "
@@ -151,8 +157,9 @@ def format_description(d: dict) -> str:
                      != "pose" else "Geometric Gamma of the pose (at the start):")
         for row in d["gamma_geometric"]:
             lines.append("  [" + " ".join(f"{v:9.3f}" for v in row) + " ]")
-        lines.append(f"  det(H M^-1 B) at the start, over the collocated output's: "
-                     f"{d['decoupling_ratio_geometric']:.3e} (0: no relative degree 2)")
+        if d.get("decoupling_ratio_geometric") is not None:
+            lines.append(f"  det(H M^-1 B) at the start, over the collocated output's: "
+                         f"{d['decoupling_ratio_geometric']:.3e} (0: no relative degree 2)")
         mp = d.get("minimum_phase_scale")
         if mp is not None:
             lines.append("  s x geometric is minimum phase at the start and end for every s "
