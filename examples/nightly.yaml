@@ -18,6 +18,21 @@ jobs:
       system: serial-1.27
       options: {particles: 12, iterations: 4, seed: 3}
     tolerance: 0.10
+  # one output for the workspace (docs/workspace.md): the swarm over 20 random motions
+  # (examples/motions_serial.yaml) and the feedforward of its optimum along a new motion
+  - name: serial-workspace-gamma
+    request:
+      kind: optimize
+      system: serial
+      motions: {random: {count: 20, box: [[0.12, -0.50], [0.36, -0.35]], duration: 1.0, seed: 1}}
+      options: {particles: 30, iterations: 12, seed: 1}
+  - name: serial-workspace-feedforward
+    request:
+      kind: feedforward
+      system: serial
+      output: {gamma: [[3.119939339, 4.115896421, 1.647638014, 0, 0, 0], [2.763020163, 26.28570861, 20.56762217, 9.362992472, 5.404059959, 5.326536381]]}
+      trajectory: {kind: line, start: [0.20, -0.40], end: [0.32, -0.50]}
+      rate: 1000
   # the feedforward methods side by side (relocate compare serial --engine exudyn, the
   # table of docs/compare.md): the job failing is a regression (its rows are not compared)
   - name: serial-compare

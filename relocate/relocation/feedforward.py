@@ -229,6 +229,7 @@ def feedforward(spec, output, trajectory=None, *, rate: float = 1000.0,
                "peak_feedforward": inv.peak_input if inv.ok else None,
                "zero_dynamics": motion_zero_dynamics(plant, choice),
                "inversion": inv.info}
+    summary["verdict"] = summary["zero_dynamics"]["verdict"]  # the nightly's and the UI's
     summary["seconds"] = time.perf_counter() - t_start
     return Feedforward(cols, units_of(plant, cols), to_jsonable(summary), inv, plant)
 
