@@ -1,7 +1,7 @@
 """The five-bar (examples/five_bar.yaml) in the independent engine: the feedforward of
-the rigid output (w = 0, the coordinate transformation of Eq. (34) in the motors'
-minimal form) replayed open loop in Exudyn closes its loop joint and reproduces the
-project's prediction, as docs/machines.md's five-bar table prints it."""
+the rigid output (w = 0) and of the uniform w = 0.95 (the coordinate transformation of
+Eq. (34) in the motors' minimal form) replayed open loop in Exudyn, as docs/machines.md's
+five-bar table prints it (about 10 minutes per row on one core)."""
 
 from __future__ import annotations
 
@@ -19,14 +19,19 @@ ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs" / "machines.md"
 
 
-def test_the_rigid_output_s_feedforward_replays_as_the_docs_print(tmp_path):
+@pytest.mark.parametrize("output,label", [
+    ("rigid", "rigid (w = 0)"), ({"weights": [0.95] * 4}, "uniform w = 0.95")])
+def test_the_feedforward_replays_as_the_docs_print(output, label, tmp_path):
+    """Each row of the docs' five-bar results: the inverse model's and the engine's
+    largest open-loop end-effector error to the printed digits (measured 4.593 / 4.589 mm
+    rigid, 0.1767 / 0.1917 mm for w = 0.95), the loop joint closed."""
     plant = make_plant(ROOT / "examples" / "five_bar.yaml")
     path = tmp_path / "five_bar.csv"
-    summary = plant.invert_with_artifacts("rigid", "classical", approach="transform",
+    summary = plant.invert_with_artifacts(output, "classical", approach="transform",
                                           csv_path=path)
     assert summary["status"] == "ok"
     (row,) = [r for r in table_after("<!-- five-bar results -->", DOCS)
-              if r["output"].startswith("rigid")]
+              if r["output"] == label]
     assert f"{1e3 * summary['max_e_inverse_m']:.3f}" == numbers(row["inverse model"])[0]
     out = replay(plant.spec, read_feedforward(path, plant.spec))
     assert out["status"] == "ok"
