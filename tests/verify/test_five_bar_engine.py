@@ -19,6 +19,13 @@ ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs" / "machines.md"
 
 
+def _same(value_mm, cell):
+    """The value rounded as the cell prints its first number."""
+    printed = numbers(cell)[0]
+    decimals = len(printed.split(".")[1]) if "." in printed else 0
+    assert f"{value_mm:.{decimals}f}" == printed, (value_mm, cell)
+
+
 @pytest.mark.parametrize("output,label", [
     ("rigid", "rigid (w = 0)"), ({"weights": [0.95] * 4}, "uniform w = 0.95")])
 def test_the_feedforward_replays_as_the_docs_print(output, label, tmp_path):
@@ -32,8 +39,8 @@ def test_the_feedforward_replays_as_the_docs_print(output, label, tmp_path):
     assert summary["status"] == "ok"
     (row,) = [r for r in table_after("<!-- five-bar results -->", DOCS)
               if r["output"] == label]
-    assert f"{1e3 * summary['max_e_inverse_m']:.3f}" == numbers(row["inverse model"])[0]
+    _same(1e3 * summary["max_e_inverse_m"], row["inverse model"])
     out = replay(plant.spec, read_feedforward(path, plant.spec))
     assert out["status"] == "ok"
     assert out["max_loop_residual_m"] < 1e-9
-    assert f"{1e3 * out['max_e_abs_m']:.3f}" == numbers(row["engine, open loop"])[0]
+    _same(1e3 * out["max_e_abs_m"], row["engine, open loop"])
