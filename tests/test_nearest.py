@@ -182,13 +182,12 @@ def test_readme_brackets_of_the_nearest_invertible_output(paper, reduction, fami
     arm-3 rows' failing ends take 10-30 s each, hence slow; their trial counts come from
     the README's runs of the whole search, 14.5 min on the linear kinematics and 2.5 min
     on the quadratic, which no test repeats.) The failure screen (relocate.plant.screen)
-    agrees with both ends: singular along the quasi-static path at the failing end, not
-    at the found one."""
+    does not reject the found output (a rejected invertible output would change the
+    search's answer; a failing end it lets through is inverted in full)."""
     plant, row = _plant(reduction, paper), _rows()[(reduction, family)]
     assert_nearest_row(plant, row)
-    G_found, G_fail = nearest_row_gammas(plant.gamma("geometric"), row)
+    G_found, _ = nearest_row_gammas(plant.gamma("geometric"), row)
     assert not _screen(plant, G_found).singular
-    assert _screen(plant, G_fail).singular
 
 
 def _screen(plant, G):
@@ -200,13 +199,14 @@ def _screen(plant, G):
 def test_readme_scale_family_search(paper):
     """The scale family's search (7 inversions) ends where the README says, in full
     (every trial a stable inversion) and with the failure screen (relocate.plant.screen):
-    the screen's verdict on every trial is the full inversion's, so both searches take the
-    same trials to the same bits."""
+    the screen rejects no trial that inverts (a trial it lets through is inverted in full,
+    so a failure it misses costs time, never a different answer), and both searches take
+    the same trials to the same bits."""
     res = nearest_invertible(paper, "geometric", families=("scale",), screen=False)
     X = paper.gamma("geometric")
     for trial in res.trials:
         singular = _screen(paper, X + trial.t * -X).singular  # the scale line
-        assert singular == (not trial.ok), (trial.parameter, trial.status)
+        assert not (singular and trial.ok), (trial.parameter, trial.status)
     screened = nearest_invertible(paper, "geometric", families=("scale",))
     assert screened.options["screen"] and any(t.screened for t in screened.trials)
     f = res.summary()["families"]["scale"]

@@ -10,7 +10,12 @@ quasi-static motion q_e,qs(t) = -A21^-1 b(t), the BVP's starting guess
 that path, one batched call on the inversion's 1 ms mesh, and calls the output singular
 when the determinant changes sign relative to the rest configuration: no BVP is solved.
 
-It is a screen, not a proof: the quasi-static path is not the bounded solution. It applies
+It is a screen, not a proof: the quasi-static path is not the bounded solution. A trial it
+lets through is inverted in full, so a failure it misses costs time, never another answer;
+an output it rejected that would invert would change the answer, and the tests check that
+it rejects none on the families they run. (On the default model's S2* search, of its 12
+trials, it rejected 5, all failing, and let one failure through: Gamma_21 +0.875 %, where
+the continuation reached 98 % of the path.) It applies
 to a tree without gravity (q_e = 0 at rest; with gravity the rest is the static
 deflection) and to the stable method only; elsewhere it gives no verdict (None) and the
 full inversion decides. The nearest-invertible search (relocate.plant.nearest) uses it for
