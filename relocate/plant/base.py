@@ -165,7 +165,8 @@ class Plant(ABC):
         q_r = start_configuration(self.system, self.path.start, getattr(traj, "guess", None),
                                   task=getattr(traj, "task", "end_effector"))
         q_r = q_r[: len(self.spec.bodies)]
-        reduced = project_frequencies(self.spec, q_r, n, system=self.system)
+        linear = self.system if self.spec.kinematics == "linear" else None
+        reduced = project_frequencies(self.spec, q_r, n, system=linear)
         full = project_frequencies(self.spec.with_options(reduction="full"), q_r, n)
         errors = [abs(a / b - 1.0) for key in ("locked_hz", "free_hz")
                   for a, b in zip(reduced[key], full[key], strict=False) if b > 0]

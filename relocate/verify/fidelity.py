@@ -2,13 +2,12 @@
 locked and free, and the open-loop end-effector response to given torques
 (``relocate fidelity SYSTEM --engine exudyn``).
 
-The project's frequencies are computed here from its model's matrices alone
-(relocate.model: ``mass_matrix``, ``stiffness``), the way relocate/describe.py does:
-undamped, about the rest state at the start of the trajectory; locked joints
-``K_ee v = w^2 M_ee v``, free joints ``K_ee v = w^2 (M_ee - M_er M_rr^-1 M_re) v``. The
-engine's are the eigenvalues of its linearization (Exudyn's ComputeODE2Eigenvalues, the
-constraints by null-space projection), with locked joints constrained and, free, the
-mechanism's rigid-body modes dropped.
+The project's frequencies are computed here from its model's matrices alone (relocate.model:
+``mass_matrix``, ``stiffness``), the way relocate/describe.py does: undamped, about the rest
+state at the start of the trajectory; locked joints ``K_ee v = w^2 M_ee v``, free joints
+``K_ee v = w^2 (M_ee - M_er M_rr^-1 M_re) v``. The engine's are the eigenvalues of its
+linearization (Exudyn's ComputeODE2Eigenvalues, the constraints by null-space projection),
+with locked joints constrained and, free, the mechanism's rigid-body modes dropped.
 
 The open-loop response integrates the project's model M(q) qdd + k = g + B u (the
 inputs of the CSV, cubic splines; Radau, rtol 1e-8) from the CSV's start at rest and
@@ -58,8 +57,7 @@ def _null_space(C, tol=1e-10):
     return vt[rank:].T
 
 
-def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None,
-                        system=None) -> dict:
+def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None, system=None):
     """Locked- and free-joint natural frequencies (Hz) of the project's model of ``spec``
     (its own reduction) about the rest state at ``q_r0``.
 
@@ -71,8 +69,7 @@ def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None,
     q_r0 : joint coordinates (n_r,), a closed configuration for a spec with loops
     n : how many of the lowest frequencies
     f_max : keep only those below f_max (Hz)
-    system : ``spec``'s built system when the caller has it and its kinematics is linear
-        (not built again); default: built here
+    system : the built linear model of ``spec`` if the caller has it (default: built here)
 
     Returns
     -------
@@ -80,8 +77,7 @@ def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None,
     Linear kinematics for any ``spec.kinematics``: at rest (q_e = 0) both have the same
     M and K, and the quadratic kernels' data grow as n^4 in an unreduced model.
     """
-    if system is None or spec.kinematics != "linear":
-        system = spec.with_options(kinematics="linear").build()
+    system = spec.with_options(kinematics="linear").build() if system is None else system
     tree = system.tree if spec.loops else system
     q = np.zeros(tree.f)
     q[: tree.n_r] = q_r0
