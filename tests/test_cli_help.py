@@ -12,7 +12,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-HEAVY = ("numba", "scipy", "matplotlib", "pydantic", "relocate.cases", "relocate.model",
+HEAVY = ("numpy", "numba", "scipy", "matplotlib", "pydantic", "relocate.cases", "relocate.model",
          "relocate.plant", "relocate.baselines")
 
 PROBE = """

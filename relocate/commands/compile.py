@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
 __all__ = ["GROUPS", "register", "run", "compile_group"]
 
 #: the kernel groups, each compiled by one call of ``compile_group``
@@ -33,6 +31,8 @@ def compile_group(name: str) -> float:
       ``parallel``;
     - ``quadratic``: both on the quadratic kinematics (relocate.model._quadratic_kernels).
     """
+    import numpy as np  # here, not at import: `relocate --help` stays light
+
     from ..plant import make_plant
     from ..relocation.criterion import evaluate_gammas
 

@@ -4,10 +4,9 @@ an optional verification simulation (feedforward + joint PID, paper Sec. 4)."""
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
-
-import numpy as np
 
 from ..defaults import (
     FAMILIES,
@@ -114,6 +113,8 @@ def output_choice(choice: str):
     """``--output``: ``rigid``, ``exact``, ``geometric`` or a JSON file with a ``gamma``
     or a ``weights`` entry; ValueError (unreadable file, neither entry) with a one-line
     message. The plant checks the shape."""
+    import numpy as np
+
     from ..outputs import read_output_file
 
     if choice in ("rigid", "exact", "geometric"):
@@ -135,7 +136,7 @@ def output_choice(choice: str):
 
 
 def _mm(x) -> str:
-    return "-" if x is None or not np.isfinite(x) else f"{1e3 * x:.4g} mm"
+    return "-" if x is None or not math.isfinite(x) else f"{1e3 * x:.4g} mm"
 
 
 def _peaks(values, unit) -> str:
