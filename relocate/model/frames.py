@@ -13,10 +13,10 @@ and ``material_point`` below.
 The second-order terms are an optional input: an array Q whose last two axes are empty
 (shape (nb, 2, 0, 0) for the attachments, (2, 0, 0) for a point) is the linear model,
 and the kernels then run the linear arithmetic, operation for operation, as before the
-merge (the same bits). Because the choice is a value, not a type, numba compiles
-``frames`` once for both models and every kernel (it is called, not inlined; the
-caller's types: the frame arrays and the workspace), and the Python source runs on
-CasADi symbols too
+merge (the same bits). The choice is a value, not a type: one numba type signature
+serves both models. ``frames`` is inlined into its callers (called instead, it made the
+engines 30-40 % slower: measured with benchmarks/bench_engines.py), and the Python
+source runs on CasADi symbols too
 (relocate.baselines.symbolic rebinds these functions by name in the modules that import
 them).
 
@@ -113,7 +113,7 @@ def material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout, o
     out[2], out[3] = a0, a1
 
 
-@numba.njit(cache=True)  # called, not inlined: one machine code for every kernel and model
+@numba.njit(cache=True, inline="always")
 def frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw,
            expanded):  # pragma: no cover - compiled
     """Every body frame of one state, from the ground outwards, into the workspace ``fw``
