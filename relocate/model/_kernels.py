@@ -140,9 +140,11 @@ def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n
     Only the rows row0.. of M and k are computed (the others stay zero): 0 for all, n_r
     for the elastic rows that the internal dynamics Eq. (9) need.
 
-    The frames come from relocate.model.frames (no second-order terms: Q empty); one pass
-    over the bodies then accumulates M, k and g from them, sharing every intermediate of
-    a body's mass distribution."""
+    The frames come from relocate.model.frames (no second-order terms: Q empty). This
+    kernel is longer than the 110 lines the project allows a function: one pass over the
+    bodies accumulates M, k and g, sharing every intermediate of a body's mass
+    distribution; split, the pieces would take a dozen arrays per body on the swarm's
+    hot path."""
     R, th, w, JR, Jth, aR, A = ws[:7]
     Mb, Jbody, MJ, fb = ws[14:]
     f = qb.shape[0]
