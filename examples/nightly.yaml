@@ -77,3 +77,8 @@ jobs:
     system_file: two_link_samples.yaml
     request: {kind: invert, method: classical, output: {gamma: [[25.846582464864312, 42.56129677036125, 0.0, 0.0], [16.039791463647845, 124.78426948959324, 48.63971823444716, 61.99094374263659]]}}
     verify: true
+  # the long reproductions at full size (relocate cases --check: S3's and P2's 100 x 50
+  # swarms, the S2* search on serial-paper, the engine's replays of S3) against the
+  # references in relocate/cases/reference/; the suite pins them at reduced size
+  - name: cases-check
+    check: [all]

@@ -48,7 +48,42 @@ def register(subparsers) -> None:
                    "message)")
     p.add_argument("--details", action="store_true",
                    help="with --json: every detail of run_case (solver info, eigenvalues)")
+    p.add_argument("--check", action="store_true",
+                   help="rerun the long reproductions (the full 100 x 50 swarms of S3 and "
+                   "P2, the S2* search, the engine's replays of S3; relocate.cases.check) and "
+                   "compare them with the references in relocate/cases/reference/; exit "
+                   "code 1 on a mismatch (SYSTEM and the case options are not used)")
+    p.add_argument("--entry", action="append", default=None, metavar="NAME",
+                   help="with --check: only this entry (repeatable; default: all)")
+    p.add_argument("--write-reference", action="store_true",
+                   help="with --check: store what was computed as the new references")
     p.set_defaults(func=run)
+
+
+def run_check(args) -> int:
+    """``relocate cases --check``: 0 when every entry matches its reference, 1 on a
+    mismatch (each one printed), 2 for an unknown entry or a missing reference."""
+    from ..cases.check import check
+    from ..tasks import run_task
+
+    try:
+        result = check(args.entry, write=args.write_reference, run_task=run_task,
+                       log=None if args.json else lambda line: print(line, file=sys.stderr))
+    except (KeyError, FileNotFoundError) as exc:
+        print(f"relocate cases --check: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(to_jsonable({"ok": not result.mismatches,
+                                      "mismatches": result.mismatches,
+                                      "entries": dict(result)}), indent=2))
+    else:
+        for m in result.mismatches:
+            print(f"MISMATCH {m}")
+        print(f"{len(result)} entries " + ("written" if args.write_reference else
+                                           "match their references" if not result.mismatches
+                                           else f"checked, {len(result.mismatches)} "
+                                           "mismatch(es)"))
+    return 1 if result.mismatches else 0
 
 
 def run(args) -> int:
@@ -58,6 +93,8 @@ def run(args) -> int:
     optimised case's swarm reports its progress on stderr."""
     from ..plant import make_plant
 
+    if args.check:
+        return run_check(args)
     plant = make_plant(args.system, args.modes, args.reduction, args.kinematics)
     names = args.case or cases_for(plant.kind)
     for n in names:

@@ -16,13 +16,16 @@ DEFAULT_TOLERANCE = 0.05
 
 
 class NightlyJob(BaseModel):
-    """One job of the nightly list: a unique ``name`` (a folder of the report) and the
-    request (as for ``POST /jobs``)."""
+    """One job of the nightly list: a unique ``name`` (a folder of the report) and either
+    the request (as for ``POST /jobs``) or ``check``: the entries of ``relocate cases
+    --check`` to rerun against their stored references (relocate.cases.check; ``[all]``
+    for every entry), run in this process; a mismatch fails the job."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
-    request: JobRequest
+    request: JobRequest | None = None
+    check: list[str] | None = Field(None, min_length=1)
     tolerance: float | None = Field(None, ge=0, description="overrides the config's")
     verify: bool = Field(False, description="an invert job also replayed in the "
                          "independent engine (kind 'verify'): its errors and their gap to "
@@ -30,6 +33,17 @@ class NightlyJob(BaseModel):
 
     @model_validator(mode="after")
     def _verify_an_inversion(self):
+        if (self.request is None) == (self.check is None):
+            raise ValueError("a job has either a request or a check")
+        if self.check is not None:
+            from ..cases.check import ENTRIES
+
+            unknown = [n for n in self.check if n != "all" and n not in ENTRIES]
+            if unknown or self.verify:
+                raise ValueError(f"check: unknown entries {unknown} (entries: "
+                                 f"{', '.join(ENTRIES)}, or all)" if unknown else
+                                 "verify: true applies to an invert job")
+            return self
         if self.verify:
             if self.request.kind == "optimize":
                 raise ValueError("verify: true applies to an invert job")

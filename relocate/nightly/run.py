@@ -77,6 +77,18 @@ def _run_local(request: dict[str, Any], workdir: Path) -> tuple[dict[str, Any], 
     return result, sorted(workdir.iterdir())
 
 
+def _run_check(names: list[str], workdir: Path) -> tuple[dict[str, Any], list[Path]]:
+    """A ``check`` job: ``relocate cases --check`` on ``names`` in this process; a
+    mismatch raises (the job fails, naming every mismatch)."""
+    from ..cases.check import check
+    from ..tasks import run_task
+
+    result = check(None if "all" in names else names, run_task=run_task)
+    if result.mismatches:
+        raise AssertionError("; ".join(result.mismatches))
+    return {"kind": "check", "entries": dict(result)}, []
+
+
 def _run_remote(client, request: dict[str, Any], workdir: Path,
                 progress: bool) -> tuple[dict[str, Any], list[Path]]:
     from ..client import ApiError
@@ -128,7 +140,8 @@ def run_nightly(config: NightlyConfig | str | Path, out: str | Path,
     folder.mkdir(parents=True, exist_ok=True)
     try:
         for job in config.jobs:
-            request = job.request.model_dump(mode="json")
+            request = (job.request.model_dump(mode="json") if job.request is not None
+                       else {"kind": "check", "check": job.check})
             entry: dict[str, Any] = {"name": job.name, "request": request,
                                      "tolerance": job.tolerance}
             job_dir = folder / job.name
@@ -138,7 +151,9 @@ def run_nightly(config: NightlyConfig | str | Path, out: str | Path,
             t0 = time.perf_counter()
             try:
                 with tempfile.TemporaryDirectory(prefix="relocate-nightly-") as tmp:
-                    if client is None:
+                    if job.check is not None:
+                        result, files = _run_check(job.check, Path(tmp))
+                    elif client is None:
                         result, files = _run_local(request, Path(tmp))
                     else:
                         result, files = _run_remote(client, request, Path(tmp), progress)
