@@ -45,7 +45,8 @@ ENGINE_TOLERANCE = {"rel": 1e-4, "abs": 1e-12,
 
 _CASE_KEYS = ("status", "verdict", "max_e_abs_m", "optimization.best_cost_m")
 _ENGINE_KEYS = ("status", "max_e_abs_m", "engine_open_loop_m", "engine_pid_m",
-                "verify.open_loop.max_e_ip_m", "verify.open_loop.max_e_op_m")
+                "verify.open_loop.max_e_ip_m", "verify.open_loop.max_e_op_m",
+                "verify.open_loop.max_joint_deviation")
 
 #: the entries: name -> what runs, what it pins (keys -> tolerance) and where it is printed
 ENTRIES: dict[str, dict] = {
@@ -63,15 +64,38 @@ ENTRIES: dict[str, dict] = {
     "S2*-serial-paper": {
         "run": {"kind": "case", "case": "S2*", "system": "serial-paper"},
         "keys": {"status": TOLERANCE, "verdict": TOLERANCE, "max_e_abs_m": TOLERANCE,
-                 "nearest.found.family": TOLERANCE, "nearest.found.value": TOLERANCE,
+                 "nearest.found": TOLERANCE, "nearest.families": TOLERANCE,
+                 "nearest.requested.status": TOLERANCE,
+                 "nearest.requested.lambda_reached": TOLERANCE,
                  "peak_input": PEAK_TOLERANCE},
         "printed": "docs/results.md, the serial case table on the paper's model, row S2*, "
                    "and the nearest-invertible table (its whole search)"},
+    "S3-serial-linear": {
+        "run": {"kind": "case", "case": "S3", "system": "serial", "kinematics": "linear"},
+        "keys": {**dict.fromkeys(_CASE_KEYS, TOLERANCE), "Gamma": TOLERANCE,
+                 "peak_input": PEAK_TOLERANCE},
+        "printed": "docs/results.md, the serial case table on the default reduction with "
+                   "linear kinematics, row S3; docs/verification.md, the gap table"},
     "P2-parallel": {
         "run": {"kind": "case", "case": "P2", "system": "parallel"},
         "keys": {**dict.fromkeys(_CASE_KEYS, TOLERANCE), "weights": TOLERANCE,
                  "peak_input": PEAK_TOLERANCE},
         "printed": "docs/results.md, the parallel case table on the default model, row P2"},
+    # the same swarms at reduced size (10 x 5, seed 1), which the test suite reruns: the
+    # code path of the full runs (swarm, criterion, inversion, simulation) in seconds
+    "S3-serial-reduced": {
+        "run": {"kind": "case", "case": "S3", "system": "serial",
+                "swarm": {"particles": 10, "iterations": 5, "seed": 1}},
+        "keys": {**dict.fromkeys(_CASE_KEYS, TOLERANCE), "Gamma": TOLERANCE},
+        "printed": "(not printed: tests/test_readme_numbers.py reruns it)"},
+    # (P2's without the verification simulation, which tests/test_parallel_default.py
+    # runs for the printed weights)
+    "P2-parallel-reduced": {
+        "run": {"kind": "case", "case": "P2", "system": "parallel", "simulate": False,
+                "swarm": {"particles": 10, "iterations": 5, "seed": 1}},
+        "keys": {k: TOLERANCE for k in ("status", "verdict", "max_e_inverse_m",
+                                        "optimization.best_cost_m", "weights")},
+        "printed": "(not printed: tests/test_parallel_default.py reruns it)"},
     "engine-S3-serial": {
         "run": {"kind": "task", "request": {"kind": "verify", "system": "serial",
                                             "method": "classical"},
@@ -85,6 +109,18 @@ ENTRIES: dict[str, dict] = {
         "keys": dict.fromkeys(_ENGINE_KEYS, ENGINE_TOLERANCE),
         "printed": "docs/verification.md, the verification table, row S3 on serial-paper"},
 }
+#: the engine with the joint PID at other bandwidths under S3's feedforward on the
+#: default model (docs/verification.md, the bandwidth table's default-model row)
+for _hz in (2.0, 10.0, 20.0):
+    ENTRIES[f"engine-S3-serial-pid-{_hz:g}hz"] = {
+        "run": {"kind": "task", "request": {"kind": "verify", "system": "serial",
+                                            "method": "classical",
+                                            "verify": {"bandwidth_hz": _hz}},
+                "output_from": ["S3-serial", "Gamma", "gamma"]},
+        "keys": {"status": ENGINE_TOLERANCE, "engine_pid_m": ENGINE_TOLERANCE},
+        "printed": "docs/verification.md, the bandwidth table, row S3 (default model), "
+                   f"{_hz:g} Hz"}
+del _hz
 
 
 def _get(data, dotted: str):
@@ -154,7 +190,8 @@ def run_entry(name: str, run_task: Callable | None = None, folder: Path | None =
     if run["kind"] == "case":
         from . import run_case
 
-        result = run_case(run["case"], run["system"])
+        result = run_case(run["case"], run["system"], kinematics=run.get("kinematics"),
+                          swarm=run.get("swarm"), simulate=run.get("simulate", True))
     else:
         if run_task is None:
             raise ValueError(f"entry {name!r} runs a task: pass run_task")
