@@ -62,27 +62,48 @@ def once_per_run(tmp_path_factory, worker_id: str, name: str, compute):
 
 @pytest.fixture(scope="session")
 def s2_star_paper(tmp_path_factory, worker_id):
-    """Case S2*'s summary with its whole search on the paper's model (``serial-paper``,
-    1-2 min), shared by the README's case table and the nearest-invertible tests and
-    computed once per run (once_per_run)."""
-    from relocate.cases import run_case
+    """Case S2*'s summary on the paper's model (``serial-paper``) as ``relocate cases``
+    gives it: its search's outcome (``nearest``: the families, their trials and the found
+    output) from the nightly check's reference (relocate/cases/reference/
+    S2*-serial-paper.json; the search, 1-2 min, is rerun and pinned by ``relocate cases
+    --check``), the found output's stable inversion and simulation recomputed here, once
+    per run (once_per_run), for the README's case table and the nearest-invertible
+    tests."""
+    from relocate.cases.check import load_reference
+    from relocate.plant import make_plant
 
-    return once_per_run(tmp_path_factory, worker_id, "s2_star_paper",
-                        lambda: run_case("S2*", "serial-paper"))
+    def compute():
+        nearest = {"found": None, "families": None}
+        values = load_reference("S2*-serial-paper")["values"]
+        nearest.update(found=values["nearest.found"], families=values["nearest.families"])
+        plant = make_plant("serial-paper")
+        inv = plant.invert({"gamma": nearest["found"]["value"]}, "stable")
+        sim = plant.simulate(inv) if inv.ok else None
+        return {"case": "S2*", **plant.summary(inv, sim), "nearest": nearest}
+
+    return once_per_run(tmp_path_factory, worker_id, "s2_star_paper", compute)
 
 
 @pytest.fixture(scope="session")
 def s3_case(tmp_path_factory, worker_id):
-    """``s3_case(system, kinematics=None)``: case S3's summary (its 100 x 50 swarm, seed
-    1, and the simulation) on ``system`` (with its spec's deformation kinematics, or
-    ``kinematics``) as ``relocate cases`` gives it, computed once per run
-    (once_per_run) for the README's case table and the engine's verification table."""
+    """``s3_case(system, kinematics=None)``: case S3's summary on ``system`` (with its
+    spec's deformation kinematics, or ``kinematics``) as ``relocate cases`` gives it, with
+    the swarm's optimum (100 x 50, seed 1) taken from the nightly check's reference
+    (relocate/cases/reference/S3-<system>[-linear].json, pinned at full size by
+    ``relocate cases --check``; the swarm at reduced size is rerun by
+    tests/test_readme_numbers.py) and the inversion and the simulation recomputed here,
+    once per run (once_per_run), for the case tables and the engine's verification
+    table."""
     from relocate.cases import run_case
+    from relocate.cases.check import load_reference
 
     def get(system: str, kinematics: str | None = None) -> dict:
+        name = f"S3-{system}" + (f"-{kinematics}" if kinematics else "")
+        gamma = load_reference(name)["values"]["Gamma"]
         return once_per_run(tmp_path_factory, worker_id,
                             f"s3_case_{system}_{kinematics or 'spec'}",
-                            lambda: run_case("S3", system, kinematics=kinematics))
+                            lambda: run_case("S3", system, kinematics=kinematics,
+                                             output={"gamma": gamma}))
     return get
 
 

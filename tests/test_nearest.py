@@ -190,11 +190,12 @@ def test_readme_scale_family_search(paper):
     assert f["trials"] == int(row["inversions"])
 
 
-@pytest.mark.slow
 def test_readme_entry_family_search_and_s2_star(s2_star_paper):
-    """The whole search of case S2* (both families, about 30 inversions, 1-2 min): the
-    nearest is the README's, and its verification simulation's error is printed; S2* is
-    below S3's printed error (the paper's ordering S2 < S3, README)."""
+    """The search of case S2* (both families, about 30 inversions, 1-2 min; rerun at full
+    size and pinned by the nightly ``relocate cases --check``, entry S2*-serial-paper,
+    whose reference gives its outcome here): the nearest is the README's, and its
+    verification simulation's error (recomputed) is printed; S2* is below S3's printed
+    error (the paper's ordering S2 < S3, README)."""
     s = s2_star_paper
     assert s["status"] == "ok", s["message"]
     n = s["nearest"]

@@ -68,6 +68,21 @@ def test_default_parallel_case_table(plant, runs):
         assert np.max(run.inverse.loop_residual) < RESIDUAL, name
 
 
+def test_p2_swarm_at_reduced_size():
+    """Case P2's weights swarm at reduced size (10 x 5, seed 1: the code path of the full
+    100 x 50 swarm whose weights the README prints, pinned by the nightly ``relocate cases
+    --check``, entry P2-parallel) against its reference
+    (relocate/cases/reference/P2-parallel-reduced.json)."""
+    from relocate.cases.check import check, load_reference
+
+    assert check(["P2-parallel-reduced"]).mismatches == []
+    text = " ".join(documents_text().split())
+    head = text.index("the default model's P2 weights ") + len("the default model's P2 weights ")
+    printed = numbers(text[head:text.index(" from the case's swarm", head)])
+    for w, t in zip(load_reference("P2-parallel")["values"]["weights"], printed, strict=True):
+        assert_printed(w, t, what="P2 weight")
+
+
 @pytest.mark.slow
 def test_p4_replayed_in_the_engine_within_the_goal(plant, runs, tmp_path):
     """P4 (w = 1, servo-constraints, stable inversion) on the quadratic model: its

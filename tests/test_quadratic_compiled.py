@@ -74,9 +74,10 @@ def test_quadratic_compiled_engine_runs_the_quadratic_kinematics():
 @pytest.mark.slow
 def test_readme_swarm_on_the_quadratic_model(s3_case):
     """README (issue 14 B): ``relocate optimize serial --kinematics quadratic --particles
-    100 --iters 50 --seed 1``, the swarm of case S3 on the default model (conftest: once
-    per run, shared with command 1's printout), finds the printed best f and Gamma (the
-    seeded swarm repeats to the bit; 26 s of optimisation here)."""
+    100 --iters 50 --seed 1``, the swarm of case S3 on the default model, finds the
+    printed best f and Gamma: its optimum as the nightly ``relocate cases --check`` pins
+    it (entry S3-serial; the seeded swarm repeats to the bit), the best f recomputed at
+    it (conftest: once per run, shared with command 1's printout)."""
     import re
 
     from readme_tables import assert_printed, documents_text, numbers

@@ -4,7 +4,10 @@ prediction and the independent engine's replay of S1, S3, S2-0.97 and S2* on the
 default model and on ``serial-paper``, P1 and P4 on the default model), the PID
 bandwidth table, the engine fidelity tables (``relocate fidelity serial|parallel
 --engine exudyn``) and the second-order kinematics' gap table. A file of its own beside
-tests/test_readme_numbers.py, so that the two run on different workers.
+tests/test_readme_numbers.py, so that the two run on different workers. S3's row on the
+default model and its row of the bandwidth table are compared with the references of the
+nightly ``relocate cases --check`` (which reruns them at full size); the same code path
+runs here for S3 on ``serial-paper``.
 
 Tolerances: as in tests/test_readme_numbers.py, the printed precision. The engine at the
 documents' settings (8 ANCF elements per elastic part, 1e-4 s steps) is converged well
@@ -71,6 +74,27 @@ def _s2_star_gamma(system: str):
     return nearest_row_gammas(G, row)[0]
 
 
+#: rows whose engine replay is pinned at full size by the nightly ``relocate cases
+#: --check`` (its reference's values here): S3's on the default model; the same code path
+#: (an S3 optimum's verify job) runs here for S3 on ``serial-paper``
+REFERENCE_ROWS = {"S3": "engine-S3-serial"}
+
+
+def _reference_result(entry: str) -> dict:
+    """An entry's stored values (relocate/cases/reference/) as the nested result of its
+    job (dotted keys unfolded)."""
+    from relocate.cases.check import load_reference
+
+    out: dict = {}
+    for key, value in load_reference(entry)["values"].items():
+        *parents, last = key.split(".")
+        node = out
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return out
+
+
 @pytest.fixture(scope="module")
 def verified(s3_gammas, tmp_path_factory):
     """The verification table's jobs (``kind: verify`` at the documents' engine settings,
@@ -82,6 +106,8 @@ def verified(s3_gammas, tmp_path_factory):
     done = {}
 
     def run(row):
+        if row not in done and row in REFERENCE_ROWS:
+            done[row] = _reference_result(REFERENCE_ROWS[row]), None
         if row not in done:
             system, output, method = VERIFY_ROWS[row]
             if output == "S3":
@@ -127,7 +153,10 @@ def test_engine_verification_table(verified, row):
                                         ("S3", "S3 (default model), with PID")])
 def test_engine_pid_bandwidth_table(verified, row, label):
     """The README's bandwidth table: the engine with the joint PID at 2, 5, 10, 20 Hz
-    under S3's feedforward (the 5 Hz column is the verification table's)."""
+    under S3's feedforward (the 5 Hz column is the verification table's). The default
+    model's row is pinned at full size by the nightly ``relocate cases --check`` (entries
+    engine-S3-serial-pid-*), whose references are compared here; serial-paper's row is
+    recomputed (the same replays)."""
     from relocate.systems import resolve
     from relocate.verify.feedforward import read_feedforward
     from relocate.verify.replay import default_gains, replay
@@ -136,11 +165,13 @@ def test_engine_pid_bandwidth_table(verified, row, label):
     printed = next(r for r in table_after("How the PID's bandwidth matters")
                    if r["bandwidth"] == label)
     spec = resolve(VERIFY_ROWS[row][0])
-    ff = read_feedforward(work / "inversion.csv", spec)
+    ff = None if work is None else read_feedforward(work / "inversion.csv", spec)
     for hz in (2.0, 5.0, 10.0, 20.0):
         col = next(c for c in printed if c.startswith(f"{hz:g} Hz"))
         if hz == 5.0:
             value = result["engine_pid_m"]
+        elif ff is None:
+            value = _reference_result(f"engine-S3-serial-pid-{hz:g}hz")["engine_pid_m"]
         else:
             value = replay(spec, ff, gains=default_gains(spec, ff.q[0], hz, None, None, None),
                            elements=8, step=1e-4)["max_e_abs_m"]

@@ -69,8 +69,9 @@ SERIAL_MODELS = {
 
 
 def _serial_cases(key: str, s3_case) -> dict:
-    """``relocate cases`` on one of SERIAL_MODELS: S1, S2, S2-0.97, S3 with its 100 x 50
-    swarm, seed 1 (shared, conftest), and S2* from the bracket its search ended with
+    """``relocate cases`` on one of SERIAL_MODELS: S1, S2, S2-0.97, S3 at its 100 x 50
+    swarm's optimum, seed 1 (the nightly check's reference; shared, conftest), and S2*
+    from the bracket its search ended with
     (the search itself, 14.5 min or more on these models, is not rerun:
     tests/test_nearest.py runs it on the paper's model and checks the brackets)."""
     system, kinematics, _, bracket = SERIAL_MODELS[key]
@@ -278,6 +279,22 @@ def test_command_1_printout(serial_cases, linear_cases, readme_text):
     for i, row in enumerate(printed):
         for j, text in enumerate(row):
             assert_printed(s3["Gamma"][i][j], text, what=f"Gamma*[{i}, {j}]")
+
+
+def test_s3_swarm_at_reduced_size_and_the_full_references(serial_cases, paper_cases):
+    """The swarm of case S3 at reduced size (10 x 5, seed 1: the code path of the full 100
+    x 50 swarm, swarm, criterion, inversion and simulation, in seconds) against its
+    reference (relocate/cases/reference/S3-serial-reduced.json); the full swarms' optima,
+    pinned by the nightly ``relocate cases --check``, are the optima of the criterion
+    recomputed here: their best f is the recomputed inverse model's max e (Eq. (21)), to
+    the criterion's own integration (its compiled step 2 against the inverse model's
+    DOP853 at rtol 1e-8: measured 3e-8 relative on ``serial``)."""
+    from relocate.cases.check import check, load_reference
+
+    assert check(["S3-serial-reduced"]).mismatches == []
+    for name, cases in (("S3-serial", serial_cases), ("S3-serial-paper", paper_cases)):
+        best = load_reference(name)["values"]["optimization.best_cost_m"]
+        assert cases["S3"]["max_e_inverse_m"] == pytest.approx(best, rel=1e-6), name
 
 
 def test_the_papers_model_s3(paper_cases, readme_text):
