@@ -208,14 +208,14 @@ def fidelity_rows():
 
 
 
-#: the test files that take longest (measured with --durations=0 on a fresh clone,
-#: summed per file: 277 s down to 78 s), scheduled first: pytest-xdist's ``--dist
+#: the test files that take longest (measured with --durations=0, summed per file,
+#: docs/testing.md: 190 s down to 48 s), scheduled first: pytest-xdist's ``--dist
 #: loadfile`` hands out whole files in collection order, so a long file collected last
 #: would leave the other worker idle at the end (longest-first scheduling)
-LONGEST_FIRST = ("test_readme_robust.py", "test_readme_engine.py", "test_parallel_cases.py",
-                 "test_readme_numbers.py", "test_nearest.py", "test_parallel_default.py",
-                 "test_api_schemathesis.py", "test_examples.py", "test_robust.py",
-                 "test_robust_weights.py")
+LONGEST_FIRST = ("test_parallel_cases.py", "test_readme_engine.py", "test_parallel_default.py",
+                 "test_robust.py", "test_examples.py", "test_api_schemathesis.py",
+                 "test_robust_weights.py", "test_readme_numbers.py", "test_nearest.py",
+                 "test_readme_robust.py")
 
 
 def pytest_collection_modifyitems(config, items):

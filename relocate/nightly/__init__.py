@@ -19,6 +19,9 @@ tolerance is a regression, for every kind of job. An invert job with ``verify: t
 also replayed in the independent engine (kind ``verify``): its errors there and their gap
 to the project's prediction (``engine_open_loop_m``, ``engine_pid_m``,
 ``engine_gap_m``) are compared the same way, so a growing gap is a regression.
+A job with ``check: [NAMES]`` (or ``[all]``) instead of a request runs ``relocate cases
+--check`` on those entries in this process (relocate.cases.check: the long reproductions
+against their stored references); a mismatch fails the job, naming every mismatch.
 
 Each entry records the model its result was computed on (``model``: the fidelity note's
 deformation kinematics, reduction, shape functions per body, elastic coordinates and
