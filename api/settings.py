@@ -117,7 +117,7 @@ class Settings(BaseSettings):
                     what, count = what + " x ensemble members", count + f" x {members}"
                 raise LimitExceeded("options", f"{what} = {count} = {request.evaluations} "
                                     f"exceeds the limit of {self.max_evaluations}")
-            if o.workers > self.max_task_workers:
+            if o.workers is not None and o.workers > self.max_task_workers:
                 raise LimitExceeded("options.workers", f"{o.workers} workers exceed the "
                                     f"limit of {self.max_task_workers}")
         motions = [("trajectory", request.trajectory)] if request.trajectory else []

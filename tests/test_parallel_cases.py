@@ -427,9 +427,9 @@ def test_cli_invert_parallel_bad_output_file(tmp_path, capsys):
 def test_cli_cases_parallel_json_keys(runs, monkeypatch, capsys):
     """``relocate cases parallel --json`` rows: the serial table's keys plus
     max_constraint_residual (the computed case summaries, not recomputed here)."""
-    import relocate.commands.cases as cmd
+    import relocate.cases as cases  # relocate.commands.cases imports it when it runs
 
-    monkeypatch.setattr(cmd, "run_cases",
+    monkeypatch.setattr(cases, "run_cases",
                         lambda plant, names, **kw: [runs[n].summary for n in names])
     assert main(["cases", "parallel", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)

@@ -61,6 +61,7 @@ def run_check(args) -> int:
     """``relocate cases --check``: 0 when every entry matches its reference, 1 on a
     mismatch (each one printed), 2 for an unknown entry or a missing reference."""
     from ..cases.check import check
+    from ..report import to_jsonable
     from ..tasks import run_task
 
     try:
