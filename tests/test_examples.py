@@ -61,7 +61,7 @@ def test_two_link_runs_s1_to_s3(two_link):
     assert two_link["S3"]["max_e_abs_m"] < two_link["S1"]["max_e_abs_m"] / 10
     for r in two_link.values():  # a failure is a reported status, never an exception
         assert r["status"] in ("ok", "singular_decoupling"), (r["case"], r["message"])
-    _check_table("### The same cases on a two-link arm of other proportions", two_link)
+    _check_table("## The same cases on a two-link arm of other proportions", two_link)
 
 
 def test_two_car_runs_p1_to_p4_with_the_paper_pattern(two_car):
@@ -75,4 +75,4 @@ def test_two_car_runs_p1_to_p4_with_the_paper_pattern(two_car):
     assert two_car["P4"]["max_e_inverse_m"] < 1e-9
     e = [two_car[n]["max_e_abs_m"] for n in ("P1", "P2", "P3", "P4")]
     assert e[0] > e[1] > e[2] > e[3], e
-    _check_table("### The same cases on a two-car machine of other proportions", two_car)
+    _check_table("## The same cases on a two-car machine of other proportions", two_car)
