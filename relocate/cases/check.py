@@ -48,18 +48,23 @@ _ENGINE_KEYS = ("status", "max_e_abs_m", "engine_open_loop_m", "engine_pid_m",
                 "verify.open_loop.max_e_ip_m", "verify.open_loop.max_e_op_m",
                 "verify.open_loop.max_joint_deviation")
 
+def _swarm_keys(output: str) -> dict:
+    """What a swarm case pins: its row, its output (``Gamma`` or ``weights``) and its
+    peak inputs (at their own tolerance)."""
+    return {**dict.fromkeys(_CASE_KEYS, TOLERANCE), output: TOLERANCE,
+            "peak_input": PEAK_TOLERANCE}
+
+
 #: the entries: name -> what runs, what it pins (keys -> tolerance) and where it is printed
 ENTRIES: dict[str, dict] = {
     "S3-serial": {
         "run": {"kind": "case", "case": "S3", "system": "serial"},
-        "keys": {**dict.fromkeys(_CASE_KEYS, TOLERANCE), "Gamma": TOLERANCE,
-                 "peak_input": PEAK_TOLERANCE},
+        "keys": _swarm_keys("Gamma"),
         "printed": "docs/results.md, the serial case table on the default model, row S3; "
                    "the README's command 1"},
     "S3-serial-paper": {
         "run": {"kind": "case", "case": "S3", "system": "serial-paper"},
-        "keys": {**dict.fromkeys(_CASE_KEYS, TOLERANCE), "Gamma": TOLERANCE,
-                 "peak_input": PEAK_TOLERANCE},
+        "keys": _swarm_keys("Gamma"),
         "printed": "docs/results.md, the serial case table on the paper's model, row S3"},
     "S2*-serial-paper": {
         "run": {"kind": "case", "case": "S2*", "system": "serial-paper"},
@@ -72,14 +77,12 @@ ENTRIES: dict[str, dict] = {
                    "and the nearest-invertible table (its whole search)"},
     "S3-serial-linear": {
         "run": {"kind": "case", "case": "S3", "system": "serial", "kinematics": "linear"},
-        "keys": {**dict.fromkeys(_CASE_KEYS, TOLERANCE), "Gamma": TOLERANCE,
-                 "peak_input": PEAK_TOLERANCE},
+        "keys": _swarm_keys("Gamma"),
         "printed": "docs/results.md, the serial case table on the default reduction with "
                    "linear kinematics, row S3; docs/verification.md, the gap table"},
     "P2-parallel": {
         "run": {"kind": "case", "case": "P2", "system": "parallel"},
-        "keys": {**dict.fromkeys(_CASE_KEYS, TOLERANCE), "weights": TOLERANCE,
-                 "peak_input": PEAK_TOLERANCE},
+        "keys": _swarm_keys("weights"),
         "printed": "docs/results.md, the parallel case table on the default model, row P2"},
     # the same swarms at reduced size (10 x 5, seed 1), which the test suite reruns: the
     # code path of the full runs (swarm, criterion, inversion, simulation) in seconds
