@@ -25,13 +25,20 @@ def clamped_free_beta_l(n: int) -> np.ndarray:
 
 
 def bending_frequencies(elements: int) -> np.ndarray:
-    """Circular frequencies (rad/s) of the bending DOFs of the bare clamped-free strip."""
+    """Circular frequencies (rad/s) of the bending DOFs of the bare clamped-free strip,
+    lowest first.
+
+    Solved as M x = mu K x with mu = 1 / w^2: the lowest frequencies are then the
+    largest eigenvalues, resolved to rounding relative to themselves. Solving K x = w^2 M x
+    resolves them only to eps * w_max^2 / w_1^2 (3e8 at 32 elements): measured, the
+    first frequency's error at 32 elements came out 6.9e-9 that way against 8.2e-9, which
+    broke the convergence order."""
     fe = ArmFE([ElasticPart(0.0, L, E, RHO, T, H, elements)])
     bend = np.ones(fe.n_dof, dtype=bool)
     bend[0::3] = False  # drop the axial DOFs u
-    w2 = scipy.linalg.eigh(fe.K[np.ix_(bend, bend)], fe.M[np.ix_(bend, bend)],
+    mu = scipy.linalg.eigh(fe.M[np.ix_(bend, bend)], fe.K[np.ix_(bend, bend)],
                            eigvals_only=True)
-    return np.sqrt(w2)
+    return 1.0 / np.sqrt(mu[::-1])
 
 
 def analytic_frequencies(n: int) -> np.ndarray:

@@ -57,9 +57,11 @@ def test_static_start_is_the_cantilever_with_a_tip_mass(reduction, modes, rtol):
     dr = system.point_position(q) - r0
     assert dr[0] == pytest.approx(0.0, abs=1e-12)  # linear kinematics: no foreshortening
     assert -dr[1] == pytest.approx(cantilever(), rel=rtol)
-    # the joint holds the whole weight's moment about it
+    # the joint holds the whole weight's moment about it. Exact in exact arithmetic; the
+    # static solve goes through K (condition number 3.5e8): below 1e-12 with CI's
+    # numpy/scipy build, 2.6e-12 with this machine's, so 1e-10 (a missing mass term: >= 1e-3)
     w = 9.81 * (0.5 * 0.025 + RHO * B * H * 0.6 * 0.35 + 0.2 * 0.65)
-    assert u[0] == pytest.approx(w, rel=1e-12)
+    assert u[0] == pytest.approx(w, rel=1e-10)
 
 
 def test_numerical_zero_dynamics_equal_the_closed_form_without_gravity():

@@ -263,9 +263,13 @@ def test_spinning_cantilever_stiffens_by_the_southwell_coefficient():
     e = system.e_slice
     M0 = system.mass_matrix(np.zeros(system.f))[e, e]
     K = system.stiffness[e, e]
-    w0 = np.sqrt(scipy.linalg.eigh(K, M0, eigvals_only=True)[0])
+    lam, phi = scipy.linalg.eigh(K, M0)
+    w0, phi = np.sqrt(lam[0]), phi[:, 0]  # phi^T M0 phi = 1
     # the coefficient is the slope d omega^2 / d Omega^2 at Omega = 0 (at Omega = w0 the
-    # in-plane eigenproblem gives 0.180 instead of 0.193, its curvature in Omega)
+    # in-plane eigenproblem gives 0.180 instead of 0.193, its curvature in Omega). The
+    # slope is taken as first-order perturbation, phi^T Kg phi / Omega^2, exact at
+    # Omega -> 0: the difference of two eigenvalues would lose 4 digits to cancellation
+    # (it moved by 2.4e-6 between numpy/scipy builds)
     Omega = 0.01 * w0
     out = {}
     for name, sysm in (("quadratic", system), ("linear", linear)):
@@ -282,10 +286,10 @@ def test_spinning_cantilever_stiffens_by_the_southwell_coefficient():
             kp = sysm.dynamics(dq, qd)[1][e]
             km = sysm.dynamics(-dq, qd)[1][e]
             Kg[:, j] = (kp - km) / (2 * h)
-        w2 = scipy.linalg.eigh(K + 0.5 * (Kg + Kg.T), M0, eigvals_only=True)[0]
-        out[name] = (w2 - w0**2) / Omega**2
-    np.testing.assert_allclose(out["linear"], -1.0, rtol=1e-6)
-    # measured 0.193338 with 16 elements (0.193335 with 8); the reference has 4 digits
+        out[name] = phi @ (0.5 * (Kg + Kg.T)) @ phi / Omega**2
+    # the linear model's softening is exactly -Omega^2 M (measured -1 + 3e-16)
+    np.testing.assert_allclose(out["linear"], -1.0, rtol=1e-9)
+    # measured 0.193336 with 16 elements; the reference has 4 digits
     np.testing.assert_allclose(out["quadratic"], SOUTHWELL_1 - 1.0, rtol=5e-4)
 
 

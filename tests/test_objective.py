@@ -91,9 +91,9 @@ def test_singular_decoupling_is_reported(objective):
     G[1, 3] = x
     assert abs(det(x)) < 1e-9 * abs(a)
     c = evaluate_gammas(s, tr, G)
-    # step 1 passes (the zero dynamics at rest are stable: largest Re -0.041 1/s), so it
-    # is the decoupling check of step 2 that must catch it, not the eigenvalues
-    assert c.margin[0] < 0
+    # the linearized zero dynamics divide by H M^-1 B, so their eigenvalues are rounding
+    # here (measured: largest Re -0.041 1/s with one numpy/scipy build, +1.5e15 with
+    # another); the decoupling check must name the cause whatever sign they come out with
     assert c.reason[0] == "singular_decoupling"
     assert c.cost[0] == DEFAULT_COST
 

@@ -210,7 +210,17 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
     n_e = system.n_e
     outputs = np.stack([trajectory.rest("start"), trajectory.rest("end")])
     margin, ev = batch_margins(system, G, outputs)
+    # singular decoupling at the start: H M^-1 B at the rest configuration (q_e = 0)
+    # with a reciprocal condition number <= DECOUPLING_RCOND. It is checked before the
+    # eigenvalues, which are not defined there (the linearized zero dynamics divide by
+    # H M^-1 B: their computed values are rounding, of either sign)
+    q0 = np.zeros((P, system.f))
+    q0[:, :system.n_r] = outputs[0]
+    with np.errstate(all="ignore"):
+        rc = 1.0 / np.linalg.cond(decoupling_matrix(system, G, q0))
+    singular = ~(rc > DECOUPLING_RCOND)
     reason = np.where(margin < 0, "ok", "unstable_zero_dynamics").astype(object)
+    reason[singular] = "singular_decoupling"
     cost = np.full(P, default)
     t_blowup = np.full(P, np.nan)
     feas = np.flatnonzero(reason == "ok")
@@ -222,13 +232,7 @@ def evaluate_gammas(system, trajectory, Gammas, *, rtol: float = RTOL, atol: flo
         yg, ydg, _ = trajectory(tg)
         rdg = trajectory.end_effector(tg)
         Gf = G[feas]
-        # singular decoupling at the start: H M^-1 B at the rest configuration (q_e = 0)
-        # with a reciprocal condition number <= DECOUPLING_RCOND
-        q0 = np.zeros((feas.size, system.f))
-        q0[:, :system.n_r] = outputs[0]
-        with np.errstate(all="ignore"):
-            rc = 1.0 / np.linalg.cond(decoupling_matrix(system, Gf, q0))
-        sing = ~(rc > DECOUPLING_RCOND)
+        sing = singular[feas]
         emax = np.zeros(feas.size)
 
         def rhs(t, x, idx):
