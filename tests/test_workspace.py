@@ -160,3 +160,50 @@ def test_small_workspace_optimum_stays_minimum_phase_on_held_out_motions(plant):
     assert (s["ok"], s["non_minimum_phase"], s["diverged"]) == (6, 0, 0)
     assert all(m["f_m"] < m["rigid_f_m"] for m in r["motions"])
     assert s["worst_m"] < 2e-3  # measured 1.34 mm (the rigid output's worst: 83 mm)
+
+
+def test_the_motions_of_a_candidate_in_one_compiled_loop_are_the_motion_by_motion_path(
+        plant, gamma):
+    """The compiled loop over (candidate, motion) members against the reference, one
+    batched single-motion criterion per motion: the same f, reasons and margins to the
+    bit, with and without the early stop, for both aggregates. The divergence bound is
+    set between the deflections of the first two motions, so that a candidate finishes
+    the first, diverges on the second and is not integrated on the third."""
+    from relocate.inversion.classical_states import integrate_states
+
+    objective = plant.objective()[0]
+    motions = [{"kind": "line", "start": [0.24, -0.45], "end": [0.25, -0.455]},
+               {"kind": "line", "start": [0.14, -0.48], "end": [0.34, -0.40]}, MOTION]
+    probe = WorkspaceObjective(plant.spec, {"motions": motions}, objective)
+    peak = []
+    for tr in probe.trajectories[:2]:
+        t = np.arange(tr.t0, tr.horizon, 1e-3)
+        x = integrate_states(plant.system, tr, gamma, t)[0]
+        peak.append(np.abs(x[:, :plant.system.n_e]).max())
+    assert peak[1] > 4 * peak[0]  # the long line bends the arm more
+    base = SerialObjective(plant.spec, objective.parameterization,
+                           bound=np.sqrt(peak[0] * peak[1]), system=objective.system,
+                           trajectory=objective.trajectory)
+    p0 = objective.parameterization.parameters(gamma)
+    rng = np.random.default_rng(3)
+    p = np.vstack([p0, p0 * (1 + 0.04 * (rng.random((4, p0.size)) - 0.5)),
+                   objective.parameterization.parameters(plant.geometric())])
+    for aggregate in ("worst", "mean"):
+        data = {"motions": motions, "aggregate": aggregate}
+        ws = WorkspaceObjective(plant.spec, data, base)
+        ref = WorkspaceObjective(plant.spec, data, base, engine="sequential")
+        assert ws._compiled_motions(ws._designs(p)) is not None
+        for stop_early in (True, False):
+            a = ws.outputs(ws._designs(p), stop_early)
+            b = ref.outputs(ref._designs(p), stop_early)
+            for x, y in zip(a[::2], b[::2], strict=True):
+                assert np.array_equal(x, y, equal_nan=True)
+            assert a[1].tolist() == b[1].tolist()
+            if stop_early:
+                assert a[1][0].tolist() == ["ok", "diverged", "skipped"]
+                assert a[1][-1].tolist() == ["unstable_zero_dynamics", "skipped", "skipped"]
+            else:
+                assert a[1][0].tolist()[:2] == ["ok", "diverged"]
+        c, d = ws.evaluate(p), ref.evaluate(p)
+        assert np.array_equal(c.cost, d.cost) and c.reason.tolist() == d.reason.tolist()
+        assert np.array_equal(c.margin, d.margin)

@@ -12,10 +12,14 @@ pose task; relocate.relocation.weights.evaluate_weights for a machine with loops
 candidate's f is the worst f_k (default) or their mean; a candidate that fails on any
 motion (unstable zero dynamics, divergence) gets DEFAULT_COST with that motion's reason.
 
-The motions run one after another, each as one batched call with all the candidates
-still feasible: a candidate that fails on a motion is not integrated along the rest.
-(Running the motions of one candidate inside the same compiled loop is left for the
-compiled kernels' rewrite.)
+Where the plant's compiled engine applies to every motion (a tree without gravity and
+the position task, or the parallel machine's weights on lines), the motions of one
+candidate run in the same compiled loop as the candidates
+(relocate.relocation.workspace_compiled: members over (candidate, motion) pairs, a
+candidate stopped at its first failure). Elsewhere, and as the reference (``engine=
+"sequential"``), the motions run one after another, each one batched call of the
+single-motion criterion with all the candidates still feasible; both give the same
+values to the bit (tests/test_workspace.py).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from ..systems.motions import MotionSet, with_trajectory
 from ..zero_dynamics import batch_margins
 from .criterion import DEFAULT_COST, Criterion, GammaParameterization, evaluate_gammas
 from .weights import evaluate_weights
+from .workspace_compiled import MotionProblems
 
 __all__ = ["WorkspaceObjective", "workspace_objective", "STEP1_NODES", "BOX_GRID"]
 
@@ -53,8 +58,11 @@ class WorkspaceObjective:
     without the early stop (held-out evaluation).
     """
 
-    def __init__(self, spec, motions, base):
+    def __init__(self, spec, motions, base, engine: str = "compiled"):
+        if engine not in ("compiled", "sequential"):
+            raise ValueError(f"engine must be 'compiled' or 'sequential', not {engine!r}")
         self.spec = spec
+        self.engine = engine
         self.motion_set = motions if isinstance(motions, MotionSet) else \
             MotionSet.model_validate(motions)
         self.aggregate = self.motion_set.aggregate
@@ -124,7 +132,7 @@ class WorkspaceObjective:
                  "frame": self.frame})
         return {"spec": self.spec.model_dump(mode="json"),
                 "motions": self.motion_set.model_dump(mode="json"), "kind": self.kind,
-                "base": base, "settings": self.settings}
+                "base": base, "settings": self.settings, "engine": self.engine}
 
     def __setstate__(self, state):
         key = json.dumps(state, sort_keys=True)
@@ -156,6 +164,9 @@ class WorkspaceObjective:
         X = np.asarray(X, float)
         X = X[None] if X.ndim == (2 if self.kind == "gamma" else 1) else X
         P, K = X.shape[0], len(self.trajectories)
+        joint = self._compiled_motions(X)
+        if joint is not None and not (self.kind == "gamma" and stop_early):
+            return joint.outputs(X, stop_early)
         cost = np.full((P, K), np.nan)
         reason = np.full((P, K), "skipped", dtype=object)
         margin = np.full((P, K), np.nan)
@@ -165,6 +176,9 @@ class WorkspaceObjective:
             reason[m_all >= 0, 0] = "unstable_zero_dynamics"
             margin[:, 0] = np.where(m_all >= 0, m_all, np.nan)
             alive = np.flatnonzero(m_all < 0)
+            if joint is not None:
+                cost[alive], reason[alive], margin[alive] = joint.outputs(X[alive], True)
+                return cost, reason.astype(str), margin
         for k in range(K):
             if not alive.size:
                 break
@@ -173,6 +187,19 @@ class WorkspaceObjective:
             if stop_early:
                 alive = alive[c.reason == "ok"]
         return cost, reason.astype(str), margin
+
+    def _compiled_motions(self, X):
+        """The motions' compiled problems (MotionProblems, built once) when the engine
+        is ``compiled`` and applies to every motion and to the designs X, else None."""
+        if self.engine != "compiled":
+            return None
+        joint = self.__dict__.get("_joint")
+        if joint is None:
+            joint = self.__dict__["_joint"] = MotionProblems(self)
+        if self.kind == "weights" and not (X.shape[1] == joint.n_weights
+                                           and np.all(np.isfinite(X))):
+            return None  # the single-motion criterion says what is wrong
+        return joint if joint.applies else None
 
     def evaluate(self, p) -> Criterion:
         """The aggregated criterion for design vectors p (P, d)."""
@@ -215,7 +242,7 @@ def _rebuild(state) -> WorkspaceObjective:
     obj = WorkspaceObjective.__new__(WorkspaceObjective)
     obj.__dict__.update(spec=spec, motion_set=MotionSet.model_validate(state["motions"]),
                         kind=state["kind"], settings=dict(state["settings"]),
-                        system=spec.build())
+                        system=spec.build(), engine=state.get("engine", "compiled"))
     obj.aggregate = obj.motion_set.aggregate
     if obj.kind == "gamma":
         param = GammaParameterization.from_data(b["param"])
