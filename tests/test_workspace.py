@@ -207,3 +207,38 @@ def test_the_motions_of_a_candidate_in_one_compiled_loop_are_the_motion_by_motio
         c, d = ws.evaluate(p), ref.evaluate(p)
         assert np.array_equal(c.cost, d.cost) and c.reason.tolist() == d.reason.tolist()
         assert np.array_equal(c.margin, d.margin)
+
+
+def test_the_parallel_machines_motions_in_one_compiled_loop_are_the_sequential_path():
+    """The same for the weights of the parallel preset (WeightsProblem members): the
+    single-path optimum of docs/workspace.md, the rigid output and the exact
+    end-effector (w = 1) on two short lines, and with a step budget that the first
+    motion exhausts (the second then skipped)."""
+    from relocate.relocation.weights import WeightsObjective
+
+    plant = make_plant("parallel")
+    objective = plant.objective()[0]
+    timing = {"t0": 0.1, "tf": 0.4, "horizon": 0.5}
+    motions = {"motions": [{"kind": "line", "start": [0.60, 0.85], "end": [0.63, 0.83],
+                            **timing},
+                           {"kind": "line", "start": [0.70, 0.80], "end": [0.68, 0.82],
+                            **timing}]}
+    W = np.array([[0.8191, 0.6887, -0.2493, -0.879, -0.8813, 0.9035], np.zeros(6),
+                  np.ones(6)])
+    for max_steps in (objective.settings["max_steps"], 50):
+        base = WeightsObjective(plant.spec, max_steps=max_steps, system=objective.system,
+                                trajectories=(objective.rigid_trajectory,
+                                              objective.trajectory))
+        ws = WorkspaceObjective(plant.spec, motions, base)
+        ref = WorkspaceObjective(plant.spec, motions, base, engine="sequential")
+        assert ws._compiled_motions(W) is not None
+        for stop_early in (True, False) if max_steps == 50 else (False,):
+            a, b = ws.outputs(W, stop_early), ref.outputs(W, stop_early)
+            for x, y in zip(a[::2], b[::2], strict=True):
+                assert np.array_equal(x, y, equal_nan=True)
+            assert a[1].tolist() == b[1].tolist()
+        if max_steps == 50:
+            assert a[1][1].tolist() == ["step_limit", "step_limit"]
+            assert ws.outputs(W, True)[1][1].tolist() == ["step_limit", "skipped"]
+        else:
+            assert a[1][:2].tolist() == [["ok", "ok"], ["ok", "ok"]]
