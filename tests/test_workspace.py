@@ -242,3 +242,28 @@ def test_the_parallel_machines_motions_in_one_compiled_loop_are_the_sequential_p
             assert ws.outputs(W, True)[1][1].tolist() == ["step_limit", "skipped"]
         else:
             assert a[1][:2].tolist() == [["ok", "ok"], ["ok", "ok"]]
+
+
+def test_a_workspace_swarm_bounded_in_the_compiled_loop_finds_the_same_bits(plant):
+    """particle_swarm over the compiled loop (two threads, each particle's personal best
+    as its cutoff: the worst case stops a candidate once its running max e on a motion
+    reaches it) and over the sequential path (one worker, no cutoff): the same best f
+    and parameters to the bit, with fewer members integrated to the end."""
+    from relocate.relocation.swarm import SwarmOptions, particle_swarm
+    from relocate.relocation.workers import default_parallel
+
+    objective, lo, hi, _ = plant.objective()
+    motions = {"random": {"count": 3, "box": BOX, "seed": 2}}
+    ws = WorkspaceObjective(plant.spec, motions, objective)
+    ref = WorkspaceObjective(plant.spec, motions, objective, engine="sequential")
+    assert ws.bounded_evaluation and default_parallel(ws).workers == 2
+    assert not ref.bounded_evaluation and default_parallel(ref).workers == 1
+    # the box of 0.9 x the geometric Gamma +/- 4 %: most candidates minimum phase
+    p0 = objective.parameterization.parameters(0.9 * plant.geometric())
+    box = (np.minimum(0.96 * p0, 1.04 * p0), np.maximum(0.96 * p0, 1.04 * p0))
+    opts = SwarmOptions(particles=8, iterations=4, seed=1)
+    a, b = particle_swarm(ws, *box, opts), particle_swarm(ref, *box, opts)
+    assert a.best_cost < DEFAULT_COST
+    assert a.best_cost == b.best_cost
+    assert np.array_equal(a.best_parameters, b.best_parameters)
+    assert sum(h["reasons"].get("bounded", 0) for h in a.history) > 0

@@ -31,7 +31,13 @@ import numpy as np
 from ..plant.tree_objective import evaluate_task_gammas
 from ..systems.motions import MotionSet, with_trajectory
 from ..zero_dynamics import batch_margins
-from .criterion import DEFAULT_COST, Criterion, GammaParameterization, evaluate_gammas
+from .criterion import (
+    DEFAULT_COST,
+    Criterion,
+    GammaParameterization,
+    evaluate_gammas,
+    step2_cutoff,
+)
 from .weights import evaluate_weights
 from .workspace_compiled import MotionProblems
 
@@ -157,16 +163,18 @@ class WorkspaceObjective:
         p = np.atleast_2d(np.asarray(p, float))
         return self.parameterization.gammas(p) if self.kind == "gamma" else p
 
-    def outputs(self, X, stop_early: bool = False):
+    def outputs(self, X, stop_early: bool = False, cutoff=None):
         """Per motion: ``(cost, reason, margin)`` each (P, K) for the designs X (Gammas
         (P, m, f_e) or weights (P, n_w)); with ``stop_early`` a design is not evaluated
-        on the motions after its first failure (NaN cost, reason ``skipped``)."""
+        on the motions after its first failure (NaN cost, reason ``skipped``).
+        ``cutoff`` (P,), the compiled loop only: a design whose running max e on a motion
+        reaches it stops there (``bounded``)."""
         X = np.asarray(X, float)
         X = X[None] if X.ndim == (2 if self.kind == "gamma" else 1) else X
         P, K = X.shape[0], len(self.trajectories)
         joint = self._compiled_motions(X)
         if joint is not None and not (self.kind == "gamma" and stop_early):
-            return joint.outputs(X, stop_early)
+            return joint.outputs(X, stop_early, cutoff)
         cost = np.full((P, K), np.nan)
         reason = np.full((P, K), "skipped", dtype=object)
         margin = np.full((P, K), np.nan)
@@ -177,7 +185,10 @@ class WorkspaceObjective:
             margin[:, 0] = np.where(m_all >= 0, m_all, np.nan)
             alive = np.flatnonzero(m_all < 0)
             if joint is not None:
-                cost[alive], reason[alive], margin[alive] = joint.outputs(X[alive], True)
+                cut = None if cutoff is None else np.asarray(cutoff, float)[alive]
+                if alive.size:
+                    cost[alive], reason[alive], margin[alive] = joint.outputs(X[alive], True,
+                                                                              cut)
                 return cost, reason.astype(str), margin
         for k in range(K):
             if not alive.size:
@@ -196,28 +207,48 @@ class WorkspaceObjective:
         joint = self.__dict__.get("_joint")
         if joint is None:
             joint = self.__dict__["_joint"] = MotionProblems(self)
+        if not joint.applies:
+            return None
         if self.kind == "weights" and not (X.shape[1] == joint.n_weights
                                            and np.all(np.isfinite(X))):
             return None  # the single-motion criterion says what is wrong
-        return joint if joint.applies else None
+        return joint
 
-    def evaluate(self, p) -> Criterion:
-        """The aggregated criterion for design vectors p (P, d)."""
+    @property
+    def compiled_engine(self) -> bool:
+        """Whether the motions run in the compiled (GIL-free) loop: particle_swarm then
+        defaults to two threads (relocate.relocation.workers.default_parallel)."""
+        return self._compiled_motions(self._designs(self.bounds[0][None])) is not None
+
+    @property
+    def bounded_evaluation(self) -> bool:
+        """Whether particle_swarm may pass each particle's personal best as ``cutoff``:
+        for the worst case in the compiled loop (a candidate's f is at least its running
+        max e on any motion, so one stopped there cannot become that particle's best)."""
+        return self.aggregate == "worst" and self.compiled_engine
+
+    def evaluate(self, p, cutoff=None) -> Criterion:
+        """The aggregated criterion for design vectors p (P, d); ``cutoff`` (P,) as
+        relocate.relocation.criterion.evaluate_gammas (for the worst case in the
+        compiled loop only; ignored otherwise): a candidate stopped there is
+        ``bounded``, its cost the running max reached, a lower bound of its f."""
         X = self._designs(p)
-        cost, reason, margin = self.outputs(X, stop_early=True)
+        cut = step2_cutoff(cutoff, DEFAULT_COST) if self.bounded_evaluation else None
+        cost, reason, margin = self.outputs(X, stop_early=True, cutoff=cut)
         ok = np.all(reason == "ok", axis=1)
         agg = np.max(cost, axis=1) if self.aggregate == "worst" else np.mean(cost, axis=1)
         first_bad = np.argmax(reason != "ok", axis=1)
         why = np.where(ok, "ok", reason[np.arange(len(ok)), first_bad])
-        out = np.where(ok, agg, DEFAULT_COST)
+        reached = np.max(np.where(np.isnan(cost), -np.inf, cost), axis=1)
+        out = np.where(ok, agg, np.where(why == "bounded", reached, DEFAULT_COST))
         m = np.max(np.where(np.isnan(margin), -np.inf, margin), axis=1)
         # the eigenvalues stay with the single-motion criteria (the swarm reads cost
         # and reason); the plant's optimum_fields gives the best output's
         return Criterion(out, why.astype(str), m, np.zeros((len(ok), 1, 1), complex),
                          np.full(len(ok), np.nan), 0)
 
-    def __call__(self, p) -> Criterion:
-        return self.evaluate(p)
+    def __call__(self, p, cutoff=None) -> Criterion:
+        return self.evaluate(p, cutoff)
 
     def result_fields(self, p, rigid=None) -> dict:
         """The ``motions`` entry of an optimisation's result for the best design ``p``:

@@ -30,21 +30,23 @@ __all__ = ["MotionProblems", "run_motions"]
 
 
 @numba.njit(cache=True, nogil=True)
-def dp_motions(probs, cands, run, stop_early, finite_e, f, n_e, t0s, t1s, dt, n_grids, rtol,
-               atol, h0, h_max, max_steps, bound, check_start, A_, B_, C_, E_, P_, out_i,
-               out_f):  # pragma: no cover - compiled
+def dp_motions(probs, cands, run, cutoff, stop_early, finite_e, f, n_e, t0s, t1s, dt,
+               n_grids, rtol, atol, h0, h_max, max_steps, bound, check_start, A_, B_, C_, E_,
+               P_, out_i, out_f):  # pragma: no cover - compiled
     """dp_members for candidate c on motion k (the problem probs[k], the member data
     cands[k, c]) where run[c, k], motion after motion for each candidate: out_i[c, k],
     out_f[c, k] as dp_members' rows (left as they are where not integrated). With
     ``stop_early``, a candidate is not integrated on the motions after the first one
     where run[c, k] is False or where it failed (status != 0, or with ``finite_e`` a
-    non-finite max e)."""
+    non-finite max e). cutoff[c]: dp_members' cutoff of candidate c on every motion (its
+    running max e reaching it stops the candidate: status 5)."""
     C, K = run.shape
     cut = np.full(1, np.inf)
     xrec = np.zeros((1, 0, 2 * n_e))
     oi = np.zeros((1, 3), dtype=np.int64)
     of = np.zeros((1, 2))
     for c in range(C):
+        cut[0] = cutoff[c]
         for k in range(K):
             if not run[c, k]:
                 if stop_early:
@@ -62,11 +64,12 @@ def dp_motions(probs, cands, run, stop_early, finite_e, f, n_e, t0s, t1s, dt, n_
 def run_motions(probs, cands, run, *, f: int, n_e: int, t0s, t1s, grid_dt: float,
                 rtol: float, atol: float, max_steps: int, bound: float, h0: float = 1e-4,
                 h_max: float = 0.02, check_start: bool = False, stop_early: bool = True,
-                finite_e: bool = False):
+                finite_e: bool = False, cutoff=None):
     """``dp_motions`` for the problems ``probs`` (K, one per motion, of one class), the
     member data ``cands`` (K, C, ...) and the members to integrate ``run`` (C, K):
     ``(status, t_stop, nsteps, emax, nfev)``, each (C, K) but the total right-hand-side
-    calls ``nfev``; status -1 (NaN, 0) where a member was not integrated."""
+    calls ``nfev``; status -1 (NaN, 0) where a member was not integrated. ``cutoff``
+    (C,): bounded evaluation of each candidate over all its motions (default: none)."""
     t0s, t1s = np.asarray(t0s, float), np.asarray(t1s, float)
     n_grids = np.array([int(round((b - a) / grid_dt)) for a, b in zip(t0s, t1s, strict=True)],
                        dtype=np.int64)
@@ -75,11 +78,12 @@ def run_motions(probs, cands, run, *, f: int, n_e: int, t0s, t1s, grid_dt: float
     out_i = np.zeros((C, K, 3), dtype=np.int64)
     out_i[:, :, 0] = -1
     out_f = np.full((C, K, 2), np.nan)
+    cut = np.full(C, np.inf) if cutoff is None else np.ascontiguousarray(cutoff, dtype=float)
     if run.any():
         typed = List()
         for p in probs:
             typed.append(p)
-        dp_motions(typed, np.ascontiguousarray(cands, dtype=float), run, bool(stop_early),
+        dp_motions(typed, np.ascontiguousarray(cands, dtype=float), run, cut, bool(stop_early),
                    bool(finite_e), int(f), int(n_e), t0s, t1s, float(grid_dt), n_grids,
                    float(rtol), float(atol), float(h0), float(h_max), int(max_steps),
                    float(bound), bool(check_start), *_DP, out_i, out_f)
@@ -166,10 +170,12 @@ class MotionProblems:
             return np.broadcast_to(X, (len(self.trajectories),) + X.shape)
         return np.stack([_arguments(b, X)[0] for b in self._bases])
 
-    def outputs(self, X, stop_early: bool):
+    def outputs(self, X, stop_early: bool, cutoff=None):
         """``(cost, reason, margin)`` (P, K) of the designs X (P, ...) on every motion;
         with ``stop_early`` a design is not evaluated after its first failure (NaN,
-        ``skipped``): WorkspaceObjective.outputs."""
+        ``skipped``): WorkspaceObjective.outputs. ``cutoff`` (P,): a design whose
+        running max e on a motion reaches it stops there (``bounded``, that running max
+        its cost on that motion)."""
         K = len(self.trajectories)
         margin, why = self._step1(X)
         ok1 = why == "ok"
@@ -182,7 +188,7 @@ class MotionProblems:
             probs, self._members(X), run, f=f, n_e=n_e, t0s=spans[:, 0], t1s=spans[:, 1],
             grid_dt=s["grid_dt"], rtol=s["rtol"], atol=s["atol"], max_steps=s["max_steps"],
             bound=s["bound"], check_start=self.kind != "gamma", stop_early=stop_early,
-            finite_e=self.kind != "gamma")
+            finite_e=self.kind != "gamma", cutoff=cutoff)
         sing = st == 4  # the weights' right-hand side not defined at rest at t0
         r2 = step2_reasons(sing, np.where(sing, -1, st)).astype(object)
         if self.kind != "gamma":
