@@ -11,7 +11,13 @@ as many drawn uniformly in the swarm's bounds (most end at step 1, as in a swarm
 iterations). Each side is timed for at least ``--seconds`` per round, the sides
 interleaved round after round, the best of ``--rounds``; one thread.
 
-Run: ``python benchmarks/bench_workspace.py [--candidates 8] [--rounds 3] [--seconds 2]``.
+Then a swarm (``--particles`` x ``--iters`` in the box of 0.9 x the geometric Gamma
++/- 4 %) as ``relocate optimize --motions`` runs it: over the compiled loop (its
+default: two threads, each particle's personal best as its cutoff) and over the
+sequential path (one worker, no cutoff); the same best to the bit, timed the same way.
+
+Run: ``python benchmarks/bench_workspace.py [--candidates 8] [--rounds 3] [--seconds 2]
+[--particles 8] [--iters 5]``.
 """
 
 from __future__ import annotations
@@ -45,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--seconds", type=float, default=2.0)
     p.add_argument("--motions", type=Path, default=ROOT / "examples" / "motions_serial.yaml")
+    p.add_argument("--particles", type=int, default=8)
+    p.add_argument("--iters", type=int, default=5)
     args = p.parse_args(argv)
     from relocate.plant import make_plant
     from relocate.relocation.workspace import WorkspaceObjective
@@ -72,6 +80,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: {len(X)} candidates ({ok} feasible on every motion): compiled "
               f"{best['compiled'] * 1e3:.1f} ms, sequential {best['sequential'] * 1e3:.1f} ms"
               f" per evaluation; ratio {best['sequential'] / best['compiled']:.2f}")
+    from relocate.relocation.swarm import SwarmOptions, particle_swarm
+
+    box = (np.minimum(0.96 * p0, 1.04 * p0), np.maximum(0.96 * p0, 1.04 * p0))
+    opts = SwarmOptions(particles=args.particles, iterations=args.iters, seed=1)
+    runs = {e: (lambda ws=ws: particle_swarm(ws, *box, opts)) for e, ws in sides.items()}
+    a, b = (run() for run in runs.values())
+    assert a.best_cost == b.best_cost, "the two swarms differ"
+    bounded = sum(h["reasons"].get("bounded", 0) for h in a.history)
+    best = {e: float("inf") for e in sides}
+    for _ in range(args.rounds):
+        for e, run in runs.items():
+            best[e] = min(best[e], _round(run, args.seconds))
+    print(f"swarm {args.particles} x {args.iters} (best f {a.best_cost * 1e3:.4f} mm on both; "
+          f"{bounded} of {a.evaluations} candidates bounded): compiled loop (2 threads, "
+          f"bounded) {best['compiled']:.2f} s, sequential (1 worker) {best['sequential']:.2f}"
+          f" s; ratio {best['sequential'] / best['compiled']:.2f}")
     print(f"\n{platform.node()}, {platform.processor() or platform.machine()}, python "
           f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f} "
           f"(1 min), {os.cpu_count()} cores")
