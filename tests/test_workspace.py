@@ -240,8 +240,18 @@ def test_the_parallel_machines_motions_in_one_compiled_loop_are_the_sequential_p
         if max_steps == 50:
             assert a[1][1].tolist() == ["step_limit", "step_limit"]
             assert ws.outputs(W, True)[1][1].tolist() == ["step_limit", "skipped"]
-        else:
-            assert a[1][:2].tolist() == [["ok", "ok"], ["ok", "ok"]]
+            continue
+        assert a[1][:2].tolist() == [["ok", "ok"], ["ok", "ok"]]
+        # two threads at once (a swarm's chunks) give what one gives
+        from concurrent.futures import ThreadPoolExecutor
+
+        W4 = np.vstack([W, 0.5 * W[:1]])
+        one = ws.outputs(W4, False)
+        with ThreadPoolExecutor(2) as pool:
+            parts = list(pool.map(lambda X, ws=ws: ws.outputs(X, False), (W4[:2], W4[2:])))
+        for i in (0, 2):
+            assert np.array_equal(one[i], np.concatenate([q[i] for q in parts]),
+                                  equal_nan=True)
 
 
 def test_a_workspace_swarm_bounded_in_the_compiled_loop_finds_the_same_bits(plant):

@@ -122,8 +122,11 @@ class MotionProblems:
         return all(compiled_supported(b) for b in self._bases)
 
     def _problems(self):
-        """One problem per motion, its t0 and horizon (built on first use)."""
-        if self._probs is None:
+        """One problem per motion, its t0 and horizon: built on first use for a tree;
+        for the weights at every call, since their kernels write each candidate's output
+        into the problem's point data (servo_kernels.solve_driven), which two threads
+        must not share."""
+        if self._probs is None or self.kind != "gamma":
             dt = self.settings["grid_dt"]
             probs, spans = [], []
             for k, tr in enumerate(self.trajectories):
