@@ -29,6 +29,7 @@ from ..integrate import problem_class, problem_error, problem_rhs, problem_scrat
 from ..model.frames import frames_workspace
 from ..trajectory import _C9_TABLE
 from .classical_compiled import _point_model, _position, _workspace, model_data
+from .loop_compiled import integrate_loop_weights, loop_supported
 from .servo_kernels import _path, servo_rhs, solve_driven
 
 __all__ = ["integrate_weights", "internal_rhs", "driven_coordinates", "compiled_supported"]
@@ -40,7 +41,10 @@ def compiled_supported(inv) -> bool:
     coordinates, internal = the elastic ones, two inputs on the first rows, one loop, a
     StraightLine path on the right branch, and the WeightedOutput of Eq. (57) on a point
     of the arm's axis, on either model: linear, or second-order kinematics with the
-    output's axial term (the kernels take it as the output point's Q)."""
+    output's axial term (the kernels take it as the output point's Q). Any other machine
+    with loops: relocate.inversion.loop_compiled.loop_supported."""
+    if loop_supported(inv):
+        return True
     tree = inv.tree
     quadratic = hasattr(tree, "quadratic_kernel_data")
     return (inv.driven == list(range(tree.n_r)) and inv.output.m == 2
@@ -167,6 +171,10 @@ def integrate_weights(inv, weights, *, grid_dt: float, rtol: float, atol: float,
     the internal states x = [q_e, qd_e] on the grid t0 + k grid_dt, k = 0 .. n_grid,
     (P, n_grid + 1, 2 n_e), from the dense output (NaN beyond where a candidate stopped).
     """
+    if loop_supported(inv):  # any other machine with loops: its own kernels
+        return integrate_loop_weights(inv, weights, grid_dt=grid_dt, rtol=rtol, atol=atol,
+                                      max_steps=max_steps, bound=bound, h0=h0, h_max=h_max,
+                                      record=record, cutoff=cutoff)
     cw, geo, path, model, Bin = _arguments(inv, weights)
     return run_members(WeightsProblem(geo, path, model, Bin), cw, f=Bin.shape[0],
                        n_e=inv.tree.n_e, t0=inv.trajectory.t0, t1=inv.trajectory.horizon,
