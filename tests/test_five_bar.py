@@ -132,3 +132,20 @@ def test_a_loop_that_does_not_close_at_the_start_is_refused():
         with pytest.raises(ValueError) as err:
             validate_request({"kind": kind, "system": data})
         assert "loops.0" in str(err.value) and "does not close" in str(err.value)
+
+
+def test_the_texts_name_the_machine_s_own_inputs_and_coordinates(plant):
+    """``relocate invert`` labels the five-bar's motor torques T1, T2 (N m), taken from
+    its actuated revolute joints, and a badly shaped Gamma's error names the rows by the
+    machine's own output coordinates (its motors' angles)."""
+    from relocate.commands.invert import format_inversion, input_labels
+
+    assert input_labels(plant.system) == [("T", "N m"), ("T", "N m")]
+    summary = {"system": "five_bar", "output": "rigid", "approach": "servo",
+               "method": "classical", "verdict": "minimum phase", "margin": -0.2,
+               "max_e_inverse_m": 1e-3, "peak_feedforward": [0.5, 0.25],
+               "max_constraint_residual_inverse": 1e-13, "inversion": {}}
+    text = format_inversion(summary, input_labels(plant.system))
+    assert "T1 0.5 N m, T2 0.25 N m" in text and "F1" not in text
+    with pytest.raises(ValueError, match=r"y1 = proximal_1\.angle, y2 = proximal_2\.angle"):
+        plant.output({"gamma": [[1.0, 2.0]]})

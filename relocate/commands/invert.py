@@ -46,9 +46,10 @@ def register(subparsers) -> None:
                    help="classical (forward integration of Eq. (9) from rest) or stable "
                    "(two-point BVP with pre- and post-actuation)")
     p.add_argument("--approach", choices=("servo", "transform"), default=None,
-                   help="parallel manipulator only: servo-constraints with projections (Sec. "
-                   "6; default for rigid, exact and weights) or coordinate transformation "
-                   "on the minimal form (Sec. 5; default for geometric and gamma)")
+                   help="machines with kinematic loops only: servo-constraints with "
+                   "projections (Sec. 6; default for rigid, exact and weights) or coordinate "
+                   "transformation on the minimal form (Sec. 5; default for geometric and "
+                   "gamma)")
     p.add_argument("--modes", type=positive_int, default=None,
                    help="shape functions per elastic part (default: the spec's)")
     p.add_argument("--reduction", choices=("bare", "arm"), default=None,
@@ -140,14 +141,29 @@ def _mm(x) -> str:
 
 
 def _peaks(values, unit) -> str:
+    if isinstance(unit, list):  # one (label, unit) per input
+        return ", ".join(f"{n} {v:.4g} {u}" for (n, u), v in zip(unit, values, strict=False))
     return ", ".join(f"{unit[0]}{i + 1} {v:.4g} {unit[1]}" for i, v in enumerate(values))
 
 
-def format_inversion(s: dict) -> str:
+def input_labels(system) -> list[tuple[str, str]]:
+    """(label, unit) of each input, from the machine's actuated joints in their order:
+    ``T<k>`` (N m) for a revolute joint's torque, ``F<k>`` (N) for a prismatic joint's
+    force (the names of the plants' CSV columns)."""
+    tree = getattr(system, "tree", system)
+    return [("T", "N m") if tree.joints[i].kind == "revolute" else ("F", "N")
+            for i in tree.actuated]
+
+
+def format_inversion(s: dict, inputs: list | None = None) -> str:
     """The text ``relocate invert`` prints for a summary of
-    relocate.plant.Plant.invert_with_artifacts (either machine)."""
+    relocate.plant.Plant.invert_with_artifacts (either machine); ``inputs`` the inputs'
+    (letter, unit) of input_labels (default: forces for a machine with loops, torques
+    otherwise)."""
     loops = s.get("approach") is not None
     unit = ("F", "N") if loops else ("T", "N m")
+    if inputs is not None:
+        unit = [(f"{n}{k + 1}", u) for k, (n, u) in enumerate(inputs)]
     out = s["output"]
     label = (f"weights {', '.join(f'{w:.4g}' for w in out['weights'])} ({out['frame']})"
              if isinstance(out, dict) and "weights" in out else
@@ -225,7 +241,7 @@ def run(args) -> int:
         summary["nearest"] = nearest.summary()
     if args.simulate:  # a prediction says how trustworthy its model is
         summary["fidelity"] = plant.fidelity_note()
-    print(format_inversion(summary))
+    print(format_inversion(summary, input_labels(plant.system)))
     if "fidelity" in summary:
         fid = summary["fidelity"]
         print(f"model: {fid['reduction']} reduction, shape functions {fid['shape_functions']}"

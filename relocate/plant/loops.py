@@ -161,8 +161,10 @@ class LoopPlant(Plant):
             val = np.asarray(choice["gamma"], float)
             n_e = self.system.n_e
             if val.shape != (2, n_e) or not np.all(np.isfinite(val)):
+                names = self.system.coordinate_names
+                rows = ", ".join(f"y{k + 1} = {names[i]}" for k, i in enumerate(self.chain))
                 raise ValueError(f"output.gamma must be a finite (2, {n_e}) matrix (rows "
-                                 "y1 = s1, y2 = alpha; one column per elastic coordinate)")
+                                 f"{rows}; one column per elastic coordinate)")
             return {"gamma": val.tolist()}, "Gamma (Eq. (34))", "transform"
         raise ValueError(f"output {choice!r}: use 'rigid', 'exact', 'geometric', "
                          "{'weights': [...]} or {'gamma': [[...]]}")
