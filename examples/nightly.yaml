@@ -112,6 +112,15 @@ jobs:
     system_file: two_link_samples.yaml
     request: {kind: invert, method: classical, output: {gamma: [[25.846582464864312, 42.56129677036125, 0.0, 0.0], [16.039791463647845, 124.78426948959324, 48.63971823444716, 61.99094374263659]]}}
     verify: true
+  # the five-bar's weights swarm of docs/machines.md (30 x 10, seed 1, the compiled loop
+  # engine) and its optimum's feedforward (servo-constraints) replayed in the engine
+  - name: five-bar-weights
+    system_file: five_bar.yaml
+    request: {kind: optimize, parameters: weights, options: {particles: 30, iterations: 10, seed: 1}}
+  - name: five-bar-swarm-verify
+    system_file: five_bar.yaml
+    request: {kind: invert, method: classical, approach: servo, output: {weights: [0.7900146204354046, 0.49478193472604204, 0.9735988415369495, 0.912384632965304]}}
+    verify: true
   # the long reproductions at full size (relocate cases --check: S3's and P2's 100 x 50
   # swarms, the S2* search on serial-paper, the engine's replays of S3) against the
   # references in relocate/cases/reference/; the suite pins them at reduced size

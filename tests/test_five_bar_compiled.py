@@ -13,6 +13,7 @@ comparison of f runs on the bounded integration.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,8 @@ from relocate.systems import load_spec
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "five_bar.yaml"
 DOCS = ROOT / "docs" / "machines.md"
+#: the docs' swarm optimum (30 x 10, seed 1), as examples/nightly.yaml replays it
+SWARM_W = [0.7900146204354046, 0.49478193472604204, 0.9735988415369495, 0.912384632965304]
 
 
 @pytest.fixture(scope="module")
@@ -82,3 +85,30 @@ def test_the_rigid_output_s_criterion_is_the_documented_inverse_model(plant):
     c = evaluate_weights(plant.system, plant.trajectory, np.zeros((1, 4)))
     assert c.reason[0] == "ok"
     assert abs(1e3 * c.cost[0] - float(printed)) <= printed_tolerance(printed)
+
+
+def test_a_small_swarm_runs_the_compiled_criterion_and_beats_the_rigid_output(plant):
+    """The code path of the docs' 30 x 10 swarm (its numbers are the nightly run's,
+    examples/nightly.yaml) at 8 x 3: the plant's objective runs in the compiled engine,
+    finds weights better than the rigid output's (measured 1.13 against 4.59 mm) and
+    its best f is the criterion of its best weights to the bit."""
+    from relocate.relocation.swarm import SwarmOptions, particle_swarm
+
+    obj, lo, hi, _ = plant.objective()
+    assert obj.compiled_engine
+    res = particle_swarm(obj, lo, hi, SwarmOptions(particles=8, iterations=3, seed=1))
+    rigid = obj.evaluate(np.zeros((1, 4))).cost[0]
+    assert res.best_cost < rigid / 3
+    assert obj.evaluate(res.best_parameters[None]).cost[0] == res.best_cost
+
+
+def test_the_swarm_s_weights_have_the_documented_criterion(plant):
+    """The compiled criterion of the docs' swarm optimum (30 x 10, seed 1: the nightly
+    job five-bar-weights reruns the swarm) is the f that docs/machines.md prints."""
+    printed = re.search(r"It finds w = \(([0-9., ]+)\) with f = ([0-9.]+) mm",
+                        DOCS.read_text())
+    assert printed is not None
+    assert ", ".join(f"{w:.4f}" for w in SWARM_W) == printed[1]
+    c = evaluate_weights(plant.system, plant.trajectory, np.array([SWARM_W]))
+    assert c.reason[0] == "ok"
+    assert abs(1e3 * c.cost[0] - float(printed[2])) <= printed_tolerance(printed[2])
