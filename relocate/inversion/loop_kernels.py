@@ -120,7 +120,7 @@ def _inner_newton(qs, geo, fr, fw, ib):  # pragma: no cover - compiled
 def _closed_output(q, qd, w, geo, fr, fw, ib, qs, Hy, ay):  # pragma: no cover - compiled
     """The weighted output at q, qd (module docstring): y (ib[9]), H (Hy, 2 x f, zero
     over the passive joints dep) and the local acceleration ay; False where the inner
-    Newton fails. qs, qds (ib[1]) hold the scaled state."""
+    Newton fails. qs (sb[1]) and qds (ib[1]) hold the scaled state."""
     pts, dep, cols = geo[0], geo[1], geo[2]
     zq, qds, cc, CC, ac, Cd, Wc, rc, sc, ee_r, ee_H, ee_a, Z = ib[:13]
     pbody, pp0, pS, pQ = pts
