@@ -28,7 +28,8 @@ def compile_group(name: str) -> float:
       ``serial``;
     - ``loops``: the parallel machine's weights criterion (relocate.inversion.servo_compiled,
       also with its states recorded as the robust weights criterion asks) on preset
-      ``parallel``;
+      ``parallel``, and any other loop machine's (relocate.inversion.loop_compiled) on
+      examples/five_bar.yaml where the source checkout has it;
     - ``quadratic``: both on the quadratic kinematics (relocate.model._quadratic_kernels).
     """
     import numpy as np  # here, not at import: `relocate --help` stays light
@@ -57,6 +58,14 @@ def compile_group(name: str) -> float:
         objective.evaluate(w)
         integrate_weights(objective.inverse, w, grid_dt=0.01, rtol=1e-3, atol=1e-6,
                           max_steps=50, bound=1.0, record=True)
+    if name == "loops":  # any other loop machine's kernels (relocate.inversion.loop_compiled)
+        from pathlib import Path
+
+        five_bar = Path(__file__).resolve().parents[2] / "examples" / "five_bar.yaml"
+        if five_bar.exists():  # a source checkout: its example five-bar
+            inv = make_plant(five_bar).family.base
+            integrate_weights(inv, np.zeros((1, 4)), grid_dt=0.01, rtol=1e-3, atol=1e-6,
+                              max_steps=50, bound=1.0)
     return time.perf_counter() - t0
 
 
