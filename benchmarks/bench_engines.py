@@ -1,41 +1,136 @@
 """The compiled engines alone on step-1-feasible candidates of the default presets (12
-Gamma candidates of ``serial``, 4 weight vectors of ``parallel``, quadratic
-kinematics): seconds of one ``evaluate`` (best of 3), right-hand-side calls and the
-costs' bits, as one JSON object. For a before/after in one run, run it against two
-trees one after the other:
+Gamma candidates of ``serial``, 4 weight vectors of ``parallel``), on both deformation
+kinematics: seconds of one ``evaluate`` (each timed for at least 2 s per round, best of
+3 rounds: benchmarks/timing.py), right-hand-side calls and the costs' bits, as one JSON
+object per tree.
 
-``PYTHONPATH=<tree> python benchmarks/bench_engines.py [<tree>]``
-
-(``<tree>``: whose benchmarks/bench_objective.py picks the candidates; default this
-file's).
+``PYTHONPATH=<tree> python benchmarks/bench_engines.py``
+    the tree on PYTHONPATH (the candidates are picked by this file's
+    benchmarks/bench_objective.py with that tree's step 1);
+``python benchmarks/bench_engines.py --compare <old tree> <new tree> [<tree> ...] [--rounds 3]``
+    a before/after in one run: the trees in turn (old, new, ..., old, new, ...), each
+    in a new process with its own PYTHONPATH and NUMBA_CACHE_DIR (in the temporary
+    directory, warmed by a first untimed run), then a table of every run with the load
+    average before it, each tree's best, its ratio to the first tree's, and whether all
+    trees' right-hand-side calls and cost bits agree.
 """
 
+from __future__ import annotations
+
+import argparse
 import json
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+HERE = Path(__file__).resolve().parent
+CASES = [(m, k) for k in ("linear", "quadratic") for m in ("serial", "parallel")]
 
-root = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(root / "benchmarks"))
-from bench_objective import feasible_gammas, feasible_weights  # noqa: E402
 
-from relocate.relocation.criterion import SerialObjective  # noqa: E402
-from relocate.relocation.weights import WeightsObjective  # noqa: E402
-from relocate.systems import preset  # noqa: E402
+def measure(min_seconds: float, repeats: int) -> dict:
+    """The engines of the tree on sys.path, per machine and kinematics."""
+    import numpy as np
 
-out = {}
-for name, Obj, pick, n in (("serial", SerialObjective, feasible_gammas, 12),
-                           ("parallel", WeightsObjective, feasible_weights, 4)):
-    obj = Obj(preset(name))
-    p = pick(obj, n, np.random.default_rng(0))
-    obj.evaluate(p[:1])  # compiled and warm
-    ts = []
-    for _ in range(3):
-        t = time.perf_counter()
-        c = obj.evaluate(p)
-        ts.append(time.perf_counter() - t)
-    out[name] = {"best_s": min(ts), "all_s": ts, "nfev": int(c.nfev),
-                 "cost": [float(v).hex() for v in c.cost]}
-print(json.dumps(out))
+    sys.path.insert(0, str(HERE))
+    from bench_objective import feasible_gammas, feasible_weights
+    from timing import best_time
+
+    from relocate.relocation.criterion import SerialObjective
+    from relocate.relocation.weights import WeightsObjective
+    from relocate.systems import preset
+
+    picks = {"serial": (SerialObjective, feasible_gammas, 12),
+             "parallel": (WeightsObjective, feasible_weights, 4)}
+    out = {}
+    for machine, kinematics in CASES:
+        Obj, pick, n = picks[machine]
+        obj = Obj(preset(machine).with_options(kinematics=kinematics))
+        p = pick(obj, n, np.random.default_rng(0))
+        c = obj.evaluate(p)  # compiled and warm
+        out[f"{machine}-{kinematics}"] = {
+            "best_s": best_time(lambda o=obj, x=p: o.evaluate(x), min_seconds=min_seconds,
+                                repeats=repeats),
+            "nfev": int(c.nfev), "cost": [float(v).hex() for v in c.cost]}
+    return out
+
+
+def _cache(tree: Path) -> str:
+    """The tree's own numba cache (another tree's would give wrong timings)."""
+    return os.path.join(tempfile.gettempdir(), "numba-bench" + str(tree).replace(os.sep, "-"))
+
+
+def _run(tree: Path, min_seconds: float, repeats: int) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree),
+               NUMBA_CACHE_DIR=_cache(tree))
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--min-seconds", str(min_seconds),
+           "--repeats", str(repeats)]
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    return json.loads(res.stdout.splitlines()[-1])
+
+
+def compare(trees: list[Path], rounds: int, min_seconds: float, repeats: int) -> dict:
+    """Rounds of the trees in turn (module docstring); ``trees[0]`` is the reference."""
+    for tree in trees:  # compile into each tree's cache, untimed
+        _run(tree, 0.0, 1)
+    runs = []
+    for r in range(rounds):
+        for tree in trees:
+            load = os.getloadavg()
+            t0 = time.strftime("%H:%M:%S", time.gmtime())
+            res = _run(tree, min_seconds, repeats)
+            runs.append({"round": r, "tree": str(tree), "utc": t0, "load": load,
+                         "result": res})
+    summary = {}
+    for key in (f"{m}-{k}" for m, k in CASES):
+        best = {str(t): min(x["result"][key]["best_s"] for x in runs if x["tree"] == str(t))
+                for t in trees}
+        ref = best[str(trees[0])]
+        summary[key] = {"best_s": best, "ratio": {t: v / ref for t, v in best.items()},
+                        "nfev": runs[0]["result"][key]["nfev"]} | {
+            f"same_{f}": len({json.dumps(x["result"][key][f]) for x in runs}) == 1
+            for f in ("nfev", "cost")}
+    return {"trees": [str(t) for t in trees], "runs": runs, "summary": summary}
+
+
+def _table(out: dict) -> str:
+    keys = [f"{m}-{k}" for m, k in CASES]
+    lines = ["| run | UTC | load (1 min) | " + " | ".join(keys) + " (s) |",
+             "| --- | --- | --- |" + " --- |" * len(keys)]
+    for x in out["runs"]:
+        lines.append(f"| {x['tree']} | {x['utc']} | {x['load'][0]:.2f} | "
+                     + " | ".join(f"{x['result'][k]['best_s']:.4f}" for k in keys) + " |")
+    s = out["summary"]
+    for t in out["trees"]:
+        lines.append(f"| best {t} | | | "
+                     + " | ".join(f"{s[k]['best_s'][t]:.4f}" for k in keys) + " |")
+    for t in out["trees"][1:]:
+        lines.append(f"| best {t} / best {out['trees'][0]} | | | "
+                     + " | ".join(f"{s[k]['ratio'][t]:.3f}" for k in keys) + " |")
+    lines.append("| same nfev and cost bits in all runs | | | "
+                 + " | ".join(str(s[k]["same_nfev"] and s[k]["same_cost"]) for k in keys)
+                 + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--compare", nargs="+", type=Path, metavar="TREE",
+                    help="trees to compare, the first the reference")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--min-seconds", type=float, default=2.0)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args(argv)
+    if args.compare is None:
+        print(json.dumps(measure(args.min_seconds, args.repeats)))
+        return
+    out = compare([p.resolve() for p in args.compare], args.rounds, args.min_seconds,
+                  args.repeats)
+    print(_table(out))
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

@@ -37,7 +37,7 @@ from ..integrate import problem_class, problem_error, problem_rhs, problem_scrat
 from ..model._kernels import dynamics_state, dynamics_workspace
 from ..model._quadratic_kernels import quadratic_state, quadratic_workspace
 from ..model.closure import solve
-from ..model.frames import point_positions, point_state
+from ..model.frames import LINEAR, QUADRATIC, point_positions, point_state
 
 __all__ = ["integrate_internal"]
 
@@ -115,6 +115,19 @@ def _is_quadratic(model):
     """At compile time: whether a model_data tuple is the quadratic model's (its point
     carries Q)."""
     return len(model[1]) == 4
+
+
+def model_kinematics(model):  # pragma: no cover - compiled only
+    """relocate.model.frames' LINEAR or QUADRATIC for a model_data tuple, a constant of
+    the compiled code (so the frames of a model have no branch on the other's terms)."""
+    raise NotImplementedError("compiled only")
+
+
+@overload(model_kinematics, inline="always")
+def _model_kinematics_impl(model):  # pragma: no cover - compiled
+    if _is_quadratic(model):
+        return lambda model: QUADRATIC
+    return lambda model: LINEAR
 
 
 @overload(_workspace)

@@ -29,7 +29,7 @@ import numba
 import numpy as np
 
 from ..model.frames import frames, material_point
-from .classical_compiled import _dynamics, _solve
+from .classical_compiled import _dynamics, _solve, model_kinematics
 
 __all__ = ["servo_rhs", "solve_driven", "driven_condition"]
 
@@ -64,16 +64,18 @@ def _set_output(Qp, cw, pS):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def _point(sgn, j, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, r, H, a,
-           row):  # pragma: no cover - compiled
+def _point(sgn, j, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, r, H, a, row,
+           kinematics):  # pragma: no cover - compiled
     """Add sgn times position, Jacobian and local acceleration of the material point j,
     pp0[j] + pS[j] q_e - 1/2 [q_e^T pQ[j] q_e] of body pbody[j] (the second-order term on
-    the quadratic model only; FlexibleMultibodySystem._point_on), to rows row, row + 1."""
+    the quadratic model only; FlexibleMultibodySystem._point_on), to rows row, row + 1
+    (``kinematics``: the model's, relocate.model.frames)."""
     R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr = fw
     f = qb.shape[0]
     body = pbody[j]
     material_point(qb, qdb, pp0[j, 0], pp0[j, 1], pS[j], pQ[j], e0[body], n[body], A[body],
-                   R[body], JR[body], Jth[body], aR[body], w[body], Jk, out, True)
+                   R[body], JR[body], Jth[body], aR[body], w[body], Jk, out, True,
+                   kinematics)
     r[row] += sgn * out[0]
     r[row + 1] += sgn * out[1]
     for c in range(f):
@@ -91,13 +93,14 @@ def _kinematics(qb, qdb, model, fw, pbody, pp0, pS, y, ydd, xi, Xi,
     model [x - 1/2 q_e^T Q_w q_e, d]) and the loop c = r_a - r_b (points 1, 2)."""
     parent, prismatic, angle, axis, at, S, Psi, Q, e0, n = model[0]
     pQ = model[1]
-    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw, True)
+    kin = model_kinematics(model[2])  # a constant: no branch on the other model's terms
+    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw, True, kin)
     xi[:] = 0.0
     Xi[:, :] = 0.0
     xidd[:] = 0.0
-    _point(1.0, 0, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, xi, Xi, xidd, 0)
-    _point(1.0, 1, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, xi, Xi, xidd, 2)
-    _point(-1.0, 2, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, xi, Xi, xidd, 2)
+    _point(1.0, 0, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, xi, Xi, xidd, 0, kin)
+    _point(1.0, 1, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, xi, Xi, xidd, 2, kin)
+    _point(-1.0, 2, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, xi, Xi, xidd, 2, kin)
     for j in range(2):
         xi[j] -= y[j]
         xidd[j] -= ydd[j]

@@ -24,7 +24,13 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .frames import frames, frames_workspace, material_point, point_positions  # noqa: F401
+from .frames import (  # noqa: F401 (symbolic rebinds them here)
+    LINEAR,
+    frames,
+    frames_workspace,
+    material_point,
+    point_positions,
+)
 
 __all__ = ["TreeData", "tree_data", "tree_dynamics", "tree_point_position"]
 
@@ -140,13 +146,15 @@ def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n
     Only the rows row0.. of M and k are computed (the others stay zero): 0 for all, n_r
     for the elastic rows that the internal dynamics Eq. (9) need.
 
-    The frames come from relocate.model.frames (no second-order terms: Q empty). This
+    The frames come from relocate.model.frames (no second-order terms: Q empty, LINEAR
+    compiled in). This
     kernel is longer than the 110 lines the project allows a function: one pass over the
     bodies accumulates M, k and g, sharing every intermediate of a body's mass
     distribution; split, the pieces would take a dozen arrays per body on the swarm's
     hot path."""
-    R, th, w, JR, Jth, aR, A = ws[:7]
-    Mb, Jbody, MJ, fb = ws[14:]
+    JR, Jth, aR, A = ws[3], ws[4], ws[5], ws[6]
+    Mb, Jbody, MJ, fb = ws[14], ws[15], ws[16], ws[17]
+    w = ws[2]
     f = qb.shape[0]
     nb = parent.shape[0]
     M[:, :] = 0.0
@@ -157,7 +165,7 @@ def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n
         for j in range(f):
             acc -= K[i, j] * qb[j] + D[i, j] * qdb[j]
         g[i] = acc
-    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws[:14], False)
+    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws, False, LINEAR)
     # -------------------------------------------------------- body matrices
     for i in range(nb):
         ni = n[i]

@@ -41,7 +41,13 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .frames import frames, frames_workspace, material_point, point_state  # noqa: F401 (symbolic)
+from .frames import (  # noqa: F401 (symbolic rebinds them here)
+    QUADRATIC,
+    frames,
+    frames_workspace,
+    material_point,
+    point_state,
+)
 
 __all__ = ["QuadraticData", "quadratic_data", "quadratic_dynamics", "quadratic_point_position",
            "quadratic_point_padded"]
@@ -297,8 +303,8 @@ def quadratic_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, 
     Mb's V columns times the frame's acceleration A^T aR and the gravity force
     Mb[:, V] A^T gravity, then M += Jb^T Mb Jb, k += Jb^T fb, g += Jb^T gb with
     Jb = [A^T JR; Jth; the unit rows of q_e]."""
-    R, th, w, JR, Jth, aR, A = ws[:7]
-    Mb, Jb, MJ, fb, uv = ws[14:]
+    w, JR, Jth, aR, A = ws[2], ws[3], ws[4], ws[5], ws[6]
+    Mb, Jb, MJ, fb, uv = ws[14], ws[15], ws[16], ws[17], ws[18]
     f = qb.shape[0]
     M[:, :] = 0.0
     k[:] = 0.0
@@ -306,7 +312,8 @@ def quadratic_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, 
     for i in range(f):
         for j in range(f):
             g[i] -= K[i, j] * qb[j] + D[i, j] * qdb[j]
-    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws[:14], False)
+    frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, ws, False,
+           QUADRATIC)
     gravity = grav[0] != 0.0 or grav[1] != 0.0
     for i in range(parent.shape[0]):
         ni, e = n[i], e0[i]

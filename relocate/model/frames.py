@@ -13,10 +13,15 @@ and ``material_point`` below.
 The second-order terms are an optional input: an array Q whose last two axes are empty
 (shape (nb, 2, 0, 0) for the attachments, (2, 0, 0) for a point) is the linear model,
 and the kernels then run the linear arithmetic, operation for operation, as before the
-merge (the same bits). The choice is a value, not a type: one numba type signature
-serves both models. ``frames`` is inlined into its callers (called instead, it made the
-engines 30-40 % slower: measured with benchmarks/bench_engines.py), and the Python
-source runs on CasADi symbols too
+merge (the same bits). A kernel that knows its model passes ``kinematics=LINEAR`` or
+``QUADRATIC``, a constant: ``frames`` and ``material_point`` are inlined, so the
+constant reaches the compiler and each model's machine code has no branch on the
+second-order terms (the dynamics kernels, the servo kernels); the default AUTO decides
+per call from Q's shape (the loop closure, the grid points). Left to run time inside the
+point loop, those branches made the linear serial engine 35 % slower than the separate
+variants of before the merge (docs/speed.md). ``frames`` is inlined (called instead, it
+made the engines 30-40 % slower: measured with benchmarks/bench_engines.py), and the
+Python source runs on CasADi symbols too
 (relocate.baselines.symbolic rebinds these functions by name in the modules that import
 them).
 
@@ -34,7 +39,11 @@ import numba
 import numpy as np
 
 __all__ = ["frames_workspace", "material_point", "frames", "point_state", "point_positions",
-           "second_order_terms"]
+           "second_order_terms", "AUTO", "LINEAR", "QUADRATIC"]
+
+#: ``kinematics`` of ``frames`` and ``material_point``: decided per call from Q's shape,
+#: or known to the caller (a compile-time constant: no branch in the machine code)
+AUTO, LINEAR, QUADRATIC = -1, 0, 1
 
 
 @numba.njit(cache=True)
@@ -50,16 +59,17 @@ def frames_workspace(nb, f):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, inline="always")
 def material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout, out,
-                   expanded):  # pragma: no cover - compiled
+                   expanded, kinematics=AUTO):  # pragma: no cover - compiled
     """Position (out[0:2]), Jacobian (Jout, 2 x f) and local acceleration (out[2:4]) of
     the point p0 + S q_e - 1/2 [q_e^T Q_c q_e] (no second-order term where Q's last axes
     are empty) of a body with frame (A, R, JR, Jth, aR, w) and elastic coordinates
     e..e+ni. The position's second-order sum in one of two orders of the same terms:
     p0 + 1/2 (S + P) q_e (the dynamics' and the end-effector's) or, ``expanded``,
     (p0 + S q_e) - 1/2 sum Q_ab q_a q_b (the servo kernels'): they differ by rounding,
-    and each caller keeps the order its results were pinned with."""
+    and each caller keeps the order its results were pinned with. ``kinematics``:
+    LINEAR, QUADRATIC or AUTO (module docstring)."""
     f = qb.shape[0]
-    second = Q.shape[2] > 0
+    second = Q.shape[2] > 0 if kinematics == AUTO else kinematics == QUADRATIC
     p0_, p1_ = p00, p01
     v0 = v1 = 0.0  # A P qd_e
     d0 = d1 = 0.0  # pdd = -[qd^T Q_c qd]
@@ -114,25 +124,28 @@ def material_point(qb, qdb, p00, p01, S, Q, e, ni, A, R, JR, Jth, aR, w, Jout, o
 
 
 @numba.njit(cache=True, inline="always")
-def frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw,
-           expanded):  # pragma: no cover - compiled
+def frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw, expanded,
+           kinematics=AUTO):  # pragma: no cover - compiled
     """Every body frame of one state, from the ground outwards, into the workspace ``fw``
     of ``frames_workspace``: R, th, w, JR, Jth, aR, A (each attachment point a
     ``material_point`` of the parent, with its second-order term Q[i] if any, summed
-    ``expanded`` or not)."""
-    R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr = fw
+    ``expanded`` or not; ``kinematics`` as there). ``fw`` may be longer than the
+    workspace (the kernels' own scratch after it): only its first 14 entries are read."""
+    R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk = fw[0], fw[1], fw[2], fw[3], fw[4], \
+        fw[5], fw[6], fw[7], fw[8], fw[9], fw[10], fw[11]
+    out, jr = fw[12], fw[13]
     nb, f = parent.shape[0], qb.shape[0]
     for i in range(nb):
         p = parent[i]
         if p < 0:
             material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], 0, 0, I2, z2, z2f,
-                           zf, z2, 0.0, Jk, out, expanded)
+                           zf, z2, 0.0, Jk, out, expanded, kinematics)
             for c in range(f):
                 jr[c] = 0.0
             beta = 0.0
         else:
             material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], e0[p], n[p], A[p],
-                           R[p], JR[p], Jth[p], aR[p], w[p], Jk, out, expanded)
+                           R[p], JR[p], Jth[p], aR[p], w[p], Jk, out, expanded, kinematics)
             beta = th[p]
             for c in range(f):
                 jr[c] = Jth[p, c]
@@ -174,8 +187,9 @@ def point_state(qb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body, 
     """res[0:2] = the position of the material point (x, y) + Sp q_e - 1/2 [q_e^T Qp q_e]
     of ``body`` at the state qb, by ``frames`` at rest (scratch ``fw`` of
     ``frames_workspace``, or any workspace that starts with it)."""
-    R, th, w, JR, Jth, aR, A, I2, z2, zf, z2f, Jk, out, jr = fw[:14]
-    frames(qb, zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw[:14], False)
+    R, w, JR, Jth, aR, A, zf, Jk, out = fw[0], fw[2], fw[3], fw[4], fw[5], fw[6], fw[9], \
+        fw[11], fw[12]
+    frames(qb, zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw, False)
     material_point(qb, zf, x, y, Sp, Qp, e0[body], n[body], A[body], R[body], JR[body],
                    Jth[body], aR[body], w[body], Jk, out, False)
     res[0], res[1] = out[0], out[1]
