@@ -147,11 +147,10 @@ def dynamics_state(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n
     for the elastic rows that the internal dynamics Eq. (9) need.
 
     The frames come from relocate.model.frames (no second-order terms: Q empty, LINEAR
-    compiled in). This
-    kernel is longer than the 110 lines the project allows a function: one pass over the
-    bodies accumulates M, k and g, sharing every intermediate of a body's mass
-    distribution; split, the pieces would take a dozen arrays per body on the swarm's
-    hot path."""
+    compiled in). This kernel is longer than the 110 lines the project allows a
+    function: one pass over the bodies accumulates M, k and g, sharing every intermediate
+    of a body's mass distribution; split, the pieces would take a dozen arrays per body
+    on the swarm's hot path."""
     JR, Jth, aR, A = ws[3], ws[4], ws[5], ws[6]
     Mb, Jbody, MJ, fb = ws[14], ws[15], ws[16], ws[17]
     w = ws[2]
