@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..model.frames import frames, frames_workspace
+from ..model.frames import AUTO, frames, frames_workspace
 from .classical_compiled import _dynamics, _solve, _workspace
 from .servo_kernels import _cond, _path, _point
 
@@ -76,9 +76,9 @@ def _loops(qb, qdb, fr, fw, pts, c, C, a, row0):  # pragma: no cover - compiled
             C[i, j] = 0.0
     for lp in range(nl):
         _point(1.0, 1 + 2 * lp, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, c, C, a,
-               row0 + 2 * lp)
+               row0 + 2 * lp, AUTO)
         _point(-1.0, 2 + 2 * lp, pbody, pp0, pS, pQ, qb, qdb, e0, n, fw, c, C, a,
-               row0 + 2 * lp)
+               row0 + 2 * lp, AUTO)
 
 
 @numba.njit(cache=True)
@@ -153,7 +153,7 @@ def _closed_output(q, qd, w, geo, fr, fw, ib, qs, Hy, ay):  # pragma: no cover -
     ee_r[:] = 0.0
     ee_H[:, :] = 0.0
     ee_a[:] = 0.0
-    _point(1.0, 0, pbody, pp0, pS, pQ, qs, qds, e0, n, fw, ee_r, ee_H, ee_a, 0)
+    _point(1.0, 0, pbody, pp0, pS, pQ, qs, qds, e0, n, fw, ee_r, ee_H, ee_a, 0, AUTO)
     for r in range(2):  # Z[r] = C~_d^-T H~_d[r]
         for i in range(nd):
             rc[i] = ee_H[r, dep[i]]
