@@ -249,7 +249,17 @@ def pytest_configure(config):
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
              for group in GROUPS]
     for group, proc in zip(GROUPS, procs, strict=True):
-        out, _ = proc.communicate(timeout=900)
+        try:
+            # generous: from an empty cache a group takes 2-10 CPU-minutes, and the groups
+            # share the cores (measured 572 s for `serial` alone at load 5)
+            out, _ = proc.communicate(timeout=2400)
+        except subprocess.TimeoutExpired:  # the workers compile what they use themselves
+            proc.kill()
+            out, _ = proc.communicate()
+            config.issue_config_time_warning(pytest.PytestWarning(
+                f"relocate compile {group} did not end within 2400 s; the tests compile "
+                "its kernels as they go"), 2)
+            continue
         if proc.returncode:  # the tests that use the group will fail and say why
             config.issue_config_time_warning(pytest.PytestWarning(
                 f"relocate compile {group} failed ({proc.returncode}): {out[-500:]}"), 2)
