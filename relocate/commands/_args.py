@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["positive_int", "add_kinematics", "with_kinematics", "KINEMATICS_HELP"]
+__all__ = ["positive_int", "add_kinematics", "add_model", "with_kinematics", "KINEMATICS_HELP"]
 
 
 def positive_int(text: str) -> int:
@@ -52,6 +52,21 @@ def add_kinematics(parser, multiple: bool = False) -> None:
     """
     parser.add_argument("--kinematics", choices=("linear", "quadratic"), default=None,
                         nargs="+" if multiple else None, help=KINEMATICS_HELP)
+
+
+def add_model(parser) -> None:
+    """Add the model's options ``--modes``, ``--reduction`` and ``--kinematics`` (each
+    defaulting to the spec's) to ``parser``.
+
+    Parameters
+    ----------
+    parser : an argparse parser
+    """
+    parser.add_argument("--modes", type=positive_int, default=None,
+                        help="shape functions per elastic part (default: the spec's)")
+    parser.add_argument("--reduction", choices=("bare", "arm"), default=None,
+                        help="modal reduction (default: the spec's)")
+    add_kinematics(parser)
 
 
 def with_kinematics(system, kinematics: str | None):

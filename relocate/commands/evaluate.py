@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._args import add_kinematics, positive_int
+from ._args import add_model
 
 __all__ = ["register", "run"]
 
@@ -24,9 +24,7 @@ def register(sub) -> None:
     p.add_argument("--json", type=Path, default=None, help="write the result as JSON")
     p.add_argument("--plot", type=Path, default=None,
                    help="the figure: f per motion, the rigid output's beside it")
-    p.add_argument("--modes", type=positive_int, default=None)
-    p.add_argument("--reduction", choices=("bare", "arm"), default=None)
-    add_kinematics(p)
+    add_model(p)
     p.set_defaults(func=run)
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ._args import add_kinematics, positive_int
+from ._args import add_model
 
 __all__ = ["register", "run"]
 
@@ -30,9 +30,7 @@ def register(sub) -> None:
     p.add_argument("--csv", type=Path, default=None, help="write the columns as CSV")
     p.add_argument("--json", type=Path, default=None,
                    help="write the JSON form (summary, units, data)")
-    p.add_argument("--modes", type=positive_int, default=None)
-    p.add_argument("--reduction", choices=("bare", "arm"), default=None)
-    add_kinematics(p)
+    add_model(p)
     p.set_defaults(func=run)
 
 
