@@ -54,15 +54,25 @@ _NP.cos, _NP.sin, _NP.zeros = _cos, _sin, _zeros
 
 def _python_kernels(module) -> dict:
     """The module's namespace with every numba kernel replaced by its Python source
-    (``py_func``), calling each other and ``_NP`` instead of the compiled versions."""
+    (``py_func``), calling each other and ``_NP`` instead of the compiled versions. A
+    kernel imported from another module (``frames.material_point``) brings the names of
+    its own module that ``module`` lacks (its constants, the kernels it calls), and those
+    kernels are rebound in turn."""
     ns = dict(vars(module))
     ns["np"] = _NP
-    for name, obj in vars(module).items():
-        fn = getattr(obj, "py_func", None)
-        if isinstance(fn, types.FunctionType):
+    rebound: set[str] = set()
+    while True:
+        todo = [(name, obj.py_func) for name, obj in list(ns.items())
+                if name not in rebound
+                and isinstance(getattr(obj, "py_func", None), types.FunctionType)]
+        if not todo:
+            return ns
+        for name, fn in todo:
+            for key, value in fn.__globals__.items():
+                ns.setdefault(key, value)
             ns[name] = types.FunctionType(fn.__code__, ns, name, fn.__defaults__,
                                           fn.__closure__)
-    return ns
+            rebound.add(name)
 
 
 _LINEAR = _python_kernels(_kernels)
