@@ -67,8 +67,18 @@ class ZeroDynamics:
 
 def _eigenvalues(matrices) -> np.ndarray:
     """Eigenvalues (P, n_conf, n) of the zero-dynamics matrices, one (P, n, n) stack per
-    rest configuration."""
-    return np.stack([np.linalg.eigvals(A) for A in matrices], axis=1)
+    rest configuration. A candidate whose matrix is not finite (a decoupling matrix
+    singular to the last bit, which the matrix divides by) gets NaN eigenvalues: its
+    margin is NaN, never < 0, so step 1 does not pass it, and the criterion names the
+    singular decoupling."""
+    out = []
+    for A in matrices:
+        finite = np.all(np.isfinite(A), axis=(1, 2))
+        ev = np.full(A.shape[:2], np.nan, dtype=complex)
+        if finite.any():
+            ev[finite] = np.linalg.eigvals(A[finite])
+        out.append(ev)
+    return np.stack(out, axis=1)
 
 
 def _summary(ev: np.ndarray, outputs) -> ZeroDynamics:

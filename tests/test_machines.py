@@ -134,6 +134,37 @@ def test_the_gravity_criterion_equals_an_independent_inversion(plants):
     assert crit.cost[0] == pytest.approx(plant.task_error(inv.t, inv.q).max(), rel=1e-8)
 
 
+def test_the_gravity_criterion_names_a_singular_decoupling(plants):
+    """Under gravity, a Gamma whose H M^-1 B is singular at its own (deflected) rest state
+    is reported as ``singular_decoupling`` whatever sign the zero dynamics' eigenvalues
+    come out with there (they divide by H M^-1 B: rounding). det(H M^-1 B) at the rest
+    is found singular along Gamma[0, 0] by bisection on its sign."""
+    from relocate.inversion.normal_form import decoupling_matrix
+    from relocate.plant.tree_objective import _rest_states
+
+    plant = plants["vertical_two_link"]
+    s, y0 = plant.system, plant.trajectory.rest("start")
+    G0 = plant.objective()[0].geometric
+
+    def det(x):
+        G = G0.copy()
+        G[0, 0] = x
+        qe = _rest_states(s, G[None], y0)[0]
+        q = np.concatenate([y0 - G @ qe, qe])
+        return np.linalg.det(decoupling_matrix(s, G[None], q[None])[0]), G
+
+    xs = G0[0, 0] + np.linspace(0.0, 16.0, 33)  # det 648 at G0, -1.2e5 at +15.4
+    signs = np.sign([det(x)[0] for x in xs])
+    (k, *_), = np.nonzero(signs[:-1] != signs[1:])
+    a, b = xs[k], xs[k + 1]
+    for _ in range(60):
+        m = 0.5 * (a + b)
+        a, b = (m, b) if np.sign(det(m)[0]) == signs[k] else (a, m)
+    G = det(0.5 * (a + b))[1]
+    crit = evaluate_task_gammas(s, plant.trajectory, G)
+    assert list(crit.reason) == ["singular_decoupling"]
+
+
 @pytest.mark.parametrize("name, swarm", [("single_link", (8, 3)),
                                          ("three_link_pose", (12, 2))])
 def test_a_small_swarm_beats_the_rigid_output_tenfold(plants, name, swarm):

@@ -101,7 +101,17 @@ def evaluate_task_gammas(system, trajectory, Gammas, task: str = "end_effector",
     P, n_e = G.shape[0], system.n_e
     outputs = np.stack([trajectory.rest("start"), trajectory.rest("end")])
     margin, ev = batch_margins(system, G, outputs)
+    # singular decoupling at each candidate's rest state, checked before the eigenvalues,
+    # which are not defined there (as relocate.relocation.criterion.evaluate_gammas)
+    qe0 = _rest_states(system, G, outputs[0])
+    lost = ~np.all(np.isfinite(qe0), axis=1)
+    qe0[lost] = 0.0
+    q0 = np.concatenate([outputs[0] - np.einsum("pij,pj->pi", G, qe0), qe0], axis=1)
+    with np.errstate(all="ignore"):
+        rc = 1.0 / np.linalg.cond(decoupling_matrix(system, G, q0))
+    singular = ~(rc > DECOUPLING_RCOND)
     reason = np.where(margin < 0, "ok", "unstable_zero_dynamics").astype(object)
+    reason[singular] = "singular_decoupling"
     cost, t_blowup = np.full(P, default), np.full(P, np.nan)
     feas = np.flatnonzero(reason == "ok")
     nfev = 0
@@ -111,16 +121,9 @@ def evaluate_task_gammas(system, trajectory, Gammas, task: str = "end_effector",
         tg = t0 + grid_dt * np.arange(n_grid + 1)
         yg = trajectory(tg)[0]
         error = TaskError(system, trajectory, task, tg)
-        Gf = G[feas]
-        qe0 = _rest_states(system, Gf, outputs[0])
-        lost = ~np.all(np.isfinite(qe0), axis=1)
-        qe0[lost] = 0.0
-        q0 = np.concatenate([outputs[0] - np.einsum("pij,pj->pi", Gf, qe0), qe0], axis=1)
-        with np.errstate(all="ignore"):
-            rc = 1.0 / np.linalg.cond(decoupling_matrix(system, Gf, q0))
-        sing = ~(rc > DECOUPLING_RCOND)
+        Gf, qe0, lost = G[feas], qe0[feas], lost[feas]
         emax = np.zeros(feas.size)
-        run = np.flatnonzero(~sing & ~lost)
+        run = np.flatnonzero(~lost)
 
         def rhs(t, x, idx):
             y, yd, ydd = trajectory(t)
@@ -142,9 +145,8 @@ def evaluate_task_gammas(system, trajectory, Gammas, task: str = "end_effector",
             res = integrate_batch(rhs, x0, t0, t1, grid_dt=grid_dt, observer=observer,
                                   stop=stop, rtol=rtol, atol=atol, max_steps=max_steps)
             nfev, st[run], tb[run] = res.nfev, res.status, res.t_stop
-        r = np.where(sing, "singular_decoupling", np.where(
-            lost | (st == 1) | (st == 3), "diverged",
-            np.where(st == 0, "ok", "step_limit")))
+        r = np.where(lost | (st == 1) | (st == 3), "diverged",
+                     np.where(st == 0, "ok", "step_limit"))
         reason[feas] = r
         cost[feas[r == "ok"]] = emax[r == "ok"]
         t_blowup[feas] = np.where(np.isin(st, (1, 3)), tb, np.nan)
