@@ -122,7 +122,8 @@ jobs:
     request: {kind: invert, method: classical, approach: servo, output: {weights: [0.7900146204354046, 0.49478193472604204, 0.9735988415369495, 0.912384632965304]}}
     verify: true
   # the long reproductions at full size (relocate cases --check: S3's and P2's 100 x 50
-  # swarms, the S2* search on serial-paper, the engine's replays of S3) against the
-  # references in relocate/cases/reference/; the suite pins them at reduced size
+  # swarms, the S2* search on serial-paper, the engine's replays of S3, P1 and P4, P1-P4
+  # on the linear kinematics) against the references in relocate/cases/reference/; the
+  # suite pins them at reduced size
   - name: cases-check
     check: [all]

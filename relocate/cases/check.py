@@ -43,6 +43,13 @@ ENGINE_TOLERANCE = {"rel": 1e-4, "abs": 1e-12,
                            "refining it moves S3's open-loop error by 2e-5 relative "
                            "(tests/test_readme_engine.py)"}
 
+#: below a nanometre an end-effector error is the servo solver's noise (case P4, the
+#: exact output): pinned as the suite pins it (tests/readme_tables.py, SOLVER_NOISE_REL)
+NOISE_TOLERANCE = {"rel": 0.35, "abs": 1e-12,
+                   "why": "P4's error is the servo solver's noise (2.86e-8 mm with OpenBLAS's "
+                          "default threads, 3.70e-8 mm with one): 35 %, as the suite's "
+                          "SOLVER_NOISE_REL (tests/readme_tables.py)"}
+
 _CASE_KEYS = ("status", "verdict", "max_e_abs_m", "optimization.best_cost_m")
 _ENGINE_KEYS = ("status", "max_e_abs_m", "engine_open_loop_m", "engine_pid_m",
                 "verify.open_loop.max_e_ip_m", "verify.open_loop.max_e_op_m",
@@ -112,6 +119,34 @@ ENTRIES: dict[str, dict] = {
         "keys": dict.fromkeys(_ENGINE_KEYS, ENGINE_TOLERANCE),
         "printed": "docs/verification.md, the verification table, row S3 on serial-paper"},
 }
+#: the parallel machine's table on the linear kinematics (P2 with its 100 x 50 swarm);
+#: the suite recomputes P1 and P3 (tests/test_parallel_cases.py)
+for _case in ("P1", "P2", "P3", "P4"):
+    _keys = {k: TOLERANCE for k in ("status", "verdict", "margin", "max_e_abs_m",
+                                    "max_e_inverse_m", "peak_input",
+                                    "max_constraint_residual")}
+    if _case == "P2":
+        _keys.update({"weights": TOLERANCE, "optimization.best_cost_m": TOLERANCE})
+    if _case == "P4":
+        _keys.update({"max_e_abs_m": NOISE_TOLERANCE, "max_e_inverse_m": NOISE_TOLERANCE,
+                      "bvp.residual_ends": NOISE_TOLERANCE})
+    ENTRIES[f"{_case}-parallel-linear"] = {
+        "run": {"kind": "case", "case": _case, "system": "parallel", "kinematics": "linear"},
+        "keys": _keys,
+        "printed": "docs/results.md, the parallel case table on the linear kinematics, row "
+                   f"{_case}" + ("; its weights" if _case == "P2" else "")}
+del _case, _keys
+#: the engine's replays of the parallel machine's P1 and P4 on the default model
+for _case, _output, _method in (("P1", "rigid", "classical"), ("P4", "exact", "stable")):
+    ENTRIES[f"engine-{_case}-parallel"] = {
+        "run": {"kind": "task", "request": {"kind": "verify", "system": "parallel",
+                                            "output": _output, "method": _method}},
+        "keys": {**dict.fromkeys(_ENGINE_KEYS, ENGINE_TOLERANCE),
+                 **({"max_e_abs_m": NOISE_TOLERANCE} if _case == "P4" else {})},
+        "printed": f"docs/verification.md, the verification table, row {_case}"
+                   + ("; the sentence on P4's replay on the quadratic model" if _case == "P4"
+                      else "")}
+del _case, _output, _method
 #: the engine with the joint PID at other bandwidths under S3's feedforward on the
 #: default model (docs/verification.md, the bandwidth table's default-model row)
 for _hz in (2.0, 10.0, 20.0):

@@ -47,7 +47,8 @@ def register(subparsers) -> None:
                    help="with --json: every detail of run_case (solver info, eigenvalues)")
     p.add_argument("--check", action="store_true",
                    help="rerun the long reproductions (the full 100 x 50 swarms of S3 and "
-                   "P2, the S2* search, the engine's replays of S3; relocate.cases.check) and "
+                   "P2, the S2* search, the engine's replays of S3, P1 and P4, P1-P4 on the "
+                   "linear kinematics; relocate.cases.check) and "
                    "compare them with the references in relocate/cases/reference/; exit "
                    "code 1 on a mismatch (SYSTEM and the case options are not used)")
     p.add_argument("--entry", action="append", default=None, metavar="NAME",
