@@ -150,3 +150,19 @@ def assert_nearest_row(plant, row: dict[str, str]):
     fail = plant.invert({"gamma": G_fail}, "stable")
     assert fail.status == "singular_decoupling", (fail.status, fail.message)
     return G_found, found, sim
+
+
+def reference_result(entry: str) -> dict:
+    """The stored values of a ``relocate cases --check`` entry (relocate/cases/reference/)
+    as the nested result of its run (dotted keys unfolded): what the nightly check pins at
+    full size, for the tests that compare it with the printed tables."""
+    from relocate.cases.check import load_reference
+
+    out: dict = {}
+    for key, value in load_reference(entry)["values"].items():
+        *parents, last = key.split(".")
+        node = out
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return out

@@ -70,13 +70,19 @@ SERIAL_MODELS = {
 
 def _serial_cases(key: str, s3_case) -> dict:
     """``relocate cases`` on one of SERIAL_MODELS: S1, S2, S2-0.97, S3 at its 100 x 50
-    swarm's optimum, seed 1 (the nightly check's reference; shared, conftest), and S2*
-    from the bracket its search ended with
-    (the search itself, 14.5 min or more on these models, is not rerun:
+    swarm's optimum, seed 1 (the nightly check's reference; shared, conftest; on the
+    linear kinematics S3's row is the reference's own, pinned at full size by the nightly
+    ``relocate cases --check``, entry S3-serial-linear), and S2* from the bracket its
+    search ended with (the search itself, 14.5 min or more on these models, is not rerun:
     tests/test_nearest.py runs it on the paper's model and checks the brackets)."""
     system, kinematics, _, bracket = SERIAL_MODELS[key]
     cases = {name: run_case(name, system, kinematics=kinematics) for name in SERIAL_CASES}
-    cases["S3"] = s3_case(system, kinematics)
+    if kinematics == "linear":
+        from readme_tables import reference_result
+
+        cases["S3"] = {**reference_result("S3-serial-linear"), "method": CASES["S3"].method}
+    else:
+        cases["S3"] = s3_case(system, kinematics)
     cases["S2*"] = _s2_star_from_its_bracket(system, kinematics, bracket)
     return cases
 
@@ -268,7 +274,7 @@ def test_command_1_printout(serial_cases, linear_cases, readme_text):
     s3 = serial_cases["S3"]
     assert (s3["reduction"], s3["modes"]) == ("arm", 3)
     head = readme_text.index("(`--kinematics linear`) gives best f = ")
-    assert_printed(linear_cases["S3"]["max_e_inverse_m"],
+    assert_printed(linear_cases["S3"]["optimization"]["best_cost_m"],
                    numbers(readme_text[head + 20:head + 60])[0], scale=1e3,
                    what="best f on the linear kinematics (mm)")
     head = readme_text.index("best f = ")
