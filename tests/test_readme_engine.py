@@ -24,6 +24,7 @@ from readme_tables import (
     assert_printed_mm,
     nearest_row_gammas,
     numbers,
+    reference_result,
     table_after,
 )
 
@@ -35,14 +36,17 @@ TABLE = "<!-- engine table, default model -->"
 
 
 @pytest.fixture(scope="module")
-def s3_gammas(s3_case):
+def s3_gammas():
     """Case S3's swarm optimum (100 x 50, seed 1) on the default model, on its reduction
-    with linear kinematics (the gap table's feedforward) and on the paper's model, as
-    ``relocate cases`` gives them (conftest: once per run, shared with the case
-    tables)."""
-    return {("serial", None): s3_case("serial")["Gamma"],
-            ("serial", "linear"): s3_case("serial", "linear")["Gamma"],
-            ("serial-paper", None): s3_case("serial-paper")["Gamma"]}
+    with linear kinematics (the gap table's feedforward) and on the paper's model, from
+    the nightly check's references (entries S3-serial, S3-serial-linear, S3-serial-paper;
+    tests/test_readme_numbers.py recomputes the rows at these optima)."""
+    from relocate.cases.check import load_reference
+
+    return {(system, kinematics): load_reference(
+                f"S3-{system}" + (f"-{kinematics}" if kinematics else ""))["values"]["Gamma"]
+            for system, kinematics in (("serial", None), ("serial", "linear"),
+                                       ("serial-paper", None))}
 
 
 # ------------------------------------------------------------------ engine verification
@@ -75,24 +79,11 @@ def _s2_star_gamma(system: str):
 
 
 #: rows whose engine replay is pinned at full size by the nightly ``relocate cases
-#: --check`` (its reference's values here): S3's on the default model; the same code path
-#: (an S3 optimum's verify job) runs here for S3 on ``serial-paper``
-REFERENCE_ROWS = {"S3": "engine-S3-serial"}
-
-
-def _reference_result(entry: str) -> dict:
-    """An entry's stored values (relocate/cases/reference/) as the nested result of its
-    job (dotted keys unfolded)."""
-    from relocate.cases.check import load_reference
-
-    out: dict = {}
-    for key, value in load_reference(entry)["values"].items():
-        *parents, last = key.split(".")
-        node = out
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[last] = value
-    return out
+#: --check`` (its reference's values here): S3's on the default model, P1's and P4's
+#: (the parallel machine's inversions, simulations and engine runs, 2-4 min each on a
+#: loaded machine); the same code path (a verify job) runs here for every serial row
+REFERENCE_ROWS = {"S3": "engine-S3-serial", "P1": "engine-P1-parallel",
+                  "P4": "engine-P4-parallel"}
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +98,7 @@ def verified(s3_gammas, tmp_path_factory):
 
     def run(row):
         if row not in done and row in REFERENCE_ROWS:
-            done[row] = _reference_result(REFERENCE_ROWS[row]), None
+            done[row] = reference_result(REFERENCE_ROWS[row]), None
         if row not in done:
             system, output, method = VERIFY_ROWS[row]
             if output == "S3":
@@ -171,7 +162,7 @@ def test_engine_pid_bandwidth_table(verified, row, label):
         if hz == 5.0:
             value = result["engine_pid_m"]
         elif ff is None:
-            value = _reference_result(f"engine-S3-serial-pid-{hz:g}hz")["engine_pid_m"]
+            value = reference_result(f"engine-S3-serial-pid-{hz:g}hz")["engine_pid_m"]
         else:
             value = replay(spec, ff, gains=default_gains(spec, ff.q[0], hz, None, None, None),
                            elements=8, step=1e-4)["max_e_abs_m"]
@@ -217,12 +208,16 @@ def test_engine_frequency_table_of_the_serial_machine():
     _check_engine_frequency_table(result, "**The reductions against the engine**")
 
 
-def test_engine_fidelity_table_of_the_parallel_machine(verified):
+def test_engine_fidelity_table_of_the_parallel_machine(tmp_path):
     """``relocate fidelity parallel --engine exudyn --modes 3 6 --feedforward P1=p1.csv``:
-    the closed loop's frequencies at P1's start, every setting against the engine."""
+    the closed loop's frequencies at P1's start, every setting against the engine (P1's
+    feedforward from its inversion, ``relocate invert parallel --output rigid``)."""
+    from relocate.tasks import run_task
     from relocate.verify.fidelity import run_engine_fidelity
 
-    result = run_engine_fidelity("parallel", [("P1", verified("P1")[1] / "inversion.csv")],
+    run_task({"kind": "invert", "system": "parallel", "output": "rigid",
+              "method": "classical"}, tmp_path)
+    result = run_engine_fidelity("parallel", [("P1", tmp_path / "inversion.csv")],
                                  modes=(3, 6))
     _check_engine_frequency_table(result, "The parallel machine (`relocate fidelity parallel")
 
