@@ -7,9 +7,12 @@ better than P2), constraint residuals along every inverse-model and simulated tr
 the batched criterion against per-particle runs and against the solve_ivp reference,
 the two inversion approaches against each other, the CSV column order.
 
-Run time: the four cases with their verification simulations dominate (with the mode
-refinement of P4, about 5 min on two cores); P2 runs the case's own swarm (P2_SWARM), so
-that the README's case table is pinned here (test_parallel_case_table).
+Run time: the cases P1, P3 and P4 with their verification simulations and the mode
+refinement of P4 dominate. Case P2 on the linear kinematics (its 100 x 50 swarm, the
+inverse model and the simulation of the weights it finds) is pinned at full size by the
+nightly ``relocate cases --check`` (entries P1-, P2-, P3-, P4-parallel-linear); its row
+comes from that entry's reference here, with the batched criterion recomputed at its
+weights (test_p2_minimum_phase_and_at_least_five_times_better_than_p1).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from readme_tables import (
     assert_printed,
     documents_text,
     numbers,
+    reference_result,
     table_after,
 )
 
@@ -58,18 +62,32 @@ def p1(problem):
     return solve_case("P1", problem)
 
 
+class StoredCase:
+    """A case's pinned numbers from the nightly check's reference (``summary``: the
+    entry's keys, nested); it has no trajectories (``inverse``, ``simulation``)."""
+
+    def __init__(self, entry: str):
+        self.summary = reference_result(entry)
+        self.inverse = self.simulation = None
+
+
 @pytest.fixture(scope="module")
-def p2(problem):
-    """Case P2 with the README's printed weights (6 decimals; the inverse model and
-    simulation of ``relocate cases parallel``): the 100 x 50 swarm that found them (70 s
-    of the suite's time on one core) is not rerun here. Its engine is compared with the
-    batched reference in tests/test_weights_compiled.py, and small weights swarms run end
-    to end in tests/test_examples.py (the two-car machine's P2) and through the CLI and
-    the API below."""
+def p2():
+    """Case P2 on the linear kinematics as ``relocate cases parallel --kinematics linear``
+    runs it, from the reference of the nightly check (entry P2-parallel-linear: the 100 x
+    50 swarm, seed 1, and the inverse model and simulation of the weights it finds, about
+    2 min on one core), whose weights the documents print to 6 decimals (checked here).
+    The weights swarm's engine is compared with the batched reference in
+    tests/test_weights_compiled.py, the swarm at reduced size runs in
+    tests/test_parallel_default.py, small weights swarms end to end in
+    tests/test_examples.py and through the CLI and the API below."""
+    stored = StoredCase("P2-parallel-linear")
     text = " ".join(documents_text().split())
     head = text.index("P2's weights ") + len("P2's weights ")
-    weights = [float(v) for v in numbers(text[head:text.index(" from a swarm", head)])]
-    return solve_case("P2", problem, output={"weights": weights})
+    printed = numbers(text[head:text.index(" from a swarm", head)])
+    for w, t in zip(stored.summary["weights"], printed, strict=True):
+        assert_printed(w, t, what="P2 weight")
+    return stored
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +109,8 @@ def runs(p1, p2, p3, p4):
 def test_parallel_case_table(runs):
     """Every number of the README's table of P1-P4 on the linear kinematics (``relocate
     cases parallel --kinematics linear``), at the
-    precision it is printed with (tests/readme_tables.py). Measured spread: repeated runs
+    precision it is printed with (tests/readme_tables.py); P1, P3 and P4 recomputed,
+    P2 from the nightly check's reference (its swarm's). Measured spread: repeated runs
     give the same bits (P2's swarm is seeded); tightening the servo integration (rtol
     1e-8 -> 1e-9), the BVP tolerance (1e-6 -> 5e-7) and the simulation (rtol 1e-8 ->
     1e-9) moves P1's and P3's errors by 4.8e-10 and 2.3e-9 relative, their peak forces
@@ -225,7 +244,10 @@ def test_p4_stable_inversion_converges_under_mode_refinement(p4):
 
 
 def test_constraint_residuals_along_every_trajectory(runs):
+    assert runs["P2"].summary["max_constraint_residual"] < RESIDUAL  # the check's run
     for name, run in runs.items():
+        if run.inverse is None:  # P2: from the check's reference
+            continue
         inv, sim = run.inverse, run.simulation
         assert inv.ok and sim is not None and sim.ok, (name, inv.message, sim.message)
         assert np.max(inv.loop_residual) < RESIDUAL, name
@@ -254,12 +276,24 @@ def test_servo_and_transform_give_the_same_u_d(problem, rng):
     np.testing.assert_allclose(q, mc.independent_of(st.q), atol=1e-12)
 
 
-def test_forward_integration_of_both_approaches_agrees(problem):
+@pytest.fixture(scope="module")
+def brisk(problem):
+    """The linear machine on a shorter horizon (the same system and path, the motion in
+    0.5 s from t = 0.05 s, at rest until 0.7 s, instead of 1 s from 0.2 s until 1.6 s):
+    the same forward integrations as the cases' at 44 % of their time."""
+    spec = problem.spec
+    traj = spec.trajectory.model_copy(update={"t0": 0.05, "tf": 0.55, "horizon": 0.7})
+    return LoopPlant(spec.model_copy(update={"trajectory": traj}), system=problem.system)
+
+
+def test_forward_integration_of_both_approaches_agrees(brisk):
     """One output, Eq. (34) with Gamma(w = 0), inverted forward in time twice along the
-    whole trajectory: as servo-constraint (Eq. (54), Radau) and in the normal form of the
-    minimal model (Eq. (9), DOP853), both at rtol 1e-8. The feedforward agrees to 1e-6 of
-    the peak force (measured 7e-8), the motion to 1e-8 (measured 8e-11), and the loop
-    stays closed along the minimal model's trajectory."""
+    whole (brisk) trajectory: as servo-constraint (Eq. (54), Radau) and in the normal
+    form of the minimal model (Eq. (9), DOP853), both at rtol 1e-8. The feedforward
+    agrees to 1e-6 of the peak force, the motion to 1e-8 (measured 2.5e-9 of 39.4 N and
+    4.6e-11 here; 7e-8 and 8e-11 on the cases' 1.6 s trajectory), and the loop stays
+    closed along the minimal model's trajectory (2.8e-16 m)."""
+    problem = brisk
     out = {"gamma": parallel_gamma(problem.system, 0.0).tolist()}
     tr = problem.invert(out, "classical", approach="transform")
     servo = problem.invert(out, "classical", approach="servo")
@@ -330,10 +364,12 @@ def test_batched_equals_per_particle(problem, batch):
 
 
 def test_batched_criterion_agrees_with_solve_ivp(batch, p1, p2):
-    """Against ServoConstraintInversion.classical (Radau, rtol 1e-8) of P1 and P2."""
+    """Against ServoConstraintInversion.classical (Radau, rtol 1e-8) of P1 and P2 (P2's
+    from the nightly check's reference)."""
     _, c = batch
     assert c.cost[0] == pytest.approx(p1.inverse.max_error, rel=1e-4)
-    assert c.cost[1] == pytest.approx(p2.inverse.max_error, rel=1e-4)
+    # P2's inverse model from the nightly check's run (entry P2-parallel-linear)
+    assert c.cost[1] == pytest.approx(p2.summary["max_e_inverse_m"], rel=1e-4)
 
 
 def test_objective_pickles_as_data():
@@ -426,17 +462,19 @@ def test_cli_invert_parallel_bad_output_file(tmp_path, capsys):
 
 def test_cli_cases_parallel_json_keys(runs, monkeypatch, capsys):
     """``relocate cases parallel --json`` rows: the serial table's keys plus
-    max_constraint_residual (the computed case summaries, not recomputed here)."""
+    max_constraint_residual (the computed case summaries, not recomputed here; P2's run
+    is the nightly check's)."""
     import relocate.cases as cases  # relocate.commands.cases imports it when it runs
 
+    names = ["P1", "P3", "P4"]
     monkeypatch.setattr(cases, "run_cases",
                         lambda plant, names, **kw: [runs[n].summary for n in names])
-    assert main(["cases", "parallel", "--json"]) == 0
+    assert main(["cases", "parallel", "--json", *(a for n in names for a in ("--case", n))]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert [r["case"] for r in rows] == cases_for("loops")
+    assert [r["case"] for r in rows] == names
     for r in rows:
         assert set(r) == {"case", "verdict", "max_e_abs_m", "peak_input", "seconds",
                           "max_constraint_residual", "status", "message"}
-    assert main(["cases", "parallel"]) == 0
+    assert main(["cases", "parallel", *(a for n in names for a in ("--case", n))]) == 0
     table = capsys.readouterr().out
     assert "non_minimum_phase" in table and "P4" in table

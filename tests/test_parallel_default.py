@@ -1,6 +1,7 @@
 """The README's table of cases P1-P4 on the default model (preset ``parallel``: 6 + 3
 ``arm`` modes, quadratic kinematics; ``relocate cases parallel``) and P4's replay in the
-independent engine (issue 14 B's goal of 0.03 mm).
+independent engine (issue 14 B's goal of 0.03 mm; the replay from the nightly check's
+reference, entry engine-P4-parallel).
 
 A file of its own beside tests/test_parallel_cases.py (the same cases on the linear
 kinematics, with the paper's pattern), so that the two run on different workers.
@@ -83,16 +84,15 @@ def test_p2_swarm_at_reduced_size():
         assert_printed(w, t, what="P2 weight")
 
 
-@pytest.mark.slow
-def test_p4_replayed_in_the_engine_within_the_goal(plant, runs, tmp_path):
+def test_p4_replayed_in_the_engine_within_the_goal(runs):
     """P4 (w = 1, servo-constraints, stable inversion) on the quadratic model: its
     end-effector error is at the Newton tolerance of the servo-constraints (measured
     1.4e-12 m), where the linear output left 6.8e-5 m (the foreshortening); and the
-    engine replays its feedforward within the issue's 0.03 mm, as the README prints
-    (8 ANCF elements, 1e-4 s, open loop and with the car PID, 20 s)."""
-    from relocate.report import write_csv
-    from relocate.verify.feedforward import read_feedforward
-    from relocate.verify.report import verify_feedforward
+    engine replays its feedforward within the issue's 0.03 mm, as the documents print
+    (8 ANCF elements, 1e-4 s, open loop and with the car PID): the replay, a verify job
+    of P4, is pinned at full size by the nightly ``relocate cases --check`` (entry
+    engine-P4-parallel), whose reference is compared here."""
+    from relocate.cases.check import load_reference
 
     inv = runs["P4"].inverse
     assert inv.ok, inv.message
@@ -100,13 +100,15 @@ def test_p4_replayed_in_the_engine_within_the_goal(plant, runs, tmp_path):
     assert np.max(inv.e_abs) < 1e-10
     assert np.max(inv.loop_residual) < 1e-11
     assert np.max(inv.output_residual) < 1e-11
-    csv = write_csv(tmp_path / "p4q.csv", plant.columns(inv))
-    out = verify_feedforward(plant.spec, read_feedforward(csv, plant.spec))
+    reference = load_reference("engine-P4-parallel")
+    assert reference["run"]["request"]["output"] == "exact"
+    out = reference["values"]
+    assert out["status"] == "ok"
     text = " ".join(documents_text().split())
     m = re.search(r"engine ([\d.]+) mm open loop and ([\d.]+) mm with the car PID \(goal "
                   r"0\.03 mm", text)
-    assert m, "the README's sentence on P4's replay on the quadratic model"
-    for key, printed in (("open_loop", m[1]), ("pid", m[2])):
-        e = out[key]["max_e_abs_m"]
-        assert_printed(e, printed, scale=1e3, what=f"P4 quadratic, engine {key}")
+    assert m, "the documents' sentence on P4's replay on the quadratic model"
+    for key, printed in (("engine_open_loop_m", m[1]), ("engine_pid_m", m[2])):
+        e = out[key]
+        assert_printed(e, printed, scale=1e3, what=f"P4 quadratic, {key}")
         assert e <= 0.03e-3  # the issue's goal
