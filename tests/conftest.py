@@ -208,13 +208,15 @@ def fidelity_rows():
 
 
 
-#: the test files that take longest (measured with --durations=0, summed per file,
-#: docs/testing.md: 190 s down to 48 s), scheduled first: pytest-xdist's ``--dist
-#: loadfile`` hands out whole files in collection order, so a long file collected last
-#: would leave the other worker idle at the end (longest-first scheduling)
-LONGEST_FIRST = ("test_parallel_cases.py", "test_readme_engine.py", "test_parallel_default.py",
-                 "test_robust.py", "test_examples.py", "test_api_schemathesis.py",
-                 "test_robust_weights.py", "test_readme_numbers.py", "test_nearest.py",
+#: the test files that take longest (measured with --durations, summed per file,
+#: docs/testing.md), scheduled first: pytest-xdist's ``--dist loadfile`` hands out whole
+#: files in collection order, so a long file collected last would leave the other worker
+#: idle at the end (longest-first scheduling); tests/test_readme_numbers.py's case tables
+#: (one fixture of 700 s under load 11) lead since P2's row of the linear parallel table
+#: and the engine's P1 and P4 replays moved to the nightly check
+LONGEST_FIRST = ("test_readme_numbers.py", "test_parallel_cases.py", "test_robust.py",
+                 "test_parallel_default.py", "test_readme_engine.py", "test_examples.py",
+                 "test_api_schemathesis.py", "test_robust_weights.py", "test_nearest.py",
                  "test_readme_robust.py")
 
 
