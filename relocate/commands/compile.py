@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 
-__all__ = ["GROUPS", "register", "run", "compile_group"]
+__all__ = ["GROUPS", "register", "run", "compile_group", "compile_timed"]
 
 #: the kernel groups, each compiled by one call of ``compile_group``
 GROUPS = ("serial", "quadratic", "loops")
@@ -69,6 +69,49 @@ def compile_group(name: str) -> float:
     return time.perf_counter() - t0
 
 
+class _KernelTimes:
+    """numba's compile events (numba.core.event, "numba:compile": fired only when a
+    dispatcher compiles, not when it loads from the cache) summed per kernel: the
+    seconds of each outermost compile (the kernels it compiles on the way included) and
+    the number of signatures each dispatcher compiled."""
+
+    def __init__(self):
+        self.starts = []
+        self.seconds = {}
+        self.signatures = {}
+
+    def on_start(self, event):
+        self.starts.append(time.perf_counter())
+
+    def on_end(self, event):
+        name = event.data["dispatcher"].py_func
+        name = f"{name.__module__}.{name.__qualname__}"
+        dt = time.perf_counter() - self.starts.pop()
+        self.signatures[name] = self.signatures.get(name, 0) + 1
+        if not self.starts:  # an outermost compile
+            self.seconds[name] = self.seconds.get(name, 0.0) + dt
+
+
+def compile_timed(name: str) -> dict:
+    """``compile_group(name)`` with numba's compile events recorded: ``{"seconds": the
+    group's, "kernels": {kernel: seconds of its outermost compiles}, "signatures":
+    {kernel: signatures compiled}}`` (both empty when the cache held the group)."""
+    from numba.core import event
+
+    class Recorder(_KernelTimes, event.Listener):  # numba imported only here
+        pass
+
+    rec = Recorder()
+    event.register("numba:compile", rec)
+    try:
+        seconds = compile_group(name)
+    finally:
+        event.unregister("numba:compile", rec)
+    kernels = dict(sorted(rec.seconds.items(), key=lambda kv: -kv[1]))
+    return {"seconds": seconds, "kernels": {k: round(v, 2) for k, v in kernels.items()},
+            "signatures": rec.signatures}
+
+
 def register(subparsers) -> None:
     """Add the ``compile`` sub-parser to ``subparsers``.
 
@@ -84,8 +127,10 @@ def register(subparsers) -> None:
     p.add_argument("groups", metavar="GROUP", nargs="*", default=None,
                    help=f"kernel groups to compile: {', '.join(GROUPS)} (default all)")
     p.add_argument("--json", action="store_true",
-                   help="print one JSON object: the seconds per group, their total and "
-                   "numba's cache folder")
+                   help="print one JSON object: the seconds per group, their total, per "
+                   "group the seconds of each kernel compiled (numba's compile events: "
+                   "the outermost compiles, what they compile on the way included) and "
+                   "the signatures each compiled, and numba's cache folder")
     p.set_defaults(func=run)
 
 
@@ -105,10 +150,14 @@ def run(args) -> int:
     if unknown:
         raise ValueError(f"unknown kernel group(s) {', '.join(unknown)}; choose from "
                          f"{', '.join(GROUPS)}")
-    seconds = {}
+    seconds, kernels, signatures = {}, {}, {}
     for name in groups:
-        seconds[name] = compile_group(name)
-        if not args.json:
+        if args.json:
+            rec = compile_timed(name)
+            seconds[name], kernels[name], signatures[name] = (
+                rec["seconds"], rec["kernels"], rec["signatures"])
+        else:
+            seconds[name] = compile_group(name)
             print(f"{name}: {seconds[name]:.1f} s", flush=True)
     if args.json:
         import json
@@ -116,5 +165,6 @@ def run(args) -> int:
         from numba.core.config import CACHE_DIR
 
         print(json.dumps({"seconds": seconds, "total_s": sum(seconds.values()),
+                          "kernels": kernels, "signatures": signatures,
                           "numba_cache_dir": CACHE_DIR or None}, indent=2))
     return 0
