@@ -20,7 +20,7 @@ import numpy as np
 from scipy.integrate._ivp.rk import RK45
 
 __all__ = ["BatchResult", "integrate_batch", "run_members", "problem_class", "problem_scratch",
-           "problem_rhs", "problem_error"]
+           "problem_rhs", "problem_error", "TYPING_ONLY"]
 
 _A, _B, _C, _E, _P = RK45.A, RK45.B, RK45.C, RK45.E, RK45.P
 _ORDER = 4  # error estimator order (for the step-size exponent)
@@ -166,6 +166,13 @@ def _observe(observer, ta, ha, xa, Ka, t0, dt, n_grid, members):
 # problem's right-hand side inlined into it (a function passed as a value would be
 # neither inlined nor cached).
 
+#: the jit options of an ``overload(..., inline="always")``: numba compiles such an
+#: implementation on its own once, only to type it (numba.core.typing.templates), and
+#: then inlines its IR into the caller, which the caller's options optimise; that own
+#: copy is never called, so LLVM need not optimise it (its optimisation was a third of
+#: the right-hand side's compile time)
+TYPING_ONLY = {"_dbg_optnone": True}
+
 _DP = tuple(np.ascontiguousarray(a, dtype=float) for a in (_A, _B, _C, _E, _P))
 
 
@@ -251,7 +258,8 @@ def _dp_observe(prob, scr, cand, ta, ha, xa, Kst, P_, t0, dt, n_grid, xs, emax,
                 a += c * pw
             xs[i] = xa[i] + ha * a
         if xrec.shape[0] > 0:
-            xrec[kk, :] = xs
+            for i in range(d):
+                xrec[kk, i] = xs[i]
         emax = problem_error(prob, scr, t0 + dt * kk, kk, xs, cand, emax)
         if emax != emax:
             break
@@ -286,7 +294,8 @@ def dp_members(prob, cands, f, n_e, t0, t1, dt, n_grid, rtol, atol, h0, h_max, m
     h_min = 1e-10 * max(abs(t1 - t0), 1e-300)
     for p in range(P):
         cand = cands[p]
-        x[:] = 0.0
+        for i in range(d):
+            x[i] = 0.0
         t = t0
         h = h0
         status = -1
@@ -297,14 +306,16 @@ def dp_members(prob, cands, f, n_e, t0, t1, dt, n_grid, rtol, atol, h0, h_max, m
         nfev = 1
         emax = problem_error(prob, scr, t0, 0, x, cand, 0.0)
         if xrec.shape[1] > 0:
-            xrec[p, 0, :] = x
+            for i in range(d):
+                xrec[p, 0, i] = x[i]
         if check_start:
             for i in range(d):
                 if not np.isfinite(fa[i]):
                     status = 4
         while status < 0:
             ha = min(h, t1 - t)
-            Kst[0, :] = fa
+            for i in range(d):
+                Kst[0, i] = fa[i]
             # the stages 1..ns-1, then the step's end xn (ns, first-same-as-last): one
             # call site of the inlined right-hand side, not two (half its compile time)
             for s in range(1, ns + 1):
@@ -322,8 +333,9 @@ def dp_members(prob, cands, f, n_e, t0, t1, dt, n_grid, rtol, atol, h0, h_max, m
                 emax = _dp_observe(prob, scr, cand, t, ha, x, Kst, P_, t0, dt, n_grid, xs,
                                    emax, xrec[p])
                 t = t + ha
-                x[:] = xn
-                fa[:] = Kst[ns]
+                for i in range(d):
+                    x[i] = xn[i]
+                    fa[i] = Kst[ns, i]
                 nsteps += 1
                 if t >= t1 - 1e-12 * max(1.0, abs(t1)):
                     status = 0
