@@ -33,7 +33,14 @@ import numba
 import numpy as np
 from numba.extending import overload
 
-from ..integrate import problem_class, problem_error, problem_rhs, problem_scratch, run_members
+from ..integrate import (
+    TYPING_ONLY,
+    problem_class,
+    problem_error,
+    problem_rhs,
+    problem_scratch,
+    run_members,
+)
 from ..model._kernels import dynamics_state, dynamics_workspace
 from ..model._quadratic_kernels import quadratic_state, quadratic_workspace
 from ..model.closure import solve
@@ -123,7 +130,7 @@ def model_kinematics(model):  # pragma: no cover - compiled only
     raise NotImplementedError("compiled only")
 
 
-@overload(model_kinematics, inline="always")
+@overload(model_kinematics, inline="always", jit_options=TYPING_ONLY)
 def _model_kinematics_impl(model):  # pragma: no cover - compiled
     if _is_quadratic(model):
         return lambda model: QUADRATIC
@@ -138,7 +145,7 @@ def _workspace_impl(model, f):  # pragma: no cover - compiled
                                                model[0][12].shape[2])
 
 
-@overload(_dynamics, inline="always")
+@overload(_dynamics, inline="always", jit_options=TYPING_ONLY)
 def _dynamics_impl(model, q, qd, ws, row0, M, k, g):  # pragma: no cover - compiled
     if _is_quadratic(model):
         def quadratic(model, q, qd, ws, row0, M, k, g):
@@ -279,7 +286,7 @@ def _scratch_impl(prob, f):  # pragma: no cover - compiled
     return impl
 
 
-@overload(problem_rhs, inline="always")
+@overload(problem_rhs, inline="always", jit_options=TYPING_ONLY)
 def _rhs_impl(prob, scr, t, x, cand, out):  # pragma: no cover - compiled
     if not _gamma(prob):
         return None
@@ -290,7 +297,7 @@ def _rhs_impl(prob, scr, t, x, cand, out):  # pragma: no cover - compiled
     return impl
 
 
-@overload(problem_error)
+@overload(problem_error, inline="always", jit_options=TYPING_ONLY)  # no call layer
 def _error_impl(prob, scr, t, kk, x, cand, emax):  # pragma: no cover - compiled
     if not _gamma(prob):
         return None

@@ -25,7 +25,14 @@ import numba
 import numpy as np
 from numba.extending import overload
 
-from ..integrate import problem_class, problem_error, problem_rhs, problem_scratch, run_members
+from ..integrate import (
+    TYPING_ONLY,
+    problem_class,
+    problem_error,
+    problem_rhs,
+    problem_scratch,
+    run_members,
+)
 from ..model.frames import frames_workspace
 from ..trajectory import _C9_TABLE
 from .classical_compiled import _point_model, _position, _workspace, model_data
@@ -220,7 +227,7 @@ def _scratch_impl(prob, f):  # pragma: no cover - compiled
     return impl
 
 
-@overload(problem_rhs)
+@overload(problem_rhs, inline="always", jit_options=TYPING_ONLY)  # no call layer
 def _rhs_impl(prob, scr, t, x, cand, out):  # pragma: no cover - compiled
     if not _weights(prob):
         return None
@@ -231,7 +238,7 @@ def _rhs_impl(prob, scr, t, x, cand, out):  # pragma: no cover - compiled
     return impl
 
 
-@overload(problem_error)
+@overload(problem_error, inline="always", jit_options=TYPING_ONLY)
 def _error_impl(prob, scr, t, kk, x, cand, emax):  # pragma: no cover - compiled
     if not _weights(prob):
         return None
