@@ -185,7 +185,10 @@ def point_state(qb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, body, 
                 Qp, fw, res):  # pragma: no cover - compiled
     """res[0:2] = the position of the material point (x, y) + Sp q_e - 1/2 [q_e^T Qp q_e]
     of ``body`` at the state qb, by ``frames`` at rest (scratch ``fw`` of
-    ``frames_workspace``, or any workspace that starts with it)."""
+    ``frames_workspace``, or any workspace that starts with it). The quadratic model's
+    (its callers': its point positions, the Gamma engine's end-effector): compiled with
+    ``kinematics=QUADRATIC``, so Q and Qp must have their second-order axes (the linear
+    model's end-effector is ``point_positions``)."""
     R, w, JR, Jth, aR, A, zf, Jk, out = fw[0], fw[2], fw[3], fw[4], fw[5], fw[6], fw[9], \
         fw[11], fw[12]
     frames(qb, zf, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw, False,
