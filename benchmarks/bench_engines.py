@@ -13,6 +13,8 @@ object per tree.
     directory, warmed by a first untimed run), then a table of every run with the load
     average before it, each tree's best, its ratio to the first tree's, and whether all
     trees' right-hand-side calls and cost bits agree.
+``--cases serial-quadratic parallel-quadratic`` (with or without ``--compare``)
+    only these engines (default all four).
 ``--dynamics`` (with or without ``--compare``)
     instead of the engines, the dynamics kernel alone (``system.dynamics``: the frame
     recursion and the body matrices) of the ``serial`` preset with linear kinematics: ns
@@ -34,8 +36,9 @@ HERE = Path(__file__).resolve().parent
 CASES = [(m, k) for k in ("linear", "quadratic") for m in ("serial", "parallel")]
 
 
-def measure(min_seconds: float, repeats: int) -> dict:
-    """The engines of the tree on sys.path, per machine and kinematics."""
+def measure(min_seconds: float, repeats: int, cases=None) -> dict:
+    """The engines of the tree on sys.path, per machine and kinematics (``cases``: the
+    names ``machine-kinematics`` to run, default all)."""
     import numpy as np
 
     sys.path.insert(0, str(HERE))
@@ -50,6 +53,8 @@ def measure(min_seconds: float, repeats: int) -> dict:
              "parallel": (WeightsObjective, feasible_weights, 4)}
     out = {}
     for machine, kinematics in CASES:
+        if cases and f"{machine}-{kinematics}" not in cases:
+            continue
         Obj, pick, n = picks[machine]
         obj = Obj(preset(machine).with_options(kinematics=kinematics))
         p = pick(obj, n, np.random.default_rng(0))
@@ -89,26 +94,28 @@ def _cache(tree: Path) -> str:
     return os.path.join(tempfile.gettempdir(), "numba-bench" + str(tree).replace(os.sep, "-"))
 
 
-def _run(tree: Path, min_seconds: float, repeats: int, dynamics: bool = False) -> dict:
+def _run(tree: Path, min_seconds: float, repeats: int, dynamics: bool = False,
+         cases=None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree),
                NUMBA_CACHE_DIR=_cache(tree))
     cmd = [sys.executable, str(Path(__file__).resolve()), "--min-seconds", str(min_seconds),
-           "--repeats", str(repeats)] + (["--dynamics"] if dynamics else [])
+           "--repeats", str(repeats)] + (["--dynamics"] if dynamics else []) + (
+               ["--cases", *cases] if cases else [])
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
     return json.loads(res.stdout.splitlines()[-1])
 
 
 def compare(trees: list[Path], rounds: int, min_seconds: float, repeats: int,
-            dynamics: bool = False) -> dict:
+            dynamics: bool = False, cases=None) -> dict:
     """Rounds of the trees in turn (module docstring); ``trees[0]`` is the reference."""
     for tree in trees:  # compile into each tree's cache, untimed
-        _run(tree, 0.0, 1, dynamics)
+        _run(tree, 0.0, 1, dynamics, cases)
     runs = []
     for r in range(rounds):
         for tree in trees:
             load = os.getloadavg()
             t0 = time.strftime("%H:%M:%S", time.gmtime())
-            res = _run(tree, min_seconds, repeats, dynamics)
+            res = _run(tree, min_seconds, repeats, dynamics, cases)
             runs.append({"round": r, "tree": str(tree), "utc": t0, "load": load,
                          "result": res})
     summary = {}
@@ -154,13 +161,15 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--dynamics", action="store_true",
                     help="the dynamics kernel alone instead of the engines")
+    ap.add_argument("--cases", nargs="+", choices=[f"{m}-{k}" for m, k in CASES],
+                    help="only these engines (default all four)")
     args = ap.parse_args(argv)
     if args.compare is None:
-        run = measure_dynamics if args.dynamics else measure
-        print(json.dumps(run(args.min_seconds, args.repeats)))
+        print(json.dumps(measure_dynamics(args.min_seconds, args.repeats) if args.dynamics
+                         else measure(args.min_seconds, args.repeats, args.cases)))
         return
     out = compare([p.resolve() for p in args.compare], args.rounds, args.min_seconds,
-                  args.repeats, args.dynamics)
+                  args.repeats, args.dynamics, args.cases)
     print(_table(out))
     print(json.dumps(out))
 
