@@ -9,9 +9,10 @@ first iteration compiles everything the swarm and its artifacts use), with numba
 compile events recorded (as relocate.commands.compile does: the seconds of each outermost
 compile, what it compiles on the way included, and the signatures each dispatcher
 compiled). One JSON object: per run the tree, the load average before it, the wall and
-user CPU seconds of the process, the seconds spent compiling and the kernels'; the trees
-in turn (old, new, old, new, ...) so that both see the same load. On a shared machine
-the user CPU seconds carry better than the wall seconds (a compile is one thread).
+user CPU seconds of the process, the seconds spent compiling (the outermost compiles)
+and the kernels'; the trees in turn (old, new, old, new, ...) so that both see the same
+load. On a shared machine the user CPU seconds carry better than the wall seconds (a
+compile is one thread), though they too grow with the load.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ print("BENCH_COMPILE " + json.dumps({"command_s": wall, "kernels": rec.seconds,
 def run(tree: str, command: list[str]) -> dict:
     """One run of ``command`` on ``tree`` from an empty cache."""
     load = os.getloadavg()[0]
+    start = time.strftime("%H:%M:%S", time.gmtime())
     with tempfile.TemporaryDirectory(prefix="bench-compile-") as tmp:
         env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()),
                    NUMBA_CACHE_DIR=str(Path(tmp) / "numba"))
@@ -70,7 +72,7 @@ def run(tree: str, command: list[str]) -> dict:
     line = [ln for ln in res.stdout.splitlines() if ln.startswith("BENCH_COMPILE ")][-1]
     rec = json.loads(line.split(" ", 1)[1])
     kernels = dict(sorted(rec["kernels"].items(), key=lambda kv: -kv[1]))
-    return {"tree": tree, "utc": time.strftime("%H:%M:%S", time.gmtime()),
+    return {"tree": tree, "utc": start,
             "load_1min": round(load, 2), "wall_s": round(wall, 1),
             "user_cpu_s": round(after.ru_utime - before.ru_utime, 1),
             "compile_s": round(sum(kernels.values()), 1),
