@@ -297,7 +297,7 @@ def _rhs_impl(prob, scr, t, x, cand, out):  # pragma: no cover - compiled
     return impl
 
 
-@overload(problem_error, inline="always", jit_options=TYPING_ONLY)  # no call layer
+@overload(problem_error)
 def _error_impl(prob, scr, t, kk, x, cand, emax):  # pragma: no cover - compiled
     if not _gamma(prob):
         return None

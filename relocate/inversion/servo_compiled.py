@@ -25,14 +25,7 @@ import numba
 import numpy as np
 from numba.extending import overload
 
-from ..integrate import (
-    TYPING_ONLY,
-    problem_class,
-    problem_error,
-    problem_rhs,
-    problem_scratch,
-    run_members,
-)
+from ..integrate import problem_class, problem_error, problem_rhs, problem_scratch, run_members
 from ..model.frames import frames_workspace
 from ..trajectory import _C9_TABLE
 from .classical_compiled import _point_model, _position, _workspace, model_data
@@ -227,7 +220,7 @@ def _scratch_impl(prob, f):  # pragma: no cover - compiled
     return impl
 
 
-@overload(problem_rhs, inline="always", jit_options=TYPING_ONLY)  # no call layer
+@overload(problem_rhs)
 def _rhs_impl(prob, scr, t, x, cand, out):  # pragma: no cover - compiled
     if not _weights(prob):
         return None
@@ -238,7 +231,7 @@ def _rhs_impl(prob, scr, t, x, cand, out):  # pragma: no cover - compiled
     return impl
 
 
-@overload(problem_error, inline="always", jit_options=TYPING_ONLY)
+@overload(problem_error)
 def _error_impl(prob, scr, t, kk, x, cand, emax):  # pragma: no cover - compiled
     if not _weights(prob):
         return None

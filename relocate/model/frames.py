@@ -137,20 +137,21 @@ def frames(qb, qdb, parent, prismatic, angle, axis, at, S, Psi, Q, e0, n, fw, ex
     nb, f = parent.shape[0], qb.shape[0]
     for i in range(nb):
         p = parent[i]
-        # the parent's frame, or the ground's constant one (never written): one call
-        # site of the inlined material_point, not two (a third of a kernel's compile)
         if p < 0:
-            ep, np_, Ap, Rp, JRp, Jthp, aRp, wp, beta = 0, 0, I2, z2, z2f, zf, z2, 0.0, 0.0
+            material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], 0, 0, I2, z2, z2f,
+                           zf, z2, 0.0, Jk, out, expanded, kinematics)
+            for c in range(f):
+                jr[c] = 0.0
+            beta = 0.0
         else:
-            ep, np_, Ap, Rp, JRp, Jthp, aRp, wp, beta = e0[p], n[p], A[p], R[p], JR[p], \
-                Jth[p], aR[p], w[p], th[p]
-        material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], ep, np_, Ap, Rp, JRp, Jthp,
-                       aRp, wp, Jk, out, expanded, kinematics)
-        for c in range(f):
-            jr[c] = Jthp[c]
-        for a in range(np_):
-            jr[ep + a] += Psi[i, a]
-            beta += Psi[i, a] * qb[ep + a]
+            material_point(qb, qdb, at[i, 0], at[i, 1], S[i], Q[i], e0[p], n[p], A[p],
+                           R[p], JR[p], Jth[p], aR[p], w[p], Jk, out, expanded, kinematics)
+            beta = th[p]
+            for c in range(f):
+                jr[c] = Jth[p, c]
+            for a in range(n[p]):
+                jr[e0[p] + a] += Psi[i, a]
+                beta += Psi[i, a] * qb[e0[p] + a]
         wb = 0.0
         for c in range(f):
             wb += jr[c] * qdb[c]
