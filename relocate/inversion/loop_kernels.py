@@ -29,7 +29,7 @@ from ..model.frames import AUTO, frames, frames_workspace
 from .classical_compiled import _dynamics, _solve, _workspace
 from .servo_kernels import _cond, _path, _point
 
-__all__ = ["loop_rhs", "loop_solve_driven", "loop_buffers"]
+__all__ = ["loop_rhs", "loop_solve_driven", "loop_newton", "loop_buffers"]
 
 
 @numba.njit(cache=True)
@@ -205,6 +205,19 @@ def loop_solve_driven(x, y, yd, w, geo, model, sb, ib):  # pragma: no cover - co
     iterate, then xi_dot = 0 for their rates. False where it fails (the reference raises
     AssemblyError or SingularConstraintError)."""
     keys, qn = geo[3][0], geo[3][1]
+    best, dbest = 0, np.inf
+    for k in range(keys.shape[0]):
+        d0, d1 = y[0] - keys[k, 0], y[1] - keys[k, 1]
+        d = d0 * d0 + d1 * d1
+        if d < dbest:
+            best, dbest = k, d
+    return loop_newton(x, y, yd, w, qn[best], geo, model, sb, ib)
+
+
+@numba.njit(cache=True, inline="always")
+def loop_newton(x, y, yd, w, start, geo, model, sb, ib):  # pragma: no cover - compiled
+    """loop_solve_driven from the joint coordinates start[:n_r] (the rigid node, or the
+    last solution: relocate.inversion.servo_evaluation's warm start)."""
     tol, stall, max_iter, cond_max = geo[4], geo[5], geo[6], geo[7]
     fw, _, q, qd, xi, Xi, xidd, Xd, r4, s4, yddz, Wk = sb
     zq = ib[0]
@@ -214,14 +227,8 @@ def loop_solve_driven(x, y, yd, w, geo, model, sb, ib):  # pragma: no cover - co
     q[:] = 0.0
     for j in range(n_i):
         q[n_r + j] = x[j]
-    best, dbest = 0, np.inf
-    for k in range(keys.shape[0]):
-        d0, d1 = y[0] - keys[k, 0], y[1] - keys[k, 1]
-        d = d0 * d0 + d1 * d1
-        if d < dbest:
-            best, dbest = k, d
     for j in range(n_r):
-        q[j] = qn[best, j]
+        q[j] = start[j]
     prev = np.inf
     done = False
     for _ in range(max_iter + 1):

@@ -35,6 +35,7 @@ from ..inversion.linearization import (
 )
 from ..inversion.loop_output import loop_gamma, passive_joints
 from ..inversion.minimal import loop_minimal
+from ..inversion.servo_evaluation import compiled_inversion
 from ..inversion.servo_setup import linear_servo
 from ..inversion.servo_stable import BVP_TOL, servo_stable_inversion
 from ..inversion.stable import stable_inversion
@@ -214,6 +215,7 @@ class LoopPlant(Plant):
         else:
             inv = linear_servo(self.system, G, self.rigid_trajectory)
             zd = analyze(self.minimal, G, self.rest_outputs())
+        inv = compiled_inversion(inv)  # the array code where the kernels do not apply
         if method == "classical":
             res = inv.classical(t_eval=tg, rtol=rtol, atol=atol)
         else:

@@ -7,7 +7,9 @@ Two formulations keep the loop constraints satisfied without Baumgarte terms:
 ``partitioning`` (default)
     the minimal form Eq. (33) in q_i = [s1, alpha, q_e]; s2, beta from c(q) = 0 by Newton
     at every evaluation (relocate.inversion.minimal), so |c| stays at the Newton
-    tolerance (1e-12 m).
+    tolerance (1e-12 m). The right-hand side runs in compiled code, Newton warm-started
+    from the last solution (relocate.inversion.minimal_compiled; the array code is its
+    reference and evaluates any state that fails there, with the reason).
 ``projection``
     the index-reduced DAE (Eq. (25a) with Eq. (27)) in all coordinates, solved by the
     null-space projection (ConstrainedSystem.projected_accelerations); the state is
@@ -33,6 +35,7 @@ from scipy.interpolate import CubicSpline
 
 from ..inversion.classical import TrajectoryResultStatus
 from ..inversion.minimal import MinimalCoordinates, parallel_minimal
+from ..inversion.minimal_compiled import compiled_minimal
 from ..model.constraints import ConstrainedSystem
 from .common import path_errors
 
@@ -183,7 +186,7 @@ def simulate_parallel(system: ConstrainedSystem, feedforward: Feedforward, q0, q
     opts = dict(method=method, rtol=rtol, atol=atol, first_step=first_step)
     try:
         if formulation == "partitioning":
-            mc = minimal if minimal is not None else parallel_minimal(system)
+            mc = compiled_minimal(minimal if minimal is not None else parallel_minimal(system))
             q, qd, Z = _partitioning(system, mc, feedforward, g, cars, q0, qd0, t_eval, info,
                                      opts)
         else:
