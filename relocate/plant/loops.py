@@ -215,7 +215,10 @@ class LoopPlant(Plant):
         else:
             inv = linear_servo(self.system, G, self.rigid_trajectory)
             zd = analyze(self.minimal, G, self.rest_outputs())
-        inv = compiled_inversion(inv)  # the array code where the kernels do not apply
+        # the array code where the kernels do not apply; cold Newton starts (smooth in x:
+        # a warm start accepted at once freezes the driven coordinates under Radau's
+        # finite-difference Jacobian, docs/speed.md)
+        inv = compiled_inversion(inv, warm=False)
         if method == "classical":
             res = inv.classical(t_eval=tg, rtol=rtol, atol=atol)
         else:

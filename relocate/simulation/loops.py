@@ -7,9 +7,10 @@ Two formulations keep the loop constraints satisfied without Baumgarte terms:
 ``partitioning`` (default)
     the minimal form Eq. (33) in q_i = [s1, alpha, q_e]; s2, beta from c(q) = 0 by Newton
     at every evaluation (relocate.inversion.minimal), so |c| stays at the Newton
-    tolerance (1e-12 m). The right-hand side runs in compiled code, Newton warm-started
-    from the last solution (relocate.inversion.minimal_compiled; the array code is its
-    reference and evaluates any state that fails there, with the reason).
+    tolerance (1e-12 m). The right-hand side runs in compiled code
+    (relocate.inversion.minimal_compiled, Newton from the reference's own guess; the
+    array code is its reference and evaluates any state that fails there, with the
+    reason).
 ``projection``
     the index-reduced DAE (Eq. (25a) with Eq. (27)) in all coordinates, solved by the
     null-space projection (ConstrainedSystem.projected_accelerations); the state is
@@ -186,7 +187,8 @@ def simulate_parallel(system: ConstrainedSystem, feedforward: Feedforward, q0, q
     opts = dict(method=method, rtol=rtol, atol=atol, first_step=first_step)
     try:
         if formulation == "partitioning":
-            mc = compiled_minimal(minimal if minimal is not None else parallel_minimal(system))
+            mc = compiled_minimal(minimal if minimal is not None else parallel_minimal(system),
+                                  warm=False)  # cold starts: see LoopPlant._invert_servo
             q, qd, Z = _partitioning(system, mc, feedforward, g, cars, q0, qd0, t_eval, info,
                                      opts)
         else:
