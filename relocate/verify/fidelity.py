@@ -76,15 +76,11 @@ def project_frequencies(spec, q_r0, n: int = 6, f_max: float | None = None, syst
     dict ``locked_hz``, ``free_hz`` (lists), ``coordinates`` (elastic coordinates)
     Linear kinematics for any ``spec.kinematics``: at rest (q_e = 0) both have the same
     M and K, and the quadratic kernels' data grow as n^4 in an unreduced model. M by
-    the array reference of the dynamics (one state).
-    """
+    the array reference (one state; no linear kernel compiled for a quadratic model)."""
     system = spec.with_options(kinematics="linear").build() if system is None else system
     tree = system.tree if spec.loops else system
     q = np.zeros(tree.f)
     q[: tree.n_r] = q_r0
-    # one state: the array reference of the dynamics (the compiled kernels' reference,
-    # equal to rounding), so that a command on the quadratic model does not compile the
-    # linear model's kernel for its fidelity note
     M = np.asarray(tree._dynamics_numpy(q[None], np.zeros((1, tree.f)))[0])[0]
     K = tree.stiffness
     r, e = tree.r_slice, tree.e_slice
