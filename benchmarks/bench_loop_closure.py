@@ -17,10 +17,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import best_time  # benchmarks/timing.py (the script's folder is on sys.path)
 
 from relocate.inversion.minimal_compiled import compiled_minimal
 from relocate.inversion.servo_evaluation import compiled_inversion
@@ -35,21 +35,6 @@ def _plant(name):
         return LoopPlant(load_spec(ROOT / "examples" / "five_bar.yaml"))
     kin = "linear" if name == "parallel-linear" else "quadratic"
     return LoopPlant(preset("parallel").with_options(kinematics=kin))
-
-
-def _best(fn, seconds=2.0, repeats=3):
-    """Seconds per call of fn: calls repeated for >= ``seconds``, best of ``repeats``."""
-    best = np.inf
-    for _ in range(repeats):
-        n, t0 = 0, time.perf_counter()
-        while True:
-            fn()
-            n += 1
-            el = time.perf_counter() - t0
-            if el >= seconds:
-                break
-        best = min(best, el / n)
-    return best
 
 
 def run(name):
@@ -83,7 +68,7 @@ def run(name):
     out = {"machine": name, "load_before": os.getloadavg()[0]}
     for key, make, a, b in (("servo_evaluate", servo, inv, fast),
                             ("minimal_reduce", minimal, mc, fm)):
-        ta, tb = _best(make(a)), _best(make(b))
+        ta, tb = best_time(make(a)), best_time(make(b))
         out[key] = {"array_s": ta, "compiled_s": tb, "speedup": ta / tb}
     out["load_after"] = os.getloadavg()[0]
     return out
